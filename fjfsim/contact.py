@@ -1,0 +1,125 @@
+"""The Hertz–Mindlin (no-slip) contact law, assembled from small sub-models.
+
+Slots, evaluated in this fixed order (as in LAMMPS' GRANULAR package):
+geometry -> normal (Hertz) -> damping (from restitution) -> Coulomb limit ->
+tangential (Mindlin spring with history) -> rolling (constant torque, EDEM type A).
+Each slot is a stateless ``@wp.func``; the NumPy functions at the bottom are the
+reference implementation the tests compare against.
+
+Symbols: E* effective Young's modulus [Pa], G* effective shear modulus [Pa],
+R* effective radius [m], m* effective mass [kg], delta normal overlap [m].
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import warp as wp
+
+DAMPING_FACTOR = 2.0 * math.sqrt(5.0 / 6.0)
+
+
+def damping_ratio(restitution: float) -> float:
+    """-beta with beta = ln e / sqrt(ln^2 e + pi^2) (paper Eq. 7); 0 for e = 1.
+
+    With the Hertz stiffness k_n = dF_n/d delta this gives a coefficient of
+    restitution equal to e at every impact speed (checked by the impact tests).
+    """
+    if restitution >= 1.0:
+        return 0.0
+    ln_e = math.log(restitution)
+    return -ln_e / math.sqrt(ln_e * ln_e + math.pi * math.pi)
+
+
+@wp.struct
+class PairParameters:
+    """Per material pair, flattened as ``pair = a * n_materials + b``."""
+
+    young_eff: wp.array(dtype=float)  # E* [Pa]
+    shear_eff: wp.array(dtype=float)  # G* [Pa]
+    damping_ratio: wp.array(dtype=float)  # -beta [-]
+    static_friction: wp.array(dtype=float)  # mu_s [-]
+    rolling_friction: wp.array(dtype=float)  # mu_r [-]
+    n_materials: int
+
+
+@wp.func
+def hertz_normal(young_eff: float, radius_eff: float, overlap: float):
+    """Hertz: F_n = 4/3 E* sqrt(R*) delta^(3/2) [N] and k_n = 2 E* sqrt(R* delta) [N/m] (Eqs. 3, 8)."""
+    s = wp.sqrt(radius_eff * overlap)
+    return 4.0 / 3.0 * young_eff * s * overlap, 2.0 * young_eff * s
+
+
+@wp.func
+def mindlin_stiffness(shear_eff: float, radius_eff: float, overlap: float):
+    """Mindlin no-slip: k_t = 8 G* sqrt(R* delta) [N/m] (Eq. 11)."""
+    return 8.0 * shear_eff * wp.sqrt(radius_eff * overlap)
+
+
+@wp.func
+def restitution_damping(damping_ratio: float, stiffness: float, mass_eff: float):
+    """Viscous coefficient c = 2 sqrt(5/6) (-beta) sqrt(k m*) [N s/m] (Eqs. 6, 12)."""
+    return 2.0 * wp.sqrt(5.0 / 6.0) * damping_ratio * wp.sqrt(stiffness * mass_eff)
+
+
+@wp.func
+def rotate_history(history: wp.vec3, normal: wp.vec3):
+    """Project the stored tangential displacement onto the current tangent plane, keeping its length."""
+    old = wp.length(history)
+    h = history - wp.dot(history, normal) * normal
+    new = wp.length(h)
+    if new > 1.0e-20:
+        h = h * (old / new)
+    return h
+
+
+@wp.func
+def mindlin_tangential(
+    history: wp.vec3, slip_velocity: wp.vec3, k_t: float, c_t: float, coulomb_limit: float, dt: float
+):
+    """Tangential force on body i and the updated spring displacement.
+
+    delta_t += v_t dt;  F_t = -k_t delta_t - c_t v_t;  if |F_t| > mu_s F_n the force
+    is scaled to the Coulomb limit and the spring is reset to hold it,
+    delta_t = -(F_t + c_t v_t) / k_t (sliding).  ``slip_velocity`` is the velocity of
+    i relative to j at the contact point, in the tangent plane [m/s].
+    """
+    h = history + slip_velocity * dt
+    f = -k_t * h - c_t * slip_velocity
+    mag = wp.length(f)
+    if mag > coulomb_limit:
+        if mag > 0.0:
+            f = f * (coulomb_limit / mag)
+        h = -(f + c_t * slip_velocity) / k_t
+    return f, h
+
+
+@wp.func
+def rolling_constant_torque(rolling_friction: float, normal_force: float, lever: float):
+    """Magnitude of the EDEM type-A rolling torque mu_r F_n R [N m]; it acts along -omega_hat of each body."""
+    return rolling_friction * wp.max(normal_force, 0.0) * lever
+
+
+# ---------------------------------------------------------------------------
+# NumPy reference (float64) of the same law, for tests.
+
+
+def hertz_normal_reference(young_eff, radius_eff, overlap):
+    s = np.sqrt(radius_eff * overlap)
+    return 4.0 / 3.0 * young_eff * s * overlap, 2.0 * young_eff * s
+
+
+def hertz_contact_duration(young_eff, radius_eff, mass_eff, impact_speed):
+    """Hertz elastic contact time t_c = 2.868 (m*^2 / (R* E*^2 v))^(1/5) [s]."""
+    return 2.868 * (mass_eff**2 / (radius_eff * young_eff**2 * impact_speed)) ** 0.2
+
+
+def hertz_max_overlap(young_eff, radius_eff, mass_eff, impact_speed):
+    """Hertz elastic maximum overlap delta_max = (15 m* v^2 / (16 E* sqrt(R*)))^(2/5) [m]."""
+    return (15.0 * mass_eff * impact_speed**2 / (16.0 * young_eff * math.sqrt(radius_eff))) ** 0.4
+
+
+def hertz_energy_reference(young_eff, radius_eff, overlap):
+    """Elastic energy stored in a Hertz contact, U = 8/15 E* sqrt(R*) delta^(5/2) [J]."""
+    return 8.0 / 15.0 * young_eff * np.sqrt(radius_eff) * overlap**2.5

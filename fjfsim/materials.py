@@ -1,0 +1,153 @@
+"""Materials, contact-pair parameters and the Rayleigh time step (SI units).
+
+A :class:`Material` is a solid (density, Poisson's ratio, shear modulus); a
+:class:`ContactPair` holds what belongs to the interface of two materials
+(restitution, static and rolling friction).  :class:`MaterialTable` turns them
+into the dense per-pair tables the kernels index with ``pair = a * n + b``.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+
+class ParameterError(ValueError):
+    """A physical parameter is outside its allowed range (names the parameter and the range)."""
+
+
+def check_range(name: str, value, low=None, high=None, low_open=False, high_open=False) -> float:
+    """Return ``float(value)`` or raise :class:`ParameterError` naming ``name`` and the allowed range."""
+    try:
+        x = float(value)
+    except (TypeError, ValueError):
+        raise ParameterError(f"{name} = {value!r} is not a number") from None
+    ok = math.isfinite(x)
+    if ok and low is not None:
+        ok = x > low if low_open else x >= low
+    if ok and high is not None:
+        ok = x < high if high_open else x <= high
+    if not ok:
+        lo = "-inf" if low is None else f"{low:g}"
+        hi = "inf" if high is None else f"{high:g}"
+        interval = ("(" if low_open or low is None else "[") + f"{lo}, {hi}" + (")" if high_open or high is None else "]")
+        raise ParameterError(f"{name} = {value!r} is outside the allowed range {interval}")
+    return x
+
+
+@dataclass(frozen=True)
+class Material:
+    """An isotropic elastic solid.
+
+    density [kg/m^3], poisson [-] in (-1, 0.5), shear_modulus G [Pa].
+    """
+
+    name: str
+    density: float
+    poisson: float
+    shear_modulus: float
+
+    def __post_init__(self):
+        object.__setattr__(self, "density", check_range(f"material.{self.name}.density", self.density, 0.0, low_open=True))
+        object.__setattr__(self, "poisson", check_range(f"material.{self.name}.poisson", self.poisson, -1.0, 0.5, True, True))
+        object.__setattr__(
+            self, "shear_modulus", check_range(f"material.{self.name}.shear_modulus", self.shear_modulus, 0.0, low_open=True)
+        )
+
+    @property
+    def young_modulus(self) -> float:
+        """E = 2 G (1 + nu) [Pa]."""
+        return 2.0 * self.shear_modulus * (1.0 + self.poisson)
+
+
+@dataclass(frozen=True)
+class ContactPair:
+    """Interface parameters of two materials.
+
+    restitution e in (0, 1]; static_friction mu_s >= 0 (Coulomb limit |F_t| <= mu_s F_n);
+    rolling_friction mu_r >= 0 (constant torque mu_r F_n R, EDEM type A).
+    """
+
+    name: str
+    restitution: float
+    static_friction: float
+    rolling_friction: float
+
+    def __post_init__(self):
+        object.__setattr__(
+            self, "restitution", check_range(f"material.{self.name}.restitution", self.restitution, 0.0, 1.0, low_open=True)
+        )
+        object.__setattr__(
+            self, "static_friction", check_range(f"material.{self.name}.static_friction", self.static_friction, 0.0)
+        )
+        object.__setattr__(
+            self, "rolling_friction", check_range(f"material.{self.name}.rolling_friction", self.rolling_friction, 0.0)
+        )
+
+
+def effective_young(a: Material, b: Material) -> float:
+    """E* from 1/E* = (1 - nu_a^2)/E_a + (1 - nu_b^2)/E_b   (paper Eq. 4) [Pa]."""
+    return 1.0 / ((1.0 - a.poisson**2) / a.young_modulus + (1.0 - b.poisson**2) / b.young_modulus)
+
+
+def effective_shear(a: Material, b: Material) -> float:
+    """G* from 1/G* = (2 - nu_a)/G_a + (2 - nu_b)/G_b   (Mindlin) [Pa]."""
+    return 1.0 / ((2.0 - a.poisson) / a.shear_modulus + (2.0 - b.poisson) / b.shear_modulus)
+
+
+def rayleigh_time_step(material: Material, radius: float) -> float:
+    """Rayleigh time step T_R = pi R sqrt(rho/G) / (0.1631 nu + 0.8766) [s] for a sphere of radius R [m]."""
+    return math.pi * radius * math.sqrt(material.density / material.shear_modulus) / (0.1631 * material.poisson + 0.8766)
+
+
+@dataclass
+class MaterialTable:
+    """Materials by index and the symmetric table of their contact pairs.
+
+    ``pairs[(a, b)]`` is looked up in either order.  A pair that is never defined
+    but needed raises at :meth:`pair` time, naming both materials.
+    """
+
+    materials: list[Material] = field(default_factory=list)
+    pairs: dict[tuple[str, str], ContactPair] = field(default_factory=dict)
+
+    def add_material(self, material: Material) -> int:
+        for i, m in enumerate(self.materials):
+            if m.name == material.name:
+                self.materials[i] = material
+                return i
+        self.materials.append(material)
+        return len(self.materials) - 1
+
+    def index(self, name: str) -> int:
+        for i, m in enumerate(self.materials):
+            if m.name == name:
+                return i
+        raise KeyError(f"unknown material {name!r}; defined: {[m.name for m in self.materials]}")
+
+    def set_pair(self, a: str, b: str, pair: ContactPair) -> None:
+        self.index(a), self.index(b)
+        self.pairs[(a, b)] = pair
+        self.pairs[(b, a)] = pair
+
+    def pair(self, a: str, b: str) -> ContactPair:
+        try:
+            return self.pairs[(a, b)]
+        except KeyError:
+            raise KeyError(f"no contact parameters for the material pair {a!r}-{b!r}") from None
+
+    def __len__(self) -> int:
+        return len(self.materials)
+
+
+def paper_calibrated_materials() -> MaterialTable:
+    """The reference paper's calibrated set: FJF Poisson 0.248, mu_s 0.480 (FJF-FJF) and 0.309 (FJF-steel);
+    the other FJF parameters at the centre of their Table 2 ranges; steel from a handbook (G = 79.4 GPa,
+    ERRATA item 3)."""
+    table = MaterialTable()
+    table.add_material(Material("fjf", density=807.87, poisson=0.248, shear_modulus=4.65e5))
+    table.add_material(Material("steel", density=7850.0, poisson=0.3, shear_modulus=7.94e10))
+    table.set_pair("fjf", "fjf", ContactPair("fjf_fjf", restitution=0.25, static_friction=0.480, rolling_friction=0.045))
+    table.set_pair("fjf", "steel", ContactPair("fjf_steel", restitution=0.35, static_friction=0.309, rolling_friction=0.035))
+    table.set_pair("steel", "steel", ContactPair("steel_steel", restitution=0.5, static_friction=0.2, rolling_friction=0.0))
+    return table

@@ -1,0 +1,115 @@
+"""Verification: a normal impact, compared with Hertz theory.
+
+``target=wall``: one FJF particle hits a steel plate (the plane z = 0) at
+``impact_speed_m_s``; ``target=sphere``: two identical FJF particles approach
+head-on with relative speed ``impact_speed_m_s``.  Gravity is off.
+``particle=sphere`` (radius ``radius_m``) or ``particle=triplet`` (three spheres
+of radius ``radius_m`` in a flat triangle, landing flat: three contacts at once).
+
+Writes ``restitution_measured`` (separation over approach normal speed),
+``contact_duration_s`` (first to last instant with overlap, interpolated between
+steps), ``max_overlap_m``, and the Hertz values of the elastic case for comparison.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from fjfsim import shapes
+from fjfsim.contact import hertz_contact_duration, hertz_max_overlap
+from fjfsim.materials import check_range, effective_young
+from fjfsim.model import ModelBuilder, Wall
+from fjfsim.scenes import Scene, SceneResult
+
+from ._geometry import plate
+
+
+def flat_triplet(radius: float) -> shapes.ClumpShape:
+    """Three touching-free spheres of one radius in a triangle, in the body's x-y plane (normal along body z)."""
+    d = 1.2 * radius  # centre-to-centroid distance; centres 2.08 r apart
+    ang = np.radians([90.0, 210.0, 330.0])
+    offsets = np.column_stack([d * np.cos(ang), d * np.sin(ang), np.zeros(3)])
+    shape = shapes.from_spheres(offsets, [radius] * 3, name="triplet")
+    # principal moments ascend, so the triangle's normal (largest moment) is body z
+    assert np.allclose(shape.offsets[:, 2], 0.0, atol=1e-9 * radius)
+    return shape
+
+
+class ImpactScene(Scene):
+    name = "impact"
+
+    def validate(self):
+        p = self.params
+        if p.get("target", "wall") not in ("wall", "sphere"):
+            raise ValueError(f"scene.target = {p.get('target')!r}: choose 'wall' or 'sphere'")
+        if p.get("particle", "sphere") not in ("sphere", "triplet"):
+            raise ValueError(f"scene.particle = {p.get('particle')!r}: choose 'sphere' or 'triplet'")
+        check_range("scene.impact_speed_m_s", p.get("impact_speed_m_s", 1.0), 0.0, 100.0, low_open=True)
+        check_range("scene.radius_m", p.get("radius_m", 0.01), 0.0, 1.0, low_open=True)
+
+    def run(self) -> SceneResult:
+        p, ctx = self.params, self.context
+        target = p.get("target", "wall")
+        speed = float(p.get("impact_speed_m_s", 1.0))
+        r = float(p.get("radius_m", 0.01))
+        shape = shapes.sphere(r) if p.get("particle", "sphere") == "sphere" else flat_triplet(r)
+        gap = 0.05 * r
+        b = ModelBuilder(ctx.materials)
+        if target == "wall":
+            b.add_wall(Wall.from_trimesh("plate", plate(20 * r, 20 * r), "steel"))
+            b.add_clump(shape, "fjf", (0.0, 0.0, r + gap), velocity=(0.0, 0.0, -speed))
+        else:
+            b.add_clump(shape, "fjf", (0.0, 0.0, -(r + 0.5 * gap)), velocity=(0.0, 0.0, 0.5 * speed))
+            b.add_clump(shape, "fjf", (0.0, 0.0, r + 0.5 * gap), velocity=(0.0, 0.0, -0.5 * speed))
+        sim = ctx.make_simulation(b, gravity=(0.0, 0.0, 0.0), rayleigh_fraction=p.get("rayleigh_fraction"))
+        fjf = ctx.materials.materials[ctx.materials.index("fjf")]
+        other = ctx.materials.materials[ctx.materials.index("steel" if target == "wall" else "fjf")]
+        mass = shape.mass(fjf.density)
+        mass_eff = mass if target == "wall" else 0.5 * mass
+        radius_eff = r if target == "wall" else 0.5 * r
+        young_eff = effective_young(fjf, other)
+        t_hertz = hertz_contact_duration(young_eff, radius_eff, mass_eff / shape.n_spheres, speed)
+
+        def gap_and_speed():
+            z = sim.body("position")[:, 2].astype(float)
+            vz = sim.body("velocity")[:, 2].astype(float)
+            if target == "wall":
+                return z[0] - r, -vz[0]
+            return (z[1] - z[0]) - 2 * r, vz[0] - vz[1]
+
+        times, overlaps = [], []
+        max_steps = int(20 * (t_hertz + gap / speed) / sim.dt) + 100
+        approach = speed
+        separation = None
+        for _ in range(max_steps):
+            sim.step()
+            g, vn = gap_and_speed()
+            times.append(sim.time)
+            overlaps.append(-g)
+            if len(overlaps) > 2 and overlaps[-1] < 0 and max(overlaps) > 0 and vn < 0:
+                separation = -vn
+                break
+        complete = separation is not None
+        t = np.asarray(times)
+        d = np.asarray(overlaps)
+        measurement = {
+            "target": target,
+            "particle": p.get("particle", "sphere"),
+            "impact_speed_m_s": speed,
+            "time_step_s": sim.dt,
+            "hertz_contact_duration_s": t_hertz,
+            "hertz_max_overlap_m": hertz_max_overlap(young_eff, radius_eff, mass_eff / shape.n_spheres, speed),
+        }
+        if complete:
+            inside = np.flatnonzero(d > 0)
+            i0, i1 = inside[0], inside[-1]
+            t_in = t[i0 - 1] + (t[i0] - t[i0 - 1]) * (-d[i0 - 1]) / (d[i0] - d[i0 - 1])
+            t_out = t[i1] + (t[i1 + 1] - t[i1]) * d[i1] / (d[i1] - d[i1 + 1])
+            measurement.update(
+                restitution_measured=separation / approach,
+                contact_duration_s=float(t_out - t_in),
+                max_overlap_m=float(d.max()),
+                steps_in_contact=int(len(inside)),
+            )
+        return SceneResult(measurement, sim, complete=complete,
+                           error=None if complete else "the particles did not separate within the time limit")

@@ -1,0 +1,62 @@
+"""Verification: the static friction threshold on an inclined steel plane.
+
+A flat three-sphere FJF clump (it cannot roll) lies on a steel plate tilted by
+``incline_deg``.  Below atan(mu_s) it must stay; above, it slides with
+a = g (sin theta - mu_s cos theta).  Writes ``slid`` (moved more than
+``slide_threshold_m`` along the slope in ``duration_s``), ``drift_m`` and
+``acceleration_m_s2`` (fitted over the second half of the run).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from fjfsim.materials import check_range
+from fjfsim.model import ModelBuilder, Wall
+from fjfsim.scenes import Scene, SceneResult
+
+from ._geometry import fit_acceleration, plate, rotate, tilt_about_y
+from .impact import flat_triplet
+
+
+class InclineScene(Scene):
+    name = "incline"
+
+    def validate(self):
+        p = self.params
+        check_range("scene.incline_deg", p.get("incline_deg", 10.0), 0.0, 60.0)
+        check_range("scene.radius_m", p.get("radius_m", 0.01), 0.0, 1.0, low_open=True)
+        check_range("scene.duration_s", p.get("duration_s", 1.0), 0.0, 100.0, low_open=True)
+
+    def run(self) -> SceneResult:
+        p, ctx = self.params, self.context
+        theta = float(p.get("incline_deg", 10.0))
+        r = float(p.get("radius_m", 0.01))
+        duration = float(p.get("duration_s", 1.0))
+        q = tilt_about_y(theta)
+        downhill = rotate(q, [1.0, 0.0, 0.0])
+        normal = rotate(q, [0.0, 0.0, 1.0])
+        b = ModelBuilder(ctx.materials)
+        b.add_wall(Wall.from_trimesh("incline", plate(4.0, 0.5), "steel", orientation=q))
+        start = -1.5 * downhill + r * normal
+        b.add_clump(flat_triplet(r), "fjf", start, orientation=q)
+        sim = ctx.make_simulation(b, rayleigh_fraction=p.get("rayleigh_fraction"))
+        times, along = [], []
+        every = max(1, int(round(0.002 / sim.dt)))
+        n = int(round(duration / sim.dt))
+        for k in range(n):
+            sim.step()
+            if (k + 1) % every == 0:
+                times.append(sim.time)
+                along.append(float((sim.body("position")[0] - start) @ downhill))
+        t, s = np.asarray(times), np.asarray(along)
+        half = t >= 0.5 * duration
+        drift = float(s[-1])
+        measurement = {
+            "incline_deg": theta,
+            "drift_m": drift,
+            "slid": bool(abs(drift) > float(p.get("slide_threshold_m", 1e-3))),
+            "acceleration_m_s2": fit_acceleration(t[half], s[half]),
+            "time_step_s": sim.dt,
+        }
+        return SceneResult(measurement, sim)

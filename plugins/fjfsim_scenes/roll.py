@@ -1,0 +1,70 @@
+"""Verification: a sphere rolling on a steel incline against constant rolling friction.
+
+Rolling without slip with the EDEM type-A torque mu_r F_n R gives
+
+    m a = m g sin(theta) - F_t,   I alpha = F_t R - mu_r m g cos(theta) R,   a = alpha R
+    =>  a = g (sin theta - mu_r cos theta) / (1 + I / (m R^2)) = 5/7 g (sin theta - mu_r cos theta).
+
+The sphere starts rolling downhill at ``initial_speed_m_s``.  Writes
+``acceleration_m_s2`` along the slope (fitted while it moves), ``distance_m``
+travelled, and ``stopped``.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from fjfsim import shapes
+from fjfsim.materials import check_range
+from fjfsim.model import ModelBuilder, Wall
+from fjfsim.scenes import Scene, SceneResult
+
+from ._geometry import fit_acceleration, plate, rotate, tilt_about_y
+
+
+class RollScene(Scene):
+    name = "roll"
+
+    def validate(self):
+        p = self.params
+        check_range("scene.incline_deg", p.get("incline_deg", 0.0), 0.0, 60.0)
+        check_range("scene.initial_speed_m_s", p.get("initial_speed_m_s", 0.5), 0.0, 20.0)
+        check_range("scene.radius_m", p.get("radius_m", 0.01), 0.0, 1.0, low_open=True)
+        check_range("scene.duration_s", p.get("duration_s", 3.0), 0.0, 100.0, low_open=True)
+
+    def run(self) -> SceneResult:
+        p, ctx = self.params, self.context
+        theta = float(p.get("incline_deg", 0.0))
+        v0 = float(p.get("initial_speed_m_s", 0.5))
+        r = float(p.get("radius_m", 0.01))
+        duration = float(p.get("duration_s", 3.0))
+        q = tilt_about_y(theta)
+        downhill = rotate(q, [1.0, 0.0, 0.0])
+        normal = rotate(q, [0.0, 0.0, 1.0])
+        axis = np.cross(normal, downhill)  # rolling downhill spins about normal x downhill
+        b = ModelBuilder(ctx.materials)
+        b.add_wall(Wall.from_trimesh("incline", plate(6.0, 0.5), "steel", orientation=q))
+        start = -2.5 * downhill + r * normal
+        b.add_clump(shapes.sphere(r), "fjf", start, velocity=v0 * downhill, angular_velocity=(v0 / r) * axis)
+        sim = ctx.make_simulation(b, rayleigh_fraction=p.get("rayleigh_fraction"))
+        times, along, speed = [], [], []
+        every = max(1, int(round(0.002 / sim.dt)))
+        for k in range(int(round(duration / sim.dt))):
+            sim.step()
+            if (k + 1) % every == 0:
+                times.append(sim.time)
+                along.append(float((sim.body("position")[0] - start) @ downhill))
+                speed.append(float(sim.body("velocity")[0] @ downhill))
+        t, s, v = np.asarray(times), np.asarray(along), np.asarray(speed)
+        moving = v > 0.2 * max(v0, 1e-3) if v0 > 0 else t > 0.1
+        moving &= t > 0.05
+        stopped = bool(v0 > 0 and v[-1] < 1e-3 * max(v0, 1.0))
+        measurement = {
+            "incline_deg": theta,
+            "initial_speed_m_s": v0,
+            "acceleration_m_s2": fit_acceleration(t[moving], s[moving]) if moving.sum() > 5 else 0.0,
+            "distance_m": float(s.max()),
+            "stopped": stopped,
+            "time_step_s": sim.dt,
+        }
+        return SceneResult(measurement, sim)
