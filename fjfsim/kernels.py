@@ -19,6 +19,8 @@ from __future__ import annotations
 
 import warp as wp
 
+wp.set_module_options({"enable_backward": False})
+
 from .contact import (
     PairParameters,
     hertz_normal,
@@ -428,40 +430,62 @@ def wall_detect(
         return
     x = spheres.position[s]
     r = spheres.radius[s]
-    n_found = int(0)
+    # faces fill the slots from the front, edge/vertex contacts from the back
     n_faces = int(0)
-    for face_pass in range(2):
-        for c in range(contacts.n_candidate[s]):
-            t = contacts.candidate[s, c]
-            w = walls.triangle_wall[t]
+    n_edges = int(0)
+    w_frame = int(-1)
+    xl = wp.vec3(0.0)
+    q = wp.quat_identity()
+    for c in range(contacts.n_candidate[s]):
+        t = contacts.candidate[s, c]
+        w = walls.triangle_wall[t]
+        if w != w_frame:
             q = walls.orientation[w]
             xl = wp.quat_rotate_inv(q, x - walls.position[w])
-            cp, on_face = closest_point_on_triangle(xl, walls.v0[t], walls.v1[t], walls.v2[t])
-            if on_face != 1 - face_pass:
-                continue
-            d = xl - cp
-            dist = wp.length(d)
-            if dist >= r or dist < 1.0e-12:
-                continue
-            normal = wp.quat_rotate(q, d / dist)
-            overlap = r - dist
-            skip = int(0)
-            for m in range(n_found):
-                if contacts.wall[s, m] == w:
-                    if m < n_faces and face_pass == 1:
-                        skip = 1  # an edge or vertex of a wall whose face is touched
-                    elif wp.dot(contacts.normal[s, m], normal) > 0.9999:
-                        skip = 1  # the same surface seen through another triangle
-                        if overlap > contacts.overlap[s, m]:
-                            contacts.overlap[s, m] = overlap
-                            contacts.normal[s, m] = normal
-            if skip == 0 and n_found < max_contacts:
-                contacts.wall[s, n_found] = w
-                contacts.normal[s, n_found] = normal
-                contacts.overlap[s, n_found] = overlap
-                n_found += 1
-        if face_pass == 0:
-            n_faces = n_found
+            w_frame = w
+        cp, on_face = closest_point_on_triangle(xl, walls.v0[t], walls.v1[t], walls.v2[t])
+        d = xl - cp
+        dist2 = wp.dot(d, d)
+        if dist2 >= r * r or dist2 < 1.0e-24:
+            continue
+        dist = wp.sqrt(dist2)
+        normal = wp.quat_rotate(q, d / dist)
+        overlap = r - dist
+        lo = int(0)
+        hi = n_faces
+        if on_face == 0:
+            lo = max_contacts - n_edges
+            hi = max_contacts
+        merged = int(0)
+        for m in range(lo, hi):
+            if contacts.wall[s, m] == w and wp.dot(contacts.normal[s, m], normal) > 0.9999:
+                merged = 1  # the same surface seen through another triangle
+                if overlap > contacts.overlap[s, m]:
+                    contacts.overlap[s, m] = overlap
+                    contacts.normal[s, m] = normal
+        if merged == 0 and n_faces + n_edges < max_contacts:
+            slot = n_faces
+            if on_face == 1:
+                n_faces += 1
+            else:
+                n_edges += 1
+                slot = max_contacts - n_edges
+            contacts.wall[s, slot] = w
+            contacts.normal[s, slot] = normal
+            contacts.overlap[s, slot] = overlap
+    # an edge or vertex contact counts only if no face of the same wall is touched
+    n_found = n_faces
+    for e in range(max_contacts - n_edges, max_contacts):
+        w = contacts.wall[s, e]
+        covered = int(0)
+        for m in range(n_faces):
+            if contacts.wall[s, m] == w:
+                covered = 1
+        if covered == 0:
+            contacts.wall[s, n_found] = w
+            contacts.normal[s, n_found] = contacts.normal[s, e]
+            contacts.overlap[s, n_found] = contacts.overlap[s, e]
+            n_found += 1
     # carry tangential history over from the best-matching slot
     for m in range(n_found):
         w = contacts.wall[s, m]
@@ -579,16 +603,24 @@ def wall_forces(
 # integration
 
 
+@wp.func
+def inverse_inertia_world(R: wp.mat33, inertia: wp.vec3):
+    """I_w^-1 = R diag(1/I) R^T for principal moments I and rotation matrix R (body -> world)."""
+    D = wp.diag(wp.vec3(1.0 / inertia[0], 1.0 / inertia[1], 1.0 / inertia[2]))
+    return R * D * wp.transpose(R)
+
+
 @wp.kernel
 def integrate_bodies(params: StepParameters, bodies: BodyArrays):
-    """Symplectic Euler for translation; rotation through the world angular momentum L = I_w omega.
+    """Symplectic Euler for translation; rotation through the world angular momentum L.
 
     v += dt (F/m + g);  x += dt v.
     L += dt tau (exact for torque-free motion: L is conserved, gyroscopic
     precession follows from omega = I_w(q)^-1 L);  q advanced with the midpoint
-    angular velocity.  The rolling torque -T omega_hat is applied last and
-    limited so that it can stop, but never reverse, the spin along omega_hat.
-    Clears the force accumulators.
+    angular velocity omega(q_half), q_new = exp(omega_half dt) q.  The rolling
+    torque -T omega_hat is applied last and limited so that it can stop, but
+    never reverse, the spin along omega_hat.  Spheres (isotropic inertia) take
+    the exact shortcut omega = L / I.  Clears the force accumulators.
     """
     b = wp.tid()
     if bodies.active[b] == 0:
@@ -605,24 +637,34 @@ def integrate_bodies(params: StepParameters, bodies: BodyArrays):
     inertia = bodies.inertia[b]
     omega = bodies.angular_velocity[b]
     L = bodies.angular_momentum[b] + dt * bodies.torque[b]
-    omega1 = world_inverse_inertia_times(q, inertia, L)
+    isotropic = inertia[0] == inertia[1] and inertia[1] == inertia[2]
+    R = wp.quat_to_matrix(q)
+    inv_inertia = wp.diag(wp.vec3(1.0 / inertia[0]))
+    if not isotropic:
+        inv_inertia = inverse_inertia_world(R, inertia)
+    omega1 = inv_inertia * L
     T = bodies.rolling_torque[b]
     spin = wp.length(omega)
     if T > 0.0 and spin > 1.0e-12:
         u = omega / spin
-        d_omega = world_inverse_inertia_times(q, inertia, u) * (T * dt)
+        d_omega = inv_inertia * u * (T * dt)
         along = wp.dot(u, d_omega)
         current = wp.dot(u, omega1)
         fraction = float(0.0)
         if current > 0.0 and along > 0.0:
             fraction = wp.min(1.0, current / along)
         omega1 = omega1 - fraction * d_omega
-        L = world_inertia_times(q, inertia, omega1)
-    q_half = wp.normalize(rotation_quat(omega1, 0.5 * dt) * q)
-    omega_half = world_inverse_inertia_times(q_half, inertia, L)
-    q_new = wp.normalize(rotation_quat(omega_half, dt) * q)
-    bodies.orientation[b] = q_new
-    omega_new = world_inverse_inertia_times(q_new, inertia, L)
+        L = L - fraction * (T * dt) * u
+    omega_new = omega1
+    if isotropic:
+        bodies.orientation[b] = wp.normalize(rotation_quat(omega1, dt) * q)
+    else:
+        # midpoint: q_half to first order, then the exact exponential map with omega(q_half)
+        q_half = wp.normalize(q + wp.quat(0.25 * dt * omega1, 0.0) * q)
+        omega_half = inverse_inertia_world(wp.quat_to_matrix(q_half), inertia) * L
+        q_new = wp.normalize(rotation_quat(omega_half, dt) * q)
+        bodies.orientation[b] = q_new
+        omega_new = inverse_inertia_world(wp.quat_to_matrix(q_new), inertia) * L
     bodies.angular_momentum[b] = L
     bodies.angular_velocity[b] = omega_new
     bodies.angular_velocity_change[b] = omega_new - omega

@@ -151,3 +151,45 @@ def paper_calibrated_materials() -> MaterialTable:
     table.set_pair("fjf", "steel", ContactPair("fjf_steel", restitution=0.35, static_friction=0.309, rolling_friction=0.035))
     table.set_pair("steel", "steel", ContactPair("steel_steel", restitution=0.5, static_friction=0.2, rolling_friction=0.0))
     return table
+
+
+SOLID_KEYS = {"density", "poisson", "shear_modulus"}
+PAIR_KEYS = {"restitution", "static_friction", "rolling_friction"}
+
+
+def materials_from_config(section) -> MaterialTable:
+    """Build a :class:`MaterialTable` from a plain mapping (the ``material`` config section).
+
+    Entries with density/poisson/shear_modulus are solids; an entry named
+    ``<a>_<b>`` with restitution/static_friction/rolling_friction is the pair of
+    solids a and b.  Every value is validated (see :class:`Material`, :class:`ContactPair`).
+    """
+    section = dict(section)
+    table = MaterialTable()
+    pairs = {}
+    for name, values in section.items():
+        values = dict(values)
+        keys = set(values)
+        if keys <= SOLID_KEYS | {"name"} and keys & SOLID_KEYS:
+            missing = SOLID_KEYS - keys
+            if missing:
+                raise ParameterError(f"material.{name} is missing {sorted(missing)}")
+            table.add_material(Material(name, values["density"], values["poisson"], values["shear_modulus"]))
+        elif keys <= PAIR_KEYS | {"name"} and keys & PAIR_KEYS:
+            missing = PAIR_KEYS - keys
+            if missing:
+                raise ParameterError(f"material.{name} is missing {sorted(missing)}")
+            pairs[name] = values
+        else:
+            raise ParameterError(
+                f"material.{name} has keys {sorted(keys)}: a solid needs {sorted(SOLID_KEYS)}, a pair {sorted(PAIR_KEYS)}"
+            )
+    solids = [m.name for m in table.materials]
+    for name, values in pairs.items():
+        split = [(name[:k], name[k + 1 :]) for k in range(1, len(name) - 1) if name[k] == "_"]
+        match = [(a, b) for a, b in split if a in solids and b in solids]
+        if not match:
+            raise ParameterError(f"material.{name}: a pair must be named <solid>_<solid> with solids from {solids}")
+        a, b = match[0]
+        table.set_pair(a, b, ContactPair(name, values["restitution"], values["static_friction"], values["rolling_friction"]))
+    return table

@@ -67,6 +67,7 @@ class Simulation:
         self.check_interval = int(check_interval)
         self.time = 0.0
         self.steps = 0
+        self.sphere_steps = 0  # sum over steps of the sphere elements in use (throughput accounting)
         self._last_good = self.snapshot()
 
     @property
@@ -149,6 +150,7 @@ class Simulation:
         for _ in range(int(n)):
             self.solver.step()
             self.steps += 1
+            self.sphere_steps += self.model.n_spheres
             self.time += self.solver.dt
             if self.steps % self.check_interval == 0:
                 self.check()

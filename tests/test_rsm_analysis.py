@@ -75,7 +75,8 @@ def test_screening_anova_needs_a_residual_degree_of_freedom():
 
 def _known_quadratic(x: np.ndarray) -> np.ndarray:
     a, d, g = x.T
-    return 32 + 0.5 * a - 1.2 * d + 2.0 * g + 0.8 * a * d - 0.3 * a * g + 0.6 * d * g + 0.4 * a**2 - 0.7 * d**2 + 0.1 * g**2
+    linear = 32 + 0.5 * a - 1.2 * d + 2.0 * g
+    return linear + 0.8 * a * d - 0.3 * a * g + 0.6 * d * g + 0.4 * a**2 - 0.7 * d**2 + 0.1 * g**2
 
 
 def test_quadratic_fit_recovers_known_coefficients_from_noiseless_data():
@@ -143,7 +144,8 @@ def test_lack_of_fit_splits_residual_with_centre_pure_error():
     assert rows["Pure Error"]["df"] == 5 and rows["Lack of Fit"]["df"] == 5 and rows["Residual"]["df"] == 10
     assert rows["Lack of Fit"]["sum_of_squares"] + rows["Pure Error"]["sum_of_squares"] == pytest.approx(
         rows["Residual"]["sum_of_squares"])
-    assert rows["Lack of Fit"]["f_value"] == pytest.approx(rows["Lack of Fit"]["mean_square"] / rows["Pure Error"]["mean_square"])
+    lack_of_fit, pure_error = rows["Lack of Fit"], rows["Pure Error"]
+    assert lack_of_fit["f_value"] == pytest.approx(lack_of_fit["mean_square"] / pure_error["mean_square"])
     assert surface.summary["lack_of_fit_p"] == rows["Lack of Fit"]["p_value"]
 
 

@@ -128,7 +128,9 @@ class ResponseSurface:
         """Predicted response at coded points, shape (point_count,)."""
         coded = np.atleast_2d(np.asarray(coded, dtype=float))
         if coded.shape[1] != len(self.labels):
-            raise ValueError(f"expected {len(self.labels)} coded columns ({', '.join(self.labels)}), got {coded.shape[1]}")
+            raise ValueError(
+                f"expected {len(self.labels)} coded columns ({', '.join(self.labels)}), got {coded.shape[1]}"
+            )
         return model_matrix(coded, self.terms) @ self.coefficients
 
     def gradient(self, point: np.ndarray) -> np.ndarray:
@@ -160,7 +162,8 @@ def fit_response_surface(
     _check_terms(terms, len(labels))
     x = model_matrix(design, terms)
     n, p = x.shape
-    _check_run_count(n, p, f"the model ({p} coefficients: intercept + {', '.join(term_name(t, labels) for t in terms)})")
+    term_list = ", ".join(term_name(t, labels) for t in terms)
+    _check_run_count(n, p, f"the model ({p} coefficients: intercept + {term_list})")
     rank = np.linalg.matrix_rank(x)
     if rank < p:
         raise ValueError(f"model terms are aliased in this design: model matrix rank {rank} < {p} coefficients")
@@ -251,7 +254,10 @@ def _multiply(left: dict[Term, float], right: dict[Term, float]) -> dict[Term, f
 
 @dataclass(frozen=True)
 class CodedRegion:
-    """Search region in coded units: the box |x_i| <= radius or the ball |x| <= radius."""
+    """Search region in coded units: the box |x_i| <= radius or the ball |x| <= radius.
+
+    The default is the factorial cube |x_i| <= 1; pass radius=alpha to search out to the axial runs.
+    """
 
     shape: Literal["box", "sphere"] = "box"
     radius: float = 1.0
@@ -346,7 +352,8 @@ def solve_for_target(
         if abs(residual(result.x)) <= 1e-7 * max(1.0, abs(target)) and _inside(region, result.x):
             candidates.append(result.x)
     best = min(candidates, key=lambda x: float(x @ x))
-    return TargetSolution(best, float(surface.predict(best)[0]), float(np.linalg.norm(best)), (low, high), region.describe())
+    predicted = float(surface.predict(best)[0])
+    return TargetSolution(best, predicted, float(np.linalg.norm(best)), (low, high), region.describe())
 
 
 def target_level_set(
@@ -395,7 +402,10 @@ def _checked_data(design: np.ndarray, response: np.ndarray, labels: Sequence[str
     design = np.asarray(design, dtype=float)
     response = np.asarray(response, dtype=float)
     if design.ndim != 2 or response.ndim != 1 or len(design) != len(response):
-        raise ValueError(f"design must be (run_count, factor_count) and response (run_count,), got {design.shape}, {response.shape}")
+        raise ValueError(
+            "design must be (run_count, factor_count) and response (run_count,), "
+            f"got {design.shape}, {response.shape}"
+        )
     if design.shape[1] != len(labels) or len(set(labels)) != len(labels):
         raise ValueError(f"need {design.shape[1]} unique labels for the design columns, got {list(labels)}")
     if not (np.all(np.isfinite(design)) and np.all(np.isfinite(response))):
@@ -407,7 +417,9 @@ def _check_terms(terms: Sequence[Term], n_factors: int) -> None:
     allowed = set(quadratic_terms(n_factors))
     bad = [t for t in terms if t not in allowed]
     if bad or len(set(terms)) != len(terms):
-        raise ValueError(f"terms must be distinct first- or second-order terms of {n_factors} factors, got {list(terms)}")
+        raise ValueError(
+            f"terms must be distinct first- or second-order terms of {n_factors} factors, got {list(terms)}"
+        )
 
 
 def _check_run_count(run_count: int, coefficient_count: int, model: str) -> None:
@@ -447,4 +459,6 @@ def _anova_row(
     if ms is not None and ms_denominator is not None and ms_denominator > 0:
         f_value = float(ms / ms_denominator)
         p_value = float(stats.f.sf(f_value, df, df_denominator))
-    return {"source": source, "sum_of_squares": ss, "df": int(df), "mean_square": ms, "f_value": f_value, "p_value": p_value}
+    return {
+        "source": source, "sum_of_squares": ss, "df": int(df), "mean_square": ms, "f_value": f_value, "p_value": p_value
+    }

@@ -124,7 +124,9 @@ class FactorSpace:
     def _checked(self, values: np.ndarray) -> np.ndarray:
         values = np.asarray(values, dtype=float)
         if values.shape[-1:] != (len(self.factors),):
-            raise ValueError(f"expected {len(self.factors)} columns ({', '.join(self.names)}), got shape {values.shape}")
+            raise ValueError(
+                f"expected {len(self.factors)} columns ({', '.join(self.names)}), got shape {values.shape}"
+            )
         if not np.all(np.isfinite(values)):
             raise ValueError("factor values must be finite")
         return values

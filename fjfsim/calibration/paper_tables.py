@@ -54,7 +54,7 @@ def run(output_dir: pathlib.Path) -> dict:
     target = float(reported["physical_angle_of_repose"])
     optimum = [float(reported[f"calibrated_{name}"]) for name in
                ("poisson_fjf", "static_friction_fjf_fjf", "static_friction_fjf_steel")]
-    pb, pb_plot_data = _plackett_burman()
+    pb = _plackett_burman()
     ccd, ccd_plot_data = _central_composite(target, optimum)
     results = {
         "inputs": {"target_angle_deg": target, "response_half_unit": RESPONSE_HALF_UNIT},
@@ -62,7 +62,10 @@ def run(output_dir: pathlib.Path) -> dict:
         "steepest_ascent": _steepest_ascent(target, pb),
         "central_composite": ccd,
     }
-    figures = [_plot_main_effects(pb_plot_data, output_dir), *_plot_response_surface(ccd_plot_data, target, output_dir)]
+    figures = [
+        _plot_main_effects(pb["main_effects"], output_dir),
+        *_plot_response_surface(ccd_plot_data, target, output_dir),
+    ]
     results["figures"] = [p.name for p in figures]
     results = _plain(results)
     (output_dir / "paper_tables.json").write_text(json.dumps(results, indent=2, allow_nan=False) + "\n")
@@ -99,7 +102,7 @@ def _reported_rows(name: str) -> list[dict]:
 # -- (a) Plackett-Burman -------------------------------------------------------------------------
 
 
-def _plackett_burman() -> tuple[dict, dict]:
+def _plackett_burman() -> dict:
     levels = _read("table2_pb_factors.csv")
     space = FactorSpace(tuple(
         Factor(row["factor"], float(row["low"]), float(row["high"]), float(row["center"])) for row in levels
@@ -117,17 +120,15 @@ def _plackett_burman() -> tuple[dict, dict]:
     rows = anova(response)
     standard = plackett_burman(len(PB_FACTORS), len(PB_DUMMIES), n_center=1)
     standard_index = [_row_index(standard, run) for run in np.round(coded)]
-    effects = main_effects(coded, response, labels)
-    section = {
+    return {
         "coding": "Table 2 levels: x = (a - center) / ((high - low) / 2); dummy columns I, J, K as printed",
         "design_is_standard_pb12": None not in standard_index and sorted(standard_index) == list(range(len(standard))),
         "standard_run_of_each_paper_run": [None if i is None else i + 1 for i in standard_index],
-        "main_effects": effects,
+        "main_effects": main_effects(coded, response, labels),
         "anova": rows,
         "reported": {"table4": _reported_rows("table4_pb_anova_reported.csv")},
         "comparison": _compare(rows, _reported_rows("table4_pb_anova_reported.csv"), anova, response),
     }
-    return section, {"effects": effects}
 
 
 def _row_index(matrix: np.ndarray, row: np.ndarray) -> int | None:
@@ -225,7 +226,8 @@ def _central_composite(target: float, optimum: list[float]) -> tuple[dict, dict]
         "eq14_terms_refit": _surface_summary(eq14_refit, space),
         "coding_sensitivity": {
             "alpha_1_6818": fit_response_surface(rotatable, response, CCD_FACTORS).summary["r2"],
-            "table6_actual_levels_linearly_coded": fit_response_surface(linear_coded, response, CCD_FACTORS).summary["r2"],
+            "table6_actual_levels_linearly_coded":
+                fit_response_surface(linear_coded, response, CCD_FACTORS).summary["r2"],
         },
         "eq14_against_table7": {
             "rms_residual_deg": float(np.sqrt(np.mean((eq14_at_runs - response) ** 2))),
@@ -482,10 +484,12 @@ def _markdown(results: dict) -> str:
         _comparison_table(ccd["comparison_with_table8"]),
         _table(["Statistic", "computed", "printed"], fit_rows),
         f"R^2 with alpha = 1.6818 instead of 1.68: {ccd['coding_sensitivity']['alpha_1_6818']:.4f}; with Table 6's "
-        f"rounded actual levels coded linearly: {ccd['coding_sensitivity']['table6_actual_levels_linearly_coded']:.4f}. "
+        "rounded actual levels coded linearly: "
+        f"{ccd['coding_sensitivity']['table6_actual_levels_linearly_coded']:.4f}. "
         "The coding does not explain the gap: Table 7's responses do not produce Table 8.",
         "",
-        f"Backward elimination (alpha 0.05, hierarchical) keeps: {ccd['backward_elimination_alpha_0_05']['terms'] or 'no terms (mean only)'}.",
+        "Backward elimination (alpha 0.05, hierarchical) keeps: "
+        f"{ccd['backward_elimination_alpha_0_05']['terms'] or 'no terms (mean only)'}.",
         "",
         "Eq. (14)'s terms refitted to Table 7, actual units (Table 6 +/-1 levels):",
         "",
@@ -515,14 +519,14 @@ def _markdown(results: dict) -> str:
     ])
 
 
-def _plot_main_effects(data: dict, output_dir: pathlib.Path) -> pathlib.Path:
+def _plot_main_effects(effects: dict[str, float], output_dir: pathlib.Path) -> pathlib.Path:
     from matplotlib.figure import Figure
 
     fig = Figure(figsize=(6, 3.5), layout="constrained")
     ax = fig.add_subplot()
-    names = list(data["effects"])
+    names = list(effects)
     colours = ["tab:grey" if n in PB_DUMMIES else "tab:blue" for n in names]
-    ax.bar(names, list(data["effects"].values()), color=colours)
+    ax.bar(names, list(effects.values()), color=colours)
     ax.axhline(0, color="black", linewidth=0.8)
     ax.set_ylabel("Main effect on angle of repose (deg)")
     ax.set_title("Plackett-Burman main effects (grey: dummy columns)")

@@ -26,6 +26,7 @@ key                        dtype   shape        meaning
 
 A sphere is one element of the multi-sphere (clump) model of a fruit; every
 ``sphere_clump_id`` must be one of ``clump_id``. A file may hold spheres only (N = 0).
+Quaternion norms must be 1 within 1e-4 (float32 engines).
 
 CSV of spheres
 --------------
@@ -47,7 +48,7 @@ FORMAT_NAME = "fjfsim-final-state"
 FORMAT_VERSION = 1
 
 _CSV_REQUIRED_COLUMNS = ("x", "y", "z", "radius")
-_QUATERNION_NORM_TOLERANCE = 1e-6
+_QUATERNION_NORM_TOLERANCE = 1e-4
 
 
 @dataclass(frozen=True)

@@ -13,6 +13,15 @@ with particle states:
 4. :func:`angle_of_repose` -- steps 1-3 for each view and each side, and the mean.
 
 Coordinates are SI: lengths in metres, z up, the floor (the support disc) at ``floor_z``.
+
+What a silhouette measures: in each column, the highest fruit along the line of sight. Near the
+crest that line grazes the heap over a short band of its surface, near the toe over a long one,
+so the gaps between surface fruit show more near the crest and a rough flank reads a little
+shallower than the cone through its outer fruit. For heaps the size of the reference test
+(base radius 0.2 m) of 8-12 mm spheres this is 0.4 +- 0.2 deg with a random, non-overlapping
+outer layer, and under 0.1 deg with a smooth (densely overlapping) one. The measurement keeps
+the effect, because the photographs of the physical test have it too: simulated and physical
+heaps are measured alike.
 """
 
 from dataclasses import dataclass
@@ -30,8 +39,10 @@ DEFAULT_TOE_FRACTION = 0.2
 of the last fruit lying on the floor. One fruit layer (about 20 mm) is about 17 % of the heap
 of the reference test (about 120 mm), so a 10 % cut would fit into it."""
 
-PIXELS_PER_SMALLEST_RADIUS = 4
-"""Default image resolution: pixel size = smallest sphere radius / 4."""
+PIXELS_PER_SMALLEST_RADIUS = 10
+"""Default image resolution: pixel size = smallest sphere radius / 10. On heaps of 8-12 mm
+spheres a flank angle then differs from that of the exact (unpixelated) silhouette by 0.04 deg
+(standard deviation; 0.12 deg at radius / 4), at a few milliseconds per view."""
 
 _EIGHT_CONNECTED = np.ones((3, 3), dtype=bool)
 
@@ -144,12 +155,15 @@ def silhouette(
     # One vertical run of covered pixels per (sphere, column) pair.
     sphere_of_run = np.repeat(np.arange(radii.shape[0]), column_count_per_sphere)
     run_start = np.cumsum(column_count_per_sphere) - column_count_per_sphere
-    column = first_column[sphere_of_run] + (np.arange(sphere_of_run.shape[0]) - run_start[sphere_of_run])
+    rank_in_sphere = np.arange(sphere_of_run.shape[0]) - run_start[sphere_of_run]
+    column = first_column[sphere_of_run] + rank_in_sphere
     offset = (column + 0.5) * pixel_size_m - u_sphere[sphere_of_run]
     half_chord = np.sqrt(np.maximum(radii[sphere_of_run] ** 2 - offset**2, 0.0))
     centre_height = height[sphere_of_run]
     first_row = np.maximum(np.ceil((centre_height - half_chord) / pixel_size_m - 0.5), 0)
-    last_row = np.minimum(np.floor((centre_height + half_chord) / pixel_size_m - 0.5), row_total - 1)
+    last_row = np.minimum(
+        np.floor((centre_height + half_chord) / pixel_size_m - 0.5), row_total - 1
+    )
     covered = first_row <= last_row
     column = column[covered] - column_origin
     first_row = first_row[covered].astype(np.int64)
@@ -157,8 +171,9 @@ def silhouette(
 
     # Difference array along z: +1 where a run starts, -1 just past its end, then a running sum.
     shape = (row_total + 1, column_total)
-    starts = np.bincount(np.ravel_multi_index((first_row, column), shape), minlength=shape[0] * shape[1])
-    ends = np.bincount(np.ravel_multi_index((last_row + 1, column), shape), minlength=shape[0] * shape[1])
+    size = shape[0] * shape[1]
+    starts = np.bincount(np.ravel_multi_index((first_row, column), shape), minlength=size)
+    ends = np.bincount(np.ravel_multi_index((last_row + 1, column), shape), minlength=size)
     coverage = np.cumsum((starts - ends).reshape(shape), axis=0)[:-1]
     image = coverage > 0
     u = (column_origin + np.arange(column_total) + 0.5) * pixel_size_m
@@ -290,14 +305,16 @@ def angle_of_repose(
             which a few stray fruit barely move. The axis only sets the origin of u: an
             orthographic view gives the same angles for any axis.
         floor_z: height of the floor (the support disc) [m].
-        pixel_size_m: image pixel size [m]; None uses the smallest radius / 4.
+        pixel_size_m: image pixel size [m]; None uses the smallest radius / 10.
         views_deg: camera azimuths [deg].
         crest_fraction, toe_fraction: parts of the heap height left out of the fits.
     """
     positions = np.asarray(sphere_positions, dtype=np.float64)
     radii = np.asarray(sphere_radii, dtype=np.float64)
     if positions.ndim != 2 or positions.shape[1] != 3 or positions.shape[0] == 0:
-        raise ValueError(f"sphere_positions must have shape (M, 3) with M > 0, got {positions.shape}")
+        raise ValueError(
+            f"sphere_positions must have shape (M, 3) with M > 0, got {positions.shape}"
+        )
     if radii.shape != positions.shape[:1] or np.any(~(radii > 0.0)):
         raise ValueError(f"sphere_radii must be positive with shape ({positions.shape[0]},)")
     if center_xy is None:
@@ -316,7 +333,9 @@ def angle_of_repose(
             side: fit_flank(u, boundary, side, crest_fraction, toe_fraction, floor_z)
             for side in ("left", "right")
         }
-        views.append(ViewMeasurement(float(view_deg), image, u, z, boundary, fits["left"], fits["right"]))
+        views.append(
+            ViewMeasurement(float(view_deg), image, u, z, boundary, fits["left"], fits["right"])
+        )
     angles = np.array([fit.angle_deg for view in views for fit in (view.left, view.right)])
     labels = tuple(f"view{view.view_deg:g}-{side}" for view in views for side in ("left", "right"))
     return AngleOfRepose(

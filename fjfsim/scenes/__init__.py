@@ -9,6 +9,7 @@ that mechanism, so a third-party package adds a scene without touching fjfsim.
 
 from __future__ import annotations
 
+import math
 from abc import ABC, abstractmethod
 from dataclasses import dataclass, field
 from importlib.metadata import entry_points
@@ -37,7 +38,11 @@ class RunContext:
     recorder: object = None  # fjfsim.io.recording.Recorder; None -> nothing recorded
     progress: object = None  # callable(sim_time_s, fraction_done) or None
     max_speed_m_s: float = 50.0
+    log_interval_s: float = 0.05  # simulated seconds between recorded frames
     solver_options: dict = field(default_factory=dict)
+    simulation: Simulation | None = None  # the last simulation made (kept for interrupted runs)
+    _last_frame: float = -math.inf
+    _meshes_logged: bool = False
 
     @property
     def rng(self) -> np.random.Generator:
@@ -55,8 +60,40 @@ class RunContext:
         model: Model = builder.finalize(self.device, body_capacity=body_capacity, sphere_capacity=sphere_capacity)
         fraction = self.rayleigh_fraction if rayleigh_fraction is None else rayleigh_fraction
         dt = time_step(model, fraction, materials=[particle_material], min_radius=min_radius)
-        solver = Solver(model, dt, gravity=gravity, **self.solver_options)
-        return Simulation(model, solver, max_speed=self.max_speed_m_s)
+        options = dict(self.solver_options)
+        skin_fraction = options.pop("skin_fraction", None)
+        if skin_fraction is not None and model.max_radius > 0:
+            options["skin"] = float(skin_fraction) * model.max_radius
+        solver = Solver(model, dt, gravity=gravity, **options)
+        self.simulation = Simulation(model, solver, max_speed=self.max_speed_m_s)
+        self._last_frame, self._meshes_logged = -math.inf, False
+        return self.simulation
+
+    def record(self, sim: Simulation, force: bool = False, fraction_done: float | None = None):
+        """Log a frame (particles, wall poses, kinetic energy, particle count) every ``log_interval_s``; report progress."""
+        if self.progress is not None:
+            self.progress(sim, fraction_done)
+        rec = self.recorder
+        if rec is None or (not force and sim.time - self._last_frame < self.log_interval_s - 1e-12):
+            return
+        self._last_frame = sim.time
+        m = sim.model
+        if not self._meshes_logged:
+            for w in m.walls:
+                rec.log_static_mesh(w.name, w.vertices, w.faces)
+            self._meshes_logged = True
+        if m.walls:
+            pos, rot = m.wall_arrays.position.numpy(), m.wall_arrays.orientation.numpy()
+            for k, w in enumerate(m.walls):
+                rec.log_mesh_pose(w.name, sim.time, pos[k], rot[k])
+        active = m.active_mask()
+        sphere_body = m.spheres.body.numpy()[: m.n_spheres]
+        keep = active[sphere_body] if len(sphere_body) else np.zeros(0, bool)
+        speed = np.linalg.norm(sim.body("velocity"), axis=1)[sphere_body] if m.n_bodies else np.zeros(0)
+        rec.log_particles(sim.time, sim.sphere_positions()[keep], m.spheres.radius.numpy()[: m.n_spheres][keep],
+                          sphere_body[keep], speed[keep])
+        rec.log_scalar("kinetic_energy", sim.time, sim.kinetic_energy())
+        rec.log_scalar("particle_count", sim.time, float(active.sum()))
 
 
 @dataclass

@@ -1,0 +1,2 @@
+# Run one scene and measure it.
+name: simulate

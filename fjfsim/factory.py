@@ -1,0 +1,198 @@
+"""Particle factory: inserts clumps into a region at a given rate, without overlaps, with sizes from a distribution."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.spatial import cKDTree
+
+from . import shapes
+from .materials import check_range
+
+
+@dataclass(frozen=True)
+class JujubeSizes:
+    """Fruit length and width, each normal (mean, SD) and truncated at ``truncate_sd`` SDs [m].
+
+    The paper's measured distribution (its Figure 1) is not available; the
+    defaults used by the scenes are documented assumptions (see configs).
+    A sampled width larger than its length is swapped so length >= width.
+    """
+
+    length_mean_m: float
+    length_sd_m: float
+    width_mean_m: float
+    width_sd_m: float
+    truncate_sd: float = 2.0
+    n_spheres: int = 5
+
+    def __post_init__(self):
+        check_range("sizes.length_mean_m", self.length_mean_m, 0.0, 1.0, low_open=True)
+        check_range("sizes.width_mean_m", self.width_mean_m, 0.0, 1.0, low_open=True)
+        check_range("sizes.length_sd_m", self.length_sd_m, 0.0, 0.5 * self.length_mean_m)
+        check_range("sizes.width_sd_m", self.width_sd_m, 0.0, 0.5 * self.width_mean_m)
+        check_range("sizes.truncate_sd", self.truncate_sd, 0.0, 5.0)
+        if self.width_mean_m - self.truncate_sd * self.width_sd_m <= 0:
+            raise ValueError("sizes: the truncated width distribution reaches zero; lower width_sd_m or truncate_sd")
+
+    def _draw(self, rng, mean, sd, n):
+        if sd == 0:
+            return np.full(n, mean)
+        z = rng.standard_normal(n)
+        while np.any(bad := np.abs(z) > self.truncate_sd):
+            z[bad] = rng.standard_normal(int(bad.sum()))
+        return mean + sd * z
+
+    def sample(self, rng: np.random.Generator, n: int = 1):
+        """(lengths, widths) [m] of n fruit."""
+        L = self._draw(rng, self.length_mean_m, self.length_sd_m, n)
+        W = self._draw(rng, self.width_mean_m, self.width_sd_m, n)
+        return np.maximum(L, W), np.minimum(L, W)
+
+    def shape(self, length: float, width: float) -> shapes.ClumpShape:
+        return shapes.jujube(length, width, self.n_spheres)
+
+    def extreme_radii(self) -> tuple[float, float]:
+        """Smallest and largest sphere radius any sampled fruit can have [m] (sizes the time step and the grid)."""
+        t = self.truncate_sd
+        Ls = [self.length_mean_m + s * t * self.length_sd_m for s in (-1, 1)]
+        Ws = [self.width_mean_m + s * t * self.width_sd_m for s in (-1, 1)]
+        radii = [self.shape(max(L, W), min(L, W)).radii for L in Ls for W in Ws]
+        return float(min(r.min() for r in radii)), float(max(r.max() for r in radii))
+
+
+@dataclass
+class CylinderRegion:
+    """Vertical cylinder: centre (x, y) [m], radius [m], z from ``z_min`` to ``z_max`` [m]."""
+
+    center_xy: tuple
+    radius: float
+    z_min: float
+    z_max: float
+
+    def sample(self, rng, n, margin):
+        r = max(self.radius - margin, 0.0) * np.sqrt(rng.random(n))
+        a = 2 * math.pi * rng.random(n)
+        z = rng.uniform(self.z_min + margin, max(self.z_max - margin, self.z_min + margin), n)
+        return np.column_stack([self.center_xy[0] + r * np.cos(a), self.center_xy[1] + r * np.sin(a), z])
+
+
+@dataclass
+class BoxRegion:
+    """Axis-aligned box from ``lower`` to ``upper`` [m]."""
+
+    lower: tuple
+    upper: tuple
+
+    def sample(self, rng, n, margin):
+        lo = np.asarray(self.lower, float) + margin
+        hi = np.maximum(np.asarray(self.upper, float) - margin, lo)
+        return rng.uniform(lo, hi, (n, 3))
+
+
+def random_quaternions(rng, n):
+    """Uniformly random unit quaternions (x, y, z, w) (Shoemake)."""
+    u1, u2, u3 = rng.random((3, n))
+    a, b = np.sqrt(1 - u1), np.sqrt(u1)
+    return np.column_stack([a * np.sin(2 * np.pi * u2), a * np.cos(2 * np.pi * u2), b * np.sin(2 * np.pi * u3), b * np.cos(2 * np.pi * u3)])
+
+
+def _rotate(q, v):
+    u, w = q[:3], q[3]
+    t = 2.0 * np.cross(u, v)
+    return v + w * t + np.cross(u, t)
+
+
+class ParticleFactory:
+    """Inserts ``total`` clumps into ``region`` at ``rate_per_s`` with random orientations.
+
+    Each candidate gets a random position and orientation (from ``rng``) and is
+    accepted only if none of its spheres overlaps a sphere already there (a
+    k-d tree over the current spheres) or an earlier candidate; rejected
+    candidates are retried up to ``max_attempts`` times per fruit, then the
+    fruit waits for the next call.  ``sizes`` gives the shape of every fruit.
+    """
+
+    def __init__(self, sizes: JujubeSizes, region, rate_per_s: float, total: int, material: str, rng,
+                 initial_velocity=(0.0, 0.0, 0.0), max_attempts: int = 50):
+        self.sizes = sizes
+        self.region = region
+        self.rate = check_range("factory.rate_per_s", rate_per_s, 0.0, low_open=True)
+        self.total = int(total)
+        if self.total < 1:
+            raise ValueError(f"factory.total = {total}: at least one particle is needed")
+        self.material = material
+        self.rng = rng
+        self.initial_velocity = np.asarray(initial_velocity, float)
+        self.max_attempts = int(max_attempts)
+        self.inserted = 0
+        self.start_time = None
+        self._pending = []
+
+    @property
+    def done(self) -> bool:
+        return self.inserted >= self.total
+
+    def capacity(self):
+        """Body and sphere slots a model needs for this factory."""
+        return self.total, self.total * self.sizes.n_spheres
+
+    def _next_shapes(self, n):
+        while len(self._pending) < n:
+            L, W = self.sizes.sample(self.rng, 1)
+            self._pending.append(self.sizes.shape(L[0], W[0]))
+        return self._pending[:n]
+
+    def update(self, sim) -> int:
+        """Insert the clumps due by ``sim.time``; returns how many were inserted."""
+        if self.done:
+            return 0
+        if self.start_time is None:
+            self.start_time = sim.time
+        due = min(self.total, int(math.floor((sim.time - self.start_time) * self.rate)) + 1)
+        want = due - self.inserted
+        if want <= 0:
+            return 0
+        m = sim.model
+        active = m.active_mask()
+        sphere_body = m.spheres.body.numpy()[: m.n_spheres]
+        keep = active[sphere_body] if m.n_spheres else np.zeros(0, bool)
+        placed_x = list(sim.sphere_positions()[keep].astype(float))
+        placed_r = list(m.spheres.radius.numpy()[: m.n_spheres][keep].astype(float))
+        tree = cKDTree(np.asarray(placed_x)) if placed_x else None
+        r_max_existing = max(placed_r) if placed_r else 0.0
+        new_x, new_r = [], []
+        accepted_shapes, positions, orientations = [], [], []
+        for shape in self._next_shapes(want):
+            bound = shape.bounding_radius
+            for _ in range(self.max_attempts):
+                c = self.region.sample(self.rng, 1, bound)[0]
+                q = random_quaternions(self.rng, 1)[0]
+                xs = _rotate(q, shape.offsets) + c
+                if tree is not None:
+                    hits = tree.query_ball_point(xs, shape.radii + r_max_existing)
+                    if any(np.any(np.linalg.norm(np.asarray(placed_x)[h] - x, axis=1) < r + np.asarray(placed_r)[h])
+                           for x, r, h in zip(xs, shape.radii, hits) if h):
+                        continue
+                if new_x:
+                    nx, nr = np.asarray(new_x), np.asarray(new_r)
+                    d = np.linalg.norm(nx[None] - xs[:, None], axis=-1)
+                    if np.any(d < shape.radii[:, None] + nr[None]):
+                        continue
+                new_x.extend(xs)
+                new_r.extend(shape.radii)
+                accepted_shapes.append(shape)
+                positions.append(c)
+                orientations.append(q)
+                break
+            else:
+                break  # region full for now; try again at the next call
+        if accepted_shapes:
+            n = len(accepted_shapes)
+            m.add_bodies(accepted_shapes, self.material, positions, orientations, np.tile(self.initial_velocity, (n, 1)))
+            del self._pending[:n]
+            self.inserted += n
+            sim.solver.mark_dirty()
+        return len(accepted_shapes)

@@ -1,0 +1,51 @@
+"""``task=simulate``: run the scene chosen with ``+scene=<name>`` and print its measurement."""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+from hydra.core.hydra_config import HydraConfig
+from omegaconf import OmegaConf
+
+from ..runner import run_scene
+from ..scenes import available_scenes
+
+SUMMARY_KEYS = ("angle_of_repose_deg", "angles_deg", "mass_flow_rate_kg_s", "restitution_measured",
+                "contact_duration_s", "max_overlap_m", "slid", "acceleration_m_s2", "distance_m")
+
+
+def run(cfg):
+    if cfg.get("scene") is None:
+        print(f"error: no scene chosen; add +scene=<name>, one of {sorted(available_scenes())}", file=sys.stderr)
+        sys.exit(2)
+    scene_params = OmegaConf.to_container(cfg.scene, resolve=True)
+    name = scene_params.pop("name")
+    out = Path(HydraConfig.get().runtime.output_dir)
+    try:
+        results = run_scene(
+            name,
+            scene_params,
+            OmegaConf.to_container(cfg.material, resolve=True),
+            out,
+            seed=cfg.seed,
+            device=cfg.device,
+            rayleigh_fraction=cfg.timestep.rayleigh_fraction,
+            solver=OmegaConf.to_container(cfg.solver, resolve=True),
+            rerun=cfg.output.rerun,
+            log_interval_s=cfg.output.log_interval_s,
+            final_state=cfg.output.final_state,
+            progress_interval_s=cfg.output.progress_interval_s,
+            resolved_config=OmegaConf.to_container(cfg, resolve=True),
+        )
+    except (ValueError, KeyError, TypeError) as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        sys.exit(2)
+    status = "complete" if results["complete"] else f"INCOMPLETE: {results.get('error')}"
+    print(f"{name}: {status}; {results['n_particles']} particles, {results['sim_time_s']:.3f} s simulated "
+          f"in {results['wall_time_s']:.1f} s ({results['sphere_steps_per_s'] / 1e6:.2f} M sphere-steps/s)")
+    for key in SUMMARY_KEYS:
+        if key in results:
+            print(f"  {key}: {results[key]}")
+    print(f"  outputs: {out}")
+    return results
