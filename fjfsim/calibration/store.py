@@ -1,0 +1,268 @@
+"""Embedded SQLite store of simulation results, keyed by what determines a simulation.
+
+A simulation is identified by its *spec*: scene name, resolved scene parameters, material
+dict, Rayleigh fraction, solver options, seed and fjfsim version. :func:`simulation_key` is the
+SHA-256 of the spec's canonical JSON (sorted keys; every number, int or float, written as a
+float, so ``300`` and ``300.0`` are one key; tuples as lists). The device is not part of the
+key: a CPU and a GPU run of one spec are the same simulation, statistically.
+
+Each row holds the results dict (JSON) with status ``ok``, or status ``failed`` with the error
+text of the last attempt, the attempt count and UTC timestamps.
+
+Concurrency: the database runs in WAL mode, so readers never block the writer; every write is
+one short ``BEGIN IMMEDIATE`` transaction; a connection waits up to ``timeout_s`` for a lock
+(SQLite's busy handler) and a write that still meets "database is locked" is retried with
+back-off. Two processes on one host may write at once. WAL needs shared memory between the
+processes, so the file must be on a local disk, not on NFS: on a cluster, keep the store with
+the driver process (which is the only writer in :mod:`fjfsim.calibration.simulator`).
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import math
+import sqlite3
+import time
+from collections.abc import Iterator, Mapping
+from contextlib import closing, contextmanager
+from dataclasses import dataclass
+from datetime import datetime, timezone
+from pathlib import Path
+
+import numpy as np
+
+SCHEMA_VERSION = 1
+STATUSES = ("ok", "failed")
+
+_SCHEMA = """
+CREATE TABLE IF NOT EXISTS simulations (
+    key TEXT PRIMARY KEY,
+    scene TEXT NOT NULL,
+    seed INTEGER NOT NULL,
+    spec TEXT NOT NULL,
+    status TEXT NOT NULL CHECK (status IN ('ok', 'failed')),
+    results TEXT,
+    error TEXT,
+    attempts INTEGER NOT NULL,
+    created_at TEXT NOT NULL,
+    updated_at TEXT NOT NULL
+)
+"""
+
+
+def canonical(value):
+    """JSON-ready canonical copy: mappings with string keys, sequences as lists, numbers as floats.
+
+    Raises ValueError for non-finite numbers and TypeError for values JSON cannot hold."""
+    if isinstance(value, Mapping):
+        return {str(k): canonical(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple, np.ndarray)):
+        return [canonical(v) for v in value]
+    if isinstance(value, (bool, np.bool_)):
+        return bool(value)
+    if isinstance(value, (int, float, np.integer, np.floating)):
+        number = float(value)
+        if not math.isfinite(number):
+            raise ValueError(f"a simulation spec cannot hold the non-finite number {value!r}")
+        return number
+    if value is None or isinstance(value, str):
+        return value
+    raise TypeError(f"a simulation spec cannot hold {type(value).__name__} {value!r}")
+
+
+def simulation_spec(
+    scene: str,
+    scene_params: Mapping,
+    material: Mapping,
+    *,
+    seed: int,
+    rayleigh_fraction: float,
+    solver: Mapping | None = None,
+    version: str | None = None,
+) -> dict:
+    """The canonical spec of one simulation (what :func:`simulation_key` hashes)."""
+    if version is None:
+        from fjfsim import __version__ as version
+    if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)):
+        raise TypeError(f"seed must be an integer, got {seed!r}")
+    return {
+        "scene": str(scene),
+        "scene_params": canonical(scene_params),
+        "material": canonical(material),
+        "rayleigh_fraction": canonical(rayleigh_fraction),
+        "solver": canonical(solver or {}),
+        "seed": int(seed),
+        "fjfsim_version": str(version),
+    }
+
+
+def spec_json(spec: Mapping) -> str:
+    return json.dumps(spec, sort_keys=True, separators=(",", ":"), allow_nan=False)
+
+
+def simulation_key(spec: Mapping) -> str:
+    """SHA-256 hex digest of the spec's canonical JSON."""
+    return hashlib.sha256(spec_json(spec).encode()).hexdigest()
+
+
+@dataclass(frozen=True)
+class StoredResult:
+    """One row: ``results`` when ``status == "ok"``, ``error`` (last attempt's) when ``"failed"``."""
+
+    key: str
+    spec: dict
+    status: str
+    results: dict | None
+    error: str | None
+    attempts: int
+    created_at: str
+    updated_at: str
+
+    @property
+    def ok(self) -> bool:
+        return self.status == "ok"
+
+
+class ResultStore:
+    """Results by simulation key in one SQLite file (created with its folder on first use)."""
+
+    def __init__(self, path: str | Path, timeout_s: float = 30.0, write_retries: int = 8):
+        self.path = Path(path)
+        self.timeout_s = float(timeout_s)
+        self.write_retries = int(write_retries)
+        try:
+            self.path.parent.mkdir(parents=True, exist_ok=True)
+            self._write(lambda db: db.execute(_SCHEMA), mode_wal=True)
+        except sqlite3.DatabaseError as exc:
+            raise ValueError(f"result store {self.path} cannot be opened as SQLite: {exc}") from None
+        except OSError as exc:
+            raise ValueError(f"result store {self.path} is not writable: {exc}") from None
+
+    # -- connections --------------------------------------------------------------------------
+
+    @contextmanager
+    def _connect(self) -> Iterator[sqlite3.Connection]:
+        with closing(sqlite3.connect(self.path, timeout=self.timeout_s, isolation_level=None)) as db:
+            db.execute(f"PRAGMA busy_timeout = {int(self.timeout_s * 1000)}")
+            yield db
+
+    def _write(self, operation, mode_wal: bool = False):
+        """Run ``operation(db)`` in one BEGIN IMMEDIATE transaction, retrying "database is locked"."""
+        delay = 0.05
+        for attempt in range(self.write_retries + 1):
+            try:
+                with self._connect() as db:
+                    if mode_wal:
+                        db.execute("PRAGMA journal_mode = WAL")
+                        db.execute(f"PRAGMA user_version = {SCHEMA_VERSION}")
+                    db.execute("BEGIN IMMEDIATE")
+                    try:
+                        value = operation(db)
+                        db.execute("COMMIT")
+                        return value
+                    except BaseException:
+                        db.execute("ROLLBACK")
+                        raise
+            except sqlite3.OperationalError as exc:
+                if "locked" not in str(exc) and "busy" not in str(exc) or attempt == self.write_retries:
+                    raise
+                time.sleep(delay)
+                delay = min(2 * delay, 2.0)
+
+    # -- reading ------------------------------------------------------------------------------
+
+    def get(self, key: str) -> StoredResult | None:
+        """The row of ``key``, or None."""
+        with self._connect() as db:
+            row = db.execute(
+                "SELECT key, spec, status, results, error, attempts, created_at, updated_at "
+                "FROM simulations WHERE key = ?", (key,)
+            ).fetchone()
+        return None if row is None else _row(row)
+
+    def get_many(self, keys) -> dict[str, StoredResult]:
+        """Rows of those ``keys`` that are stored, by key."""
+        keys = list(dict.fromkeys(keys))
+        found: dict[str, StoredResult] = {}
+        with self._connect() as db:
+            for start in range(0, len(keys), 500):
+                chunk = keys[start : start + 500]
+                rows = db.execute(
+                    "SELECT key, spec, status, results, error, attempts, created_at, updated_at FROM simulations "
+                    f"WHERE key IN ({','.join('?' * len(chunk))})", chunk,
+                ).fetchall()
+                found.update((r[0], _row(r)) for r in rows)
+        return found
+
+    def failed(self) -> list[StoredResult]:
+        """Every row with status ``failed``."""
+        with self._connect() as db:
+            rows = db.execute(
+                "SELECT key, spec, status, results, error, attempts, created_at, updated_at FROM simulations "
+                "WHERE status = 'failed' ORDER BY updated_at"
+            ).fetchall()
+        return [_row(r) for r in rows]
+
+    def counts(self) -> dict[str, int]:
+        """Number of rows by status."""
+        with self._connect() as db:
+            rows = db.execute("SELECT status, COUNT(*) FROM simulations GROUP BY status").fetchall()
+        return {status: 0 for status in STATUSES} | dict(rows)
+
+    def __len__(self) -> int:
+        return sum(self.counts().values())
+
+    # -- writing ------------------------------------------------------------------------------
+
+    def put(self, spec: Mapping, status: str, results: Mapping | None = None, error: str | None = None,
+            attempts: int = 1) -> str:
+        """Insert or replace the row of ``spec`` (its key is returned). An ``ok`` row needs
+        ``results``, a ``failed`` one ``error``; ``created_at`` survives a replacement."""
+        if status not in STATUSES:
+            raise ValueError(f"status must be one of {STATUSES}, got {status!r}")
+        if status == "ok" and results is None:
+            raise ValueError("an 'ok' result needs its results dict")
+        if status == "failed" and not error:
+            raise ValueError("a 'failed' result needs its error text")
+        spec = dict(spec)
+        key = simulation_key(spec)
+        results_text = None if results is None else json.dumps(_json_ready(results), allow_nan=False)
+        now = datetime.now(timezone.utc).isoformat(timespec="milliseconds")
+
+        def upsert(db: sqlite3.Connection):
+            db.execute(
+                "INSERT INTO simulations (key, scene, seed, spec, status, results, error, attempts, created_at, "
+                "updated_at) VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?) ON CONFLICT(key) DO UPDATE SET "
+                "status = excluded.status, results = excluded.results, error = excluded.error, "
+                "attempts = excluded.attempts, updated_at = excluded.updated_at",
+                (key, str(spec.get("scene", "")), int(spec.get("seed", 0)), spec_json(spec), status, results_text,
+                 error, int(attempts), now, now),
+            )
+
+        self._write(upsert)
+        return key
+
+    def delete(self, key: str) -> None:
+        self._write(lambda db: db.execute("DELETE FROM simulations WHERE key = ?", (key,)))
+
+
+def _row(row) -> StoredResult:
+    key, spec, status, results, error, attempts, created, updated = row
+    return StoredResult(key, json.loads(spec), status, None if results is None else json.loads(results), error,
+                        int(attempts), created, updated)
+
+
+def _json_ready(value):
+    """Results as JSON can hold them: NumPy values to Python, non-finite floats to None."""
+    if isinstance(value, Mapping):
+        return {str(k): _json_ready(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple, np.ndarray)):
+        return [_json_ready(v) for v in value]
+    if isinstance(value, (bool, np.bool_)):
+        return bool(value)
+    if isinstance(value, (int, np.integer)):
+        return int(value)
+    if isinstance(value, (float, np.floating)):
+        return float(value) if math.isfinite(value) else None
+    return value

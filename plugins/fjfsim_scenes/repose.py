@@ -1,0 +1,320 @@
+"""The cylinder-lifting angle of repose test (Shi et al. 2022, sections 2.4 and 2.5.2).
+
+A steel disc (``disc_diameter_m``, 450 mm in the paper) carries an open steel cylinder
+standing on it at its centre.  ``n_particles`` fruit (2000 in the paper) are generated in the
+top ``fill_region_height_m`` of the cylinder at ``generation_rate_per_s`` (1000/s in the paper)
+with random orientations and fall in.  Once they have settled, the cylinder is lifted at
+``lift_speed_m_s`` (20 mm/s in the paper) until its lower rim is ``lift_clearance_m`` above
+the highest fruit; the fruit flow out and form a heap, and fruit that fall off the disc edge
+are removed.  When the mean kinetic energy per fruit has dropped below
+``settle_ke_per_fruit_j``, the heap is measured as the paper measures its photographs
+(:func:`fjfsim.measure.repose.angle_of_repose`): two orthographic side views 90 degrees apart,
+boundary extraction, a straight-line fit of both flanks without crest and toe; four angles and
+their mean.
+
+Not in the paper (ERRATA item 8), so documented config defaults, not measured data: the
+cylinder's inner diameter and height and the fruit size distribution (see
+``configs/scene/repose.yaml``).
+
+Coordinates: z up, the disc's top face is the plane z = 0 and its centre the origin; the
+cylinder's frame origin is the centre of its lower rim, so the cylinder wall's z position is
+the height of the rim above the disc.
+
+Series on the recording (``metrics/...``): ``heap_height`` [m] (highest sphere top above the
+disc, inside the cylinder too while it is there) and ``cylinder_rim_height`` [m].
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import trimesh
+
+from fjfsim.factory import CylinderRegion, JujubeSizes, ParticleFactory
+from fjfsim.materials import check_range
+from fjfsim.measure.repose import angle_of_repose
+from fjfsim.model import ModelBuilder, Wall
+from fjfsim.scenes import Scene, SceneResult
+
+from ._fruit import fruit_sizes, int_param
+
+
+def open_tube(inner_radius: float, height: float, segments: int = 96, rings: int | None = None) -> trimesh.Trimesh:
+    """The lateral surface of a cylinder, open at both ends (no caps), its axis along +z from z = 0.
+
+    A single surface of zero thickness: the engine's wall contact uses the unsigned distance
+    to the closest point of a triangle, so fruit are held from either side whatever the
+    triangles' winding.  The polygon's vertices lie on a circle of radius
+    ``inner_radius / cos(pi / segments)``, so the flat facets are tangent to the circle of
+    ``inner_radius`` (the inside is never narrower than stated).  ``rings`` splits the height
+    into bands (default: bands about as high as a facet is wide), which keeps the triangles
+    compact for the BVH queries.
+    """
+    n = int(segments)
+    if n < 3:
+        raise ValueError(f"open_tube needs at least 3 segments, got {segments}")
+    r_vertex = inner_radius / math.cos(math.pi / n)
+    if rings is None:
+        facet = 2.0 * r_vertex * math.sin(math.pi / n)
+        rings = max(1, int(math.ceil(height / max(facet, 1e-9))))
+    a = 2.0 * math.pi * np.arange(n) / n
+    z = np.linspace(0.0, height, rings + 1)
+    verts = np.array([(r_vertex * math.cos(t), r_vertex * math.sin(t), zz) for zz in z for t in a])
+    faces = []
+    for k in range(rings):
+        for j in range(n):
+            v00, v01 = k * n + j, k * n + (j + 1) % n
+            v10, v11 = v00 + n, v01 + n
+            faces.append((v00, v01, v11))
+            faces.append((v00, v11, v10))
+    return trimesh.Trimesh(verts, np.asarray(faces), process=False)
+
+
+def disc(radius: float, thickness: float, segments: int = 128) -> trimesh.Trimesh:
+    """A closed flat cylinder (the support disc) whose top face is the plane z = 0, centred on the origin."""
+    mesh = trimesh.creation.cylinder(radius=radius, height=thickness, sections=int(segments))
+    mesh.apply_translation((0.0, 0.0, -0.5 * thickness))
+    return mesh
+
+
+DEFAULTS = {
+    "n_particles": 2000,
+    "generation_rate_per_s": 1000.0,
+    "disc_diameter_m": 0.45,
+    "disc_thickness_m": 0.01,
+    "cylinder_inner_diameter_m": 0.25,
+    "cylinder_height_m": 0.85,
+    "cylinder_segments": 96,
+    "fill_region_height_m": 0.2,
+    "packing_fraction": 0.55,
+    "lift_speed_m_s": 0.02,
+    "lift_clearance_m": 0.01,
+    "settle_ke_per_fruit_j": 2.0e-6,
+    "min_settle_s": 0.2,
+    "max_fill_settle_s": 3.0,
+    "max_final_settle_s": 8.0,
+    "removal_depth_m": 0.02,
+    "update_interval_s": 0.005,
+    "crest_fraction": 0.2,
+    "toe_fraction": 0.2,
+    "pixel_size_m": None,
+}
+
+
+class ReposeScene(Scene):
+    name = "repose"
+
+    def _p(self, key):
+        value = self.params.get(key)
+        return DEFAULTS[key] if value is None else value
+
+    def validate(self):
+        p = self._p
+        self.n = int_param("scene.n_particles", self.params.get("n_particles", DEFAULTS["n_particles"]), 1)
+        self.sizes = fruit_sizes(self.params.get("sizes"))
+        check_range("scene.generation_rate_per_s", p("generation_rate_per_s"), 0.0, 1e6, low_open=True)
+        disc_d = check_range("scene.disc_diameter_m", p("disc_diameter_m"), 0.0, 10.0, low_open=True)
+        check_range("scene.disc_thickness_m", p("disc_thickness_m"), 0.0, 1.0, low_open=True)
+        cyl_d = check_range("scene.cylinder_inner_diameter_m", p("cylinder_inner_diameter_m"), 0.0, 10.0, low_open=True)
+        cyl_h = check_range("scene.cylinder_height_m", p("cylinder_height_m"), 0.0, 10.0, low_open=True)
+        int_param("scene.cylinder_segments", p("cylinder_segments"), 8)
+        region_h = check_range("scene.fill_region_height_m", p("fill_region_height_m"), 0.0, cyl_h, low_open=True)
+        phi = check_range("scene.packing_fraction", p("packing_fraction"), 0.0, 0.74, low_open=True)
+        check_range("scene.lift_speed_m_s", p("lift_speed_m_s"), 0.0, 5.0, low_open=True)
+        check_range("scene.lift_clearance_m", p("lift_clearance_m"), 0.0, 1.0)
+        check_range("scene.settle_ke_per_fruit_j", p("settle_ke_per_fruit_j"), 0.0, low_open=True)
+        check_range("scene.min_settle_s", p("min_settle_s"), 0.0, 100.0)
+        check_range("scene.max_fill_settle_s", p("max_fill_settle_s"), 0.0, 1000.0)
+        check_range("scene.max_final_settle_s", p("max_final_settle_s"), 0.0, 1000.0)
+        check_range("scene.removal_depth_m", p("removal_depth_m"), 0.0, 10.0, low_open=True)
+        check_range("scene.update_interval_s", p("update_interval_s"), 0.0, 1.0, low_open=True)
+        if p("pixel_size_m") is not None:
+            check_range("scene.pixel_size_m", p("pixel_size_m"), 0.0, 0.1, low_open=True)
+
+        longest = self.sizes.length_mean_m + self.sizes.truncate_sd * self.sizes.length_sd_m
+        if cyl_d <= longest:
+            raise ValueError(
+                f"scene.cylinder_inner_diameter_m = {cyl_d:g} m is narrower than a fruit: the longest fruit the "
+                f"size distribution can give is {longest:g} m long, and fruit are generated in random "
+                f"orientations; choose a cylinder wider than that (the default is {DEFAULTS['cylinder_inner_diameter_m']} m)"
+            )
+        if cyl_d >= disc_d:
+            raise ValueError(
+                f"scene.cylinder_inner_diameter_m = {cyl_d:g} m must be smaller than scene.disc_diameter_m = {disc_d:g} m"
+            )
+        # the column of fruit must stay below the generation region (a packing fraction as stated)
+        volume = self.n * 4.0 / 3.0 * math.pi * (self.sizes.length_mean_m / 2) * (self.sizes.width_mean_m / 2) ** 2
+        fill = volume / phi / (math.pi * cyl_d**2 / 4.0)
+        if fill > cyl_h - region_h:
+            raise ValueError(
+                f"{self.n} fruit fill about {fill:.3f} m of a {cyl_d:g} m cylinder (packing fraction {phi:g}), more "
+                f"than the {cyl_h - region_h:.3f} m below its generation region: raise scene.cylinder_height_m or "
+                f"scene.cylinder_inner_diameter_m, or lower scene.n_particles"
+            )
+
+    # -- helpers -------------------------------------------------------------
+    def _spheres(self, sim):
+        """Positions [m], radii [m] and body index of the spheres of active fruit."""
+        m = sim.model
+        body = m.spheres.body.numpy()[: m.n_spheres]
+        keep = m.active_mask()[body] if m.n_spheres else np.zeros(0, bool)
+        return sim.sphere_positions()[keep].astype(float), m.spheres.radius.numpy()[: m.n_spheres][keep].astype(float), body[keep]
+
+    def _remove_fallen(self, sim, disc_radius, depth):
+        """Remove fruit below the disc top by more than ``depth`` (they fell off its edge); returns how many."""
+        m = sim.model
+        if m.n_bodies == 0:
+            return 0
+        x = sim.body("position")
+        fallen = np.flatnonzero(m.active_mask() & (x[:, 2] < -depth))
+        if fallen.size:
+            m.remove_bodies(fallen)
+            sim.solver.mark_dirty()
+        return int(fallen.size)
+
+    def _ke_per_fruit(self, sim):
+        n = int(sim.model.active_mask().sum())
+        return sim.kinetic_energy() / n if n else 0.0
+
+    # -- run -----------------------------------------------------------------
+    def run(self) -> SceneResult:
+        p, ctx = self._p, self.context
+        rec = ctx.recorder
+        disc_r = 0.5 * float(p("disc_diameter_m"))
+        cyl_r = 0.5 * float(p("cylinder_inner_diameter_m"))
+        cyl_h = float(p("cylinder_height_m"))
+        lift_speed = float(p("lift_speed_m_s"))
+        ke_limit = float(p("settle_ke_per_fruit_j"))
+        depth = float(p("removal_depth_m"))
+
+        builder = ModelBuilder(ctx.materials)
+        builder.add_wall(Wall.from_trimesh("disc", disc(disc_r, float(p("disc_thickness_m"))), "steel"))
+        builder.add_wall(Wall.from_trimesh("cylinder", open_tube(cyl_r, cyl_h, int(p("cylinder_segments"))), "steel"))
+        r_min, _ = self.sizes.extreme_radii()
+        region = CylinderRegion((0.0, 0.0), cyl_r, cyl_h - float(p("fill_region_height_m")), cyl_h)
+        factory = ParticleFactory(self.sizes, region, float(p("generation_rate_per_s")), self.n, "fjf", rng=ctx.rng)
+        n_bodies, n_spheres = factory.capacity()
+        sim = ctx.make_simulation(builder, min_radius=r_min, body_capacity=n_bodies, sphere_capacity=n_spheres)
+        self.simulation = sim
+        every = max(1, int(round(float(p("update_interval_s")) / sim.dt)))
+        cyl = sim.model.wall_index("cylinder")
+
+        removed = 0
+        series = {"time_s": [], "heap_height_m": [], "cylinder_rim_height_m": []}
+        last_series = -math.inf
+        # rough duration of each phase, for the progress ETA only
+        fill_s = self.n / float(p("generation_rate_per_s")) + math.sqrt(2 * cyl_h / 9.81) + 0.5
+        lift_s = 0.5 * cyl_h / lift_speed
+        settle_s = 2.0
+        total_s = fill_s + lift_s + settle_s
+
+        def rim_height():
+            return float(sim.model.wall_arrays.position.numpy()[cyl][2])
+
+        def heap_height():
+            x, r, _ = self._spheres(sim)
+            return float((x[:, 2] + r).max()) if len(r) else 0.0
+
+        def advance(fraction):
+            nonlocal removed, last_series
+            sim.step(every)
+            removed += self._remove_fallen(sim, disc_r, depth)
+            if sim.time - last_series >= ctx.log_interval_s - 1e-12:
+                last_series = sim.time
+                h, z = heap_height(), rim_height()
+                series["time_s"].append(sim.time)
+                series["heap_height_m"].append(h)
+                series["cylinder_rim_height_m"].append(z)
+                if rec is not None:
+                    rec.log_scalar("heap_height", sim.time, h)
+                    rec.log_scalar("cylinder_rim_height", sim.time, z)
+            ctx.record(sim, fraction_done=min(fraction, 0.999))
+
+        def settle(max_s):
+            t0 = sim.time
+            while True:
+                advance((sim.time) / total_s)
+                elapsed = sim.time - t0
+                if elapsed >= float(p("min_settle_s")) and self._ke_per_fruit(sim) < ke_limit:
+                    return True, elapsed
+                if elapsed >= max_s:
+                    return False, elapsed
+
+        # 1. fill the cylinder
+        while not factory.done:
+            factory.update(sim)
+            advance(sim.time / total_s)
+            if sim.time > 10.0 * fill_s + 10.0:
+                return SceneResult({}, sim, complete=False,
+                                   error=f"only {factory.inserted} of {self.n} fruit could be generated in the cylinder")
+        fill_settled, fill_settle_s = settle(float(p("max_fill_settle_s")))
+        fill_height = heap_height()
+        t_lift = sim.time
+
+        # 2. lift until the rim clears the heap
+        sim.solver.set_wall_motion("cylinder", velocity=(0.0, 0.0, lift_speed))
+        clearance = float(p("lift_clearance_m"))
+        max_lift_s = (cyl_h + fill_height) / lift_speed + 1.0
+        while rim_height() < heap_height() + clearance:
+            advance((fill_s + min(sim.time - t_lift, lift_s)) / total_s)
+            if sim.time - t_lift > max_lift_s:
+                return SceneResult({}, sim, complete=False, error="the cylinder did not clear the heap")
+        sim.solver.set_wall_motion("cylinder", velocity=(0.0, 0.0, 0.0))
+        lift_s_done = sim.time - t_lift
+
+        # 3. settle the heap
+        total_s = sim.time + settle_s
+        settled, final_settle_s = settle(float(p("max_final_settle_s")))
+
+        # fruit beyond the disc edge are falling off it: they are not part of the heap
+        x = sim.body("position")
+        off = np.flatnonzero(sim.model.active_mask() & (np.hypot(x[:, 0], x[:, 1]) > disc_r))
+        if off.size:
+            sim.model.remove_bodies(off)
+            sim.solver.mark_dirty()
+            removed += int(off.size)
+
+        # 4. measure
+        pos, rad, _ = self._spheres(sim)
+        measure = angle_of_repose(
+            pos, rad, center_xy=(0.0, 0.0), floor_z=0.0, pixel_size_m=p("pixel_size_m"),
+            crest_fraction=float(p("crest_fraction")), toe_fraction=float(p("toe_fraction")),
+        )
+        n_heap = int(sim.model.active_mask().sum())
+        measurement = {
+            "angle_of_repose_deg": measure.angle_of_repose_deg,
+            "angles_deg": [float(a) for a in measure.angles_deg],
+            "angle_labels": list(measure.labels),
+            "angle_sd_deg": float(np.std(measure.angles_deg, ddof=1)),
+            "heap_height_m": heap_height(),
+            "n_generated": int(factory.inserted),
+            "n_on_disc": n_heap,
+            "n_removed": removed,
+            "fill_height_m": fill_height,
+            "fill_settled": bool(fill_settled),
+            "lift_duration_s": lift_s_done,
+            "lift_start_s": t_lift,
+            "settled": bool(settled),
+            "final_settle_s": final_settle_s,
+            "final_ke_per_fruit_j": self._ke_per_fruit(sim),
+            "time_step_s": sim.dt,
+            "cylinder_inner_diameter_m": 2 * cyl_r,
+            "cylinder_height_m": cyl_h,
+            "pixel_size_m": measure.pixel_size_m,
+        }
+        if rec is not None:
+            ctx.record(sim, force=True, fraction_done=1.0)
+            for view in measure.views:
+                ok = np.isfinite(view.boundary_z_m)
+                lines = {"boundary": np.column_stack([view.u_m[ok], view.boundary_z_m[ok]])}
+                for fit in (view.left, view.right):
+                    u = np.array([fit.u_m.min(), fit.u_m.max()])
+                    lines[f"fit_{fit.side}"] = np.column_stack([u, fit.slope * u + fit.intercept_m])
+                rec.log_measurement(
+                    f"view_{view.view_deg:g}", lines,
+                    f"**View {view.view_deg:g} deg**: left flank {view.left.angle_deg:.2f} deg, "
+                    f"right flank {view.right.angle_deg:.2f} deg; angle of repose (4 flanks) "
+                    f"{measure.angle_of_repose_deg:.2f} deg",
+                )
+        return SceneResult(measurement, sim)

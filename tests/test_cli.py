@@ -1,0 +1,124 @@
+"""The ``fjfsim`` command end to end: outputs of a run, errors for bad input, scenes from outside the repository."""
+
+import json
+import os
+import subprocess
+import sys
+import textwrap
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+
+def fjfsim(*args, cwd, env=None, check=True):
+    proc = subprocess.run(["fjfsim", *args], cwd=cwd, env={**os.environ, **(env or {})}, capture_output=True, text=True, timeout=300)
+    if check:
+        assert proc.returncode == 0, proc.stdout + proc.stderr
+    return proc
+
+
+def test_run_writes_results_final_state_and_recording(tmp_path):
+    out = tmp_path / "run"
+    proc = fjfsim("+scene=impact", "scene.target=sphere", f"hydra.run.dir={out}", "seed=3", cwd=tmp_path)
+    assert "restitution_measured" in proc.stdout
+    results = json.loads((out / "results.json").read_text())
+    for key in ("scene", "seed", "complete", "n_particles", "sim_time_s", "wall_time_s", "sphere_steps_per_s",
+                "restitution_measured", "contact_duration_s", "max_overlap_m"):
+        assert key in results, key
+    assert results["scene"] == "impact" and results["seed"] == 3 and results["complete"] is True
+    assert results["n_particles"] == 2 and results["config"]["material"]["fjf"]["poisson"] == 0.248
+    from fjfsim.io.state_file import read_final_state
+
+    state = read_final_state(out / "final_state.npz")
+    assert len(state.clump_id) == 2 and np.all(np.isfinite(state.sphere_position))
+    verify = subprocess.run([sys.executable, "-m", "rerun", "rrd", "verify", str(out / "run.rrd")], capture_output=True, text=True)
+    assert verify.returncode == 0, verify.stderr
+
+
+def test_material_override_reaches_the_simulation(tmp_path):
+    a = fjfsim("+scene=impact", f"hydra.run.dir={tmp_path / 'a'}", "material.fjf_steel.restitution=0.9",
+               "output.rerun=false", cwd=tmp_path)
+    r = json.loads((tmp_path / "a" / "results.json").read_text())
+    assert r["restitution_measured"] == pytest.approx(0.9, rel=0.03)
+
+
+@pytest.mark.parametrize(
+    "override, message",
+    [
+        ("material.fjf.poisson=0.7", "material.fjf.poisson = 0.7 is outside the allowed range (-1, 0.5)"),
+        ("timestep.rayleigh_fraction=0.9", "timestep.rayleigh_fraction = 0.9 is outside the allowed range (0, 0.5]"),
+        ("scene.incline_deg=75", "scene.incline_deg = 75"),
+    ],
+)
+def test_bad_parameter_stops_before_simulating(tmp_path, override, message):
+    proc = fjfsim("+scene=incline", override, f"hydra.run.dir={tmp_path / 'x'}", cwd=tmp_path, check=False)
+    assert proc.returncode != 0
+    assert message in proc.stderr
+    assert not (tmp_path / "x" / "results.json").exists()
+
+
+def test_unknown_scene_lists_the_choices(tmp_path):
+    proc = fjfsim("+scene=nope", cwd=tmp_path, check=False)
+    assert proc.returncode != 0
+    assert "impact" in proc.stderr and "incline" in proc.stderr
+
+
+def test_misspelled_key_is_a_hydra_error(tmp_path):
+    proc = fjfsim("+scene=impact", "scene.impact_sped_m_s=2", cwd=tmp_path, check=False)
+    assert proc.returncode != 0 and "impact_sped_m_s" in proc.stderr
+
+
+def test_unwritable_output_directory_is_reported(tmp_path):
+    blocker = tmp_path / "file"
+    blocker.write_text("not a directory")
+    proc = fjfsim("+scene=impact", f"hydra.run.dir={blocker / 'run'}", cwd=tmp_path, check=False)
+    assert proc.returncode != 0
+
+
+THIRD_PARTY_SCENE = '''
+from fjfsim import shapes
+from fjfsim.model import ModelBuilder, Wall
+from fjfsim.scenes import Scene, SceneResult
+import trimesh
+
+
+class DropScene(Scene):
+    """Drops one fruit on a plate and reports where it came to rest."""
+
+    name = "drop"
+
+    def validate(self):
+        if not self.params["height_m"] > 0:
+            raise ValueError("scene.height_m must be positive")
+
+    def run(self):
+        b = ModelBuilder(self.context.materials)
+        plate = trimesh.creation.box(extents=(0.2, 0.2, 0.01))
+        plate.apply_translation((0, 0, -0.005))
+        b.add_wall(Wall.from_trimesh("plate", plate, "steel"))
+        b.add_clump(shapes.jujube(0.03, 0.022), "fjf", (0, 0, self.params["height_m"]))
+        sim = self.context.make_simulation(b)
+        sim.run(0.3, callback=self.context.record, every=50)
+        return SceneResult({"rest_height_m": float(sim.body("position")[0, 2])}, sim)
+'''
+
+
+def test_third_party_scene_plugin_runs_through_the_cli(tmp_path):
+    """A package outside the repository registers a scene with entry points only; fjfsim is not edited."""
+    site = tmp_path / "site"
+    pkg = site / "dropscene"
+    (pkg / "configs" / "scene").mkdir(parents=True)
+    (pkg / "__init__.py").write_text(textwrap.dedent(THIRD_PARTY_SCENE))
+    (pkg / "configs" / "__init__.py").write_text("")
+    (pkg / "configs" / "scene" / "drop.yaml").write_text("name: drop\nheight_m: 0.05\n")
+    dist = site / "dropscene-0.1.dist-info"
+    dist.mkdir()
+    (dist / "METADATA").write_text("Metadata-Version: 2.1\nName: dropscene\nVersion: 0.1\n")
+    (dist / "entry_points.txt").write_text("[fjfsim.scenes]\ndrop = dropscene:DropScene\n\n[fjfsim.configs]\ndropscene = dropscene.configs\n")
+    env = {"PYTHONPATH": str(site)}
+    out = tmp_path / "run"
+    fjfsim("+scene=drop", "scene.height_m=0.04", f"hydra.run.dir={out}", cwd=tmp_path, env=env)
+    results = json.loads((out / "results.json").read_text())
+    assert results["scene"] == "drop" and results["complete"]
+    assert 0.009 < results["rest_height_m"] < 0.012  # lying on its side: about half the width

@@ -1,0 +1,147 @@
+"""Contact detection: the Verlet list against brute force, and one contact per touched wall surface."""
+
+import numpy as np
+import pytest
+import trimesh
+
+from fjfsim import shapes
+from fjfsim.contact import hertz_normal_reference
+from fjfsim.materials import effective_young, paper_calibrated_materials
+from fjfsim.model import ModelBuilder, Wall
+from fjfsim.simulation import Simulation, time_step
+from fjfsim.solver import Solver
+
+
+def random_pile(seed=1, n=150, neighbor_capacity=16):
+    rng = np.random.default_rng(seed)
+    b = ModelBuilder(paper_calibrated_materials())
+    floor = trimesh.creation.box(extents=(0.3, 0.3, 0.02))
+    floor.apply_translation((0, 0, -0.01))
+    b.add_wall(Wall.from_trimesh("floor", floor, "steel"))
+    for k in range(n):  # a loose jittered lattice, 5 x 5 per layer, that collapses into a pile
+        c = np.array([0.034 * (k % 5 - 2), 0.034 * (k // 5 % 5 - 2), 0.02 + 0.034 * (k // 25)]) + rng.uniform(-2e-3, 2e-3, 3)
+        if k % 2:
+            shape = shapes.sphere(rng.uniform(0.006, 0.011))
+        else:
+            L = rng.uniform(0.024, 0.032)
+            shape = shapes.jujube(L, rng.uniform(0.018, 0.022))
+        q = rng.normal(size=4)
+        b.add_clump(shape, "fjf", c, orientation=q / np.linalg.norm(q), velocity=rng.normal(0, 0.2, 3))
+    model = b.finalize("cpu")
+    return Simulation(model, Solver(model, time_step(model, 0.22), neighbor_capacity=neighbor_capacity))
+
+
+def touching_pairs_brute_force(sim):
+    x = sim.sphere_positions().astype(float)
+    r = sim.model.spheres.radius.numpy()[: sim.model.n_spheres].astype(float)
+    body = sim.model.spheres.body.numpy()[: sim.model.n_spheres]
+    d = np.linalg.norm(x[:, None] - x[None], axis=-1)
+    i, j = np.nonzero(np.triu(d < r[:, None] + r[None], 1) & (body[:, None] != body[None]))
+    return set(zip(i.tolist(), j.tolist()))
+
+
+def touching_pairs_from_list(sim):
+    nbr = sim.solver.neighbors
+    idx, cnt = nbr.index.numpy(), nbr.count.numpy()
+    x = sim.sphere_positions().astype(float)
+    r = sim.model.spheres.radius.numpy()[: sim.model.n_spheres].astype(float)
+    pairs = set()
+    for i in range(sim.model.n_spheres):
+        for j in idx[i, : cnt[i]]:
+            if np.linalg.norm(x[i] - x[j]) < r[i] + r[j]:
+                pairs.add((min(i, j), max(i, j)))
+    return pairs
+
+
+def test_verlet_list_finds_every_touching_pair_between_rebuilds():
+    sim = random_pile()
+    sim.step(1500)
+    checked = 0
+    for _ in range(12):
+        sim.step(37)  # uneven stride: checks land between rebuilds too
+        # the list in use is the one of the last rebuild; refresh sphere positions as the next step would see them
+        brute = touching_pairs_brute_force(sim)
+        assert touching_pairs_from_list(sim) == brute
+        checked += len(brute)
+    assert checked > 100
+    assert sim.solver.n_builds > 3
+
+
+def test_neighbor_lists_grow_when_full_and_keep_results():
+    small, large = random_pile(neighbor_capacity=2), random_pile(neighbor_capacity=32)
+    small.step(200)
+    large.step(200)
+    assert small.solver.neighbor_capacity > 2
+    np.testing.assert_allclose(small.body("position"), large.body("position"), atol=1e-6)
+
+
+def resting_overlap(wall_mesh, centre_xy, radius=0.01, steps=4000, fraction=0.22):
+    mats = paper_calibrated_materials()
+    b = ModelBuilder(mats)
+    b.add_wall(Wall.from_trimesh("floor", wall_mesh, "steel"))
+    b.add_clump(shapes.sphere(radius), "fjf", (centre_xy[0], centre_xy[1], radius))
+    model = b.finalize("cpu")
+    sim = Simulation(model, Solver(model, time_step(model, fraction)))
+    sim.step(steps)
+    fjf, steel = mats.materials[0], mats.materials[1]
+    m = shapes.sphere(radius).mass(fjf.density)
+    # static Hertz overlap under the weight: 4/3 E* sqrt(R) delta^1.5 = m g
+    delta = (m * 9.81 / (4.0 / 3.0 * effective_young(fjf, steel) * np.sqrt(radius))) ** (2.0 / 3.0)
+    return radius - sim.body("position")[0, 2], delta, sim
+
+
+def two_triangle_floor():
+    verts = np.array([[-0.1, -0.1, 0], [0.1, -0.1, 0], [0.1, 0.1, 0], [-0.1, 0.1, 0]], float)
+    return trimesh.Trimesh(verts, [[0, 1, 2], [0, 2, 3]], process=False)
+
+
+@pytest.mark.parametrize("where", ["face", "shared edge", "shared vertex"])
+def test_sphere_on_triangulated_floor_feels_one_contact(where):
+    """Resting overlap equals the Hertz static overlap for its weight: one contact, not two or six."""
+    if where == "face":
+        mesh, xy = two_triangle_floor(), (0.05, -0.03)
+    elif where == "shared edge":
+        mesh, xy = two_triangle_floor(), (0.02, 0.02)  # on the diagonal
+    else:
+        mesh = trimesh.creation.box(extents=(0.2, 0.2, 0.02)).subdivide().subdivide()
+        mesh.apply_translation((0, 0, -0.01))
+        top = mesh.vertices[np.isclose(mesh.vertices[:, 2], 0.0)]
+        xy = top[np.argmin(np.linalg.norm(top[:, :2], axis=1)), :2]  # a vertex shared by several triangles
+    overlap, delta, _ = resting_overlap(mesh, xy)
+    assert overlap == pytest.approx(delta, rel=0.03)
+
+
+def test_sphere_in_concave_corner_touches_both_faces():
+    """A sphere pushed into the corner of an L-shaped mesh is held by the floor and the wall: two contacts."""
+    corner = trimesh.util.concatenate([
+        trimesh.Trimesh([[0, -0.1, 0], [0.2, -0.1, 0], [0.2, 0.1, 0], [0, 0.1, 0]], [[0, 1, 2], [0, 2, 3]], process=False),
+        trimesh.Trimesh([[0, -0.1, 0], [0, 0.1, 0], [0, 0.1, 0.2], [0, -0.1, 0.2]], [[0, 1, 2], [0, 2, 3]], process=False),
+    ])
+    mats = paper_calibrated_materials()
+    b = ModelBuilder(mats)
+    b.add_wall(Wall.from_trimesh("corner", corner, "steel"))
+    r = 0.01
+    b.add_clump(shapes.sphere(r), "fjf", (r + 0.001, 0.0, r + 0.001))
+    model = b.finalize("cpu")
+    gravity = 9.81 * np.array([-np.sin(np.radians(30)), 0.0, -np.cos(np.radians(30))])  # towards the corner
+    sim = Simulation(model, Solver(model, time_step(model, 0.22), gravity=gravity))
+    sim.run(0.5)
+    assert int(sim.solver.wall_contacts.n_contact.numpy()[0]) == 2
+    x = sim.body("position")[0]
+    assert 0.95 * r < x[0] < r and 0.95 * r < x[2] < r  # overlapping both faces a little, at rest
+    assert np.linalg.norm(sim.body("velocity")[0]) < 1e-3
+
+
+def test_lifting_plate_carries_a_resting_sphere():
+    """A kinematic wall moving up at v drives the sphere on it to the same velocity."""
+    mats = paper_calibrated_materials()
+    b = ModelBuilder(mats)
+    b.add_wall(Wall.from_trimesh("plate", two_triangle_floor(), "steel"))
+    b.add_clump(shapes.sphere(0.01), "fjf", (0, 0, 0.0099))
+    model = b.finalize("cpu")
+    sim = Simulation(model, Solver(model, time_step(model, 0.22)))
+    sim.step(2000)
+    sim.solver.set_wall_motion("plate", velocity=(0, 0, 0.05))
+    sim.run(0.5)
+    assert sim.body("velocity")[0, 2] == pytest.approx(0.05, rel=0.02)
+    assert model.wall_arrays.position.numpy()[0, 2] == pytest.approx(0.05 * 0.5, rel=0.01)

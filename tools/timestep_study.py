@@ -1,0 +1,116 @@
+"""Evidence for the default time step: accuracy and stability against the Rayleigh fraction.
+
+Two studies:
+
+``restitution``: measured coefficient of restitution of a normal FJF-steel
+impact (1 m/s, R = 10 mm) against the input e, per Rayleigh fraction.
+
+``column``: a settled column of jujube clumps (5 spheres each) in a steel box,
+the case where LIGGGHTS blew up at 22 % (clumps spinning up about their long
+axis).  Reports the final kinetic energy per fruit, the largest spin about any
+axis and whether the run stayed finite, per fraction, with the parallel-contact
+damping correction on and off.
+
+    python tools/timestep_study.py restitution
+    python tools/timestep_study.py column --n 2000 --fractions 0.11 0.22 0.3 0.4 --json
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import multiprocessing as mp
+import sys
+import time
+
+import numpy as np
+
+
+def restitution_row(fraction: float, e: float) -> dict:
+    import warp as wp
+
+    wp.config.quiet = True
+    sys.path.insert(0, "plugins")
+    from fjfsim.materials import ContactPair, paper_calibrated_materials
+    from fjfsim.scenes import RunContext
+    from fjfsim_scenes.impact import ImpactScene
+
+    mats = paper_calibrated_materials()
+    mats.set_pair("fjf", "steel", ContactPair("fjf_steel", e, 0.3, 0.0))
+    r = ImpactScene({"target": "wall", "impact_speed_m_s": 1.0, "radius_m": 0.01}, RunContext(mats, rayleigh_fraction=fraction)).run()
+    m = r.measurement
+    return {"rayleigh_fraction": fraction, "restitution_input": e, "restitution_measured": m["restitution_measured"],
+            "error_pct": 100 * (m["restitution_measured"] / e - 1), "steps_in_contact": m["steps_in_contact"]}
+
+
+def column_row(args) -> dict:
+    fraction, correction, n, settle, watch, seed = args
+    import trimesh
+    import warp as wp
+
+    wp.config.quiet = True
+    from fjfsim import shapes
+    from fjfsim.materials import paper_calibrated_materials
+    from fjfsim.model import ModelBuilder, Wall
+    from fjfsim.simulation import Simulation, SimulationBlowUp, time_step
+    from fjfsim.solver import Solver
+
+    rng = np.random.default_rng(seed)
+    mats = paper_calibrated_materials()
+    side, spacing = 0.2, 0.034
+    per = int(side / spacing)
+    b = ModelBuilder(mats)
+    box = trimesh.creation.box(extents=(side, side, 2.0))
+    box.apply_translation((0, 0, 1.0))
+    b.add_wall(Wall.from_trimesh("box", box, "steel"))
+    for k in range(n):
+        ix, iy, iz = k % per, (k // per) % per, k // (per * per)
+        c = np.array([(ix + 0.5) * spacing - side / 2, (iy + 0.5) * spacing - side / 2, (iz + 0.5) * spacing])
+        L, W = rng.normal(0.030, 0.002), rng.normal(0.022, 0.0015)
+        q = rng.normal(size=4)
+        b.add_clump(shapes.jujube(max(L, W), min(L, W)), "fjf", c, orientation=q / np.linalg.norm(q))
+    model = b.finalize("cpu")
+    sim = Simulation(model, Solver(model, time_step(model, fraction), parallel_contact_damping=correction), check_interval=100)
+    t0 = time.perf_counter()
+    row = {"rayleigh_fraction": fraction, "parallel_contact_damping": correction, "n_fruit": n, "dt_s": sim.dt}
+    try:
+        sim.run(settle)
+        spins = []
+        for _ in range(10):
+            sim.run(watch / 10)
+            spins.append(float(np.abs(sim.body("angular_velocity")).max()))
+        row.update(stable=True, kinetic_energy_per_fruit_J=sim.kinetic_energy() / n, max_spin_rad_s=max(spins),
+                   column_height_m=float(sim.body("position")[:, 2].max()))
+    except SimulationBlowUp as exc:
+        row.update(stable=False, blew_up_at_s=exc.time, message=str(exc))
+    row["wall_s"] = time.perf_counter() - t0
+    return row
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("study", choices=["restitution", "column"])
+    ap.add_argument("--fractions", type=float, nargs="+", default=[0.05, 0.11, 0.22, 0.3, 0.4])
+    ap.add_argument("--n", type=int, default=2000)
+    ap.add_argument("--settle", type=float, default=2.0)
+    ap.add_argument("--watch", type=float, default=1.0)
+    ap.add_argument("--jobs", type=int, default=2)
+    ap.add_argument("--json", action="store_true")
+    a = ap.parse_args(argv)
+    if a.study == "restitution":
+        rows = [restitution_row(f, e) for f in a.fractions for e in (0.1, 0.25, 0.5, 0.9)]
+    else:
+        jobs = [(f, c, a.n, a.settle, a.watch, 0) for f in a.fractions for c in (True, False)]
+        with mp.get_context("spawn").Pool(a.jobs) as pool:
+            rows = pool.map(column_row, jobs)
+    for row in rows:
+        if a.json:
+            print(json.dumps(row))
+        else:
+            print("  ".join(f"{k}={v:.4g}" if isinstance(v, float) else f"{k}={v}" for k, v in row.items() if k != "message"))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
