@@ -2,13 +2,18 @@
 defaults:
   - material: paper_calibrated
   - task: simulate
+  - override hydra/launcher: joblib   # multirun (-m) uses both local cores
   - _self_
 
 seed: 0            # controls every random choice of a run
 device: cpu        # or cuda / cuda:0 where a GPU is present
 
 timestep:
-  rayleigh_fraction: 0.22   # dt = fraction x Rayleigh time step of the smallest sphere (paper: 22 %)
+  # dt = fraction x Rayleigh time step of the smallest sphere element. The paper used 0.22; fjfsim defaults to
+  # 0.11 from evidence (README "Time step"; python tools/timestep_study.py restitution|column):
+  # at 0.22 impacts are resolved by ~10 steps and restitution comes out up to 17 % low, and a settled column
+  # of 2000 clumps keeps jittering (spins up to 9 rad/s); at 0.11 restitution is within 1.2 % and the column is quiet.
+  rayleigh_fraction: 0.11
 
 solver:
   skin_fraction: 0.25       # Verlet skin as a fraction of the largest sphere radius
@@ -29,3 +34,5 @@ hydra:
     subdir: ${hydra:job.num}
   job:
     chdir: false
+  launcher:
+    n_jobs: 2               # one simulation per core; Warp runs CPU kernels single-threaded

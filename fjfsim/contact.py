@@ -45,16 +45,21 @@ class PairParameters:
 
 
 @wp.func
-def hertz_normal(young_eff: float, radius_eff: float, overlap: float):
-    """Hertz: F_n = 4/3 E* sqrt(R*) delta^(3/2) [N] and k_n = 2 E* sqrt(R* delta) [N/m] (Eqs. 3, 8)."""
-    s = wp.sqrt(radius_eff * overlap)
-    return 4.0 / 3.0 * young_eff * s * overlap, 2.0 * young_eff * s
+def contact_radius(radius_eff: float, overlap: float):
+    """Hertz contact radius a = sqrt(R* delta) [m], shared by the normal and tangential sub-models."""
+    return wp.sqrt(radius_eff * overlap)
 
 
 @wp.func
-def mindlin_stiffness(shear_eff: float, radius_eff: float, overlap: float):
-    """Mindlin no-slip: k_t = 8 G* sqrt(R* delta) [N/m] (Eq. 11)."""
-    return 8.0 * shear_eff * wp.sqrt(radius_eff * overlap)
+def hertz_normal(young_eff: float, contact_radius: float, overlap: float):
+    """Hertz: F_n = 4/3 E* sqrt(R*) delta^(3/2) = 4/3 E* a delta [N] and k_n = 2 E* a [N/m] (Eqs. 3, 8)."""
+    return 4.0 / 3.0 * young_eff * contact_radius * overlap, 2.0 * young_eff * contact_radius
+
+
+@wp.func
+def mindlin_stiffness(shear_eff: float, contact_radius: float):
+    """Mindlin no-slip: k_t = 8 G* sqrt(R* delta) = 8 G* a [N/m] (Eq. 11)."""
+    return 8.0 * shear_eff * contact_radius
 
 
 @wp.func
@@ -66,11 +71,13 @@ def restitution_damping(damping_ratio: float, stiffness: float, mass_eff: float)
 @wp.func
 def rotate_history(history: wp.vec3, normal: wp.vec3):
     """Project the stored tangential displacement onto the current tangent plane, keeping its length."""
-    old = wp.length(history)
+    old2 = wp.dot(history, history)
+    if old2 == 0.0:
+        return history
     h = history - wp.dot(history, normal) * normal
-    new = wp.length(h)
-    if new > 1.0e-20:
-        h = h * (old / new)
+    new2 = wp.dot(h, h)
+    if new2 > 1.0e-40:
+        h = h * wp.sqrt(old2 / new2)
     return h
 
 

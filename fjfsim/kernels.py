@@ -23,6 +23,7 @@ wp.set_module_options({"enable_backward": False})
 
 from .contact import (
     PairParameters,
+    contact_radius,
     hertz_normal,
     mindlin_stiffness,
     mindlin_tangential,
@@ -288,7 +289,7 @@ def pair_geometry(
         kn = float(0.0)
         if overlap > 0.0:
             pair = mi * pairs.n_materials + bodies.material[spheres.body[j]]
-            fn, kn = hertz_normal(pairs.young_eff[pair], ri * rj / (ri + rj), overlap)
+            fn, kn = hertz_normal(pairs.young_eff[pair], contact_radius(ri * rj / (ri + rj), overlap), overlap)
             nbr.normal[i, k] = d / dist
         nbr.stiffness[i, k] = kn
 
@@ -363,8 +364,9 @@ def pair_forces(
         radius_eff = ri * rj / (ri + rj)
         mass_j = bodies.mass[bj]
         mass_eff = mass_i * mass_j / (mass_i + mass_j)
-        fn_elastic, kn = hertz_normal(pairs.young_eff[pair], radius_eff, overlap)
-        kt = mindlin_stiffness(pairs.shear_eff[pair], radius_eff, overlap)
+        a = contact_radius(radius_eff, overlap)
+        fn_elastic, kn = hertz_normal(pairs.young_eff[pair], a, overlap)
+        kt = mindlin_stiffness(pairs.shear_eff[pair], a)
         scale = float(1.0)
         if params.multisphere != 0:
             group = nbr.group_stiffness[i, k]
@@ -500,7 +502,7 @@ def wall_detect(
         contacts.history[s, m] = h
         if params.multisphere != 0:
             pair = bodies.material[b] * pairs.n_materials + walls.material[w]
-            fn, kn = hertz_normal(pairs.young_eff[pair], r, contacts.overlap[s, m])
+            fn, kn = hertz_normal(pairs.young_eff[pair], contact_radius(r, contacts.overlap[s, m]), contacts.overlap[s, m])
             contacts.stiffness[s, m] = kn
     contacts.n_contact[s] = n_found
 
@@ -562,8 +564,9 @@ def wall_forces(
         n = -contacts.normal[s, m]  # from the sphere towards the wall
         overlap = contacts.overlap[s, m]
         pair = bodies.material[b] * pairs.n_materials + walls.material[w]
-        fn_elastic, kn = hertz_normal(pairs.young_eff[pair], r, overlap)
-        kt = mindlin_stiffness(pairs.shear_eff[pair], r, overlap)
+        a = contact_radius(r, overlap)
+        fn_elastic, kn = hertz_normal(pairs.young_eff[pair], a, overlap)
+        kt = mindlin_stiffness(pairs.shear_eff[pair], a)
         scale = float(1.0)
         if params.multisphere != 0:
             group = contacts.group_stiffness[s, m]

@@ -17,7 +17,7 @@ import numpy as np
 from . import __version__
 from .materials import materials_from_config
 from .scenes import RunContext, SceneResult, load_scene
-from .simulation import SimulationBlowUp
+from .simulation import DEFAULT_RAYLEIGH_FRACTION, SimulationBlowUp
 
 
 class Progress:
@@ -101,7 +101,7 @@ def run_scene(
     *,
     seed: int = 0,
     device: str = "cpu",
-    rayleigh_fraction: float = 0.22,
+    rayleigh_fraction: float = DEFAULT_RAYLEIGH_FRACTION,
     solver: dict | None = None,
     rerun: bool = True,
     log_interval_s: float = 0.05,
@@ -146,7 +146,9 @@ def run_scene(
         interrupted = True
         result = SceneResult({}, getattr(instance, "simulation", None), complete=False, error="interrupted (Ctrl-C)")
     wall = time.perf_counter() - t0
-    sim = result.simulation
+    sim = result.simulation if result.simulation is not None else ctx.simulation
+    if sim is not None:
+        ctx.record(sim, force=True)
     results = {
         "scene": scene,
         "seed": int(seed),

@@ -12,6 +12,8 @@ from .model import Model
 from .solver import Solver
 
 MAX_STABLE_RAYLEIGH_FRACTION = 0.5
+# Default fraction of the Rayleigh step, chosen from evidence (tools/timestep_study.py; README "Time step").
+DEFAULT_RAYLEIGH_FRACTION = 0.11
 
 
 class SimulationBlowUp(RuntimeError):

@@ -122,3 +122,24 @@ def test_third_party_scene_plugin_runs_through_the_cli(tmp_path):
     results = json.loads((out / "results.json").read_text())
     assert results["scene"] == "drop" and results["complete"]
     assert 0.009 < results["rest_height_m"] < 0.012  # lying on its side: about half the width
+
+
+def test_ctrl_c_leaves_incomplete_results_and_a_readable_recording(tmp_path):
+    import signal
+    import time
+
+    out = tmp_path / "run"
+    proc = subprocess.Popen(["fjfsim", "+scene=roll", "scene.duration_s=100", "output.log_interval_s=0.01", f"hydra.run.dir={out}"],
+                            cwd=tmp_path, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    deadline = time.time() + 120
+    while not (out / "run.rrd").exists() or (out / "run.rrd").stat().st_size < 2000:
+        assert time.time() < deadline and proc.poll() is None, proc.communicate()
+        time.sleep(0.2)
+    time.sleep(1.0)
+    proc.send_signal(signal.SIGINT)
+    proc.communicate(timeout=60)
+    results = json.loads((out / "results.json").read_text())
+    assert results["complete"] is False and "interrupted" in results["error"]
+    assert 0 < results["sim_time_s"] < 100
+    verify = subprocess.run([sys.executable, "-m", "rerun", "rrd", "verify", str(out / "run.rrd")], capture_output=True, text=True)
+    assert verify.returncode == 0, verify.stderr

@@ -10,11 +10,12 @@ import pytest
 
 from fjfsim.materials import ContactPair, paper_calibrated_materials
 from fjfsim.scenes import RunContext, load_scene
+from fjfsim.simulation import DEFAULT_RAYLEIGH_FRACTION
 
 G = 9.81
 
 
-def run(scene, params, materials=None, rayleigh_fraction=0.22, **ctx):
+def run(scene, params, materials=None, rayleigh_fraction=DEFAULT_RAYLEIGH_FRACTION, **ctx):
     mats = materials or paper_calibrated_materials()
     result = load_scene(scene)(params, RunContext(mats, rayleigh_fraction=rayleigh_fraction, **ctx)).run()
     assert result.complete, result.error
@@ -44,27 +45,33 @@ def test_elastic_impact_matches_hertz_duration_and_overlap(target):
 @pytest.mark.parametrize("target", ["wall", "sphere"])
 @pytest.mark.parametrize("e", [0.1, 0.25, 0.5, 0.9])
 def test_restitution_matches_input(target, e):
-    """Damping from beta(e) (paper Eq. 7) returns e for Hertz contacts, resolved by >= 40 steps (5 % Rayleigh)."""
-    m = run("impact", {"target": target, "impact_speed_m_s": 1.0}, with_pairs(restitution=e), rayleigh_fraction=0.05)
-    assert m["steps_in_contact"] >= 35
+    """Damping from beta(e) (paper Eq. 7) returns e for Hertz contacts at the default time step (~20 steps per contact)."""
+    m = run("impact", {"target": target, "impact_speed_m_s": 1.0}, with_pairs(restitution=e))
     assert m["restitution_measured"] == pytest.approx(e, rel=0.02)
+
+
+def test_restitution_at_the_papers_time_step_is_too_low():
+    """Why the default is not the paper's 22 %: an impact is then resolved by ~10 steps and e = 0.25 comes out >5 % low."""
+    m = run("impact", {"target": "wall", "impact_speed_m_s": 1.0}, with_pairs(restitution=0.25), rayleigh_fraction=0.22)
+    assert m["steps_in_contact"] <= 12
+    assert m["restitution_measured"] < 0.95 * 0.25
 
 
 @pytest.mark.parametrize("speed", [0.3, 3.0])
 def test_restitution_does_not_depend_on_impact_speed(speed):
-    m = run("impact", {"target": "wall", "impact_speed_m_s": speed}, with_pairs(restitution=0.5), rayleigh_fraction=0.05)
+    m = run("impact", {"target": "wall", "impact_speed_m_s": speed}, with_pairs(restitution=0.5))
     assert m["restitution_measured"] == pytest.approx(0.5, rel=0.02)
 
 
 def test_flat_three_sphere_clump_keeps_bulk_restitution():
     """Three contacts at once (a flat clump landing flat) must still bounce with the input e (within 5 %)."""
-    m = run("impact", {"target": "wall", "particle": "triplet"}, with_pairs(restitution=0.5), rayleigh_fraction=0.05)
+    m = run("impact", {"target": "wall", "particle": "triplet"}, with_pairs(restitution=0.5))
     assert m["restitution_measured"] == pytest.approx(0.5, rel=0.05)
 
 
 def test_flat_clump_without_parallel_damping_correction_is_overdamped():
     """The pitfall the correction removes: uncorrected, three parallel dampers give sqrt(3) x the damping ratio."""
-    m = run("impact", {"target": "wall", "particle": "triplet"}, with_pairs(restitution=0.5), rayleigh_fraction=0.05,
+    m = run("impact", {"target": "wall", "particle": "triplet"}, with_pairs(restitution=0.5),
             solver_options={"parallel_contact_damping": False})
     assert m["restitution_measured"] < 0.5 * 0.85
 

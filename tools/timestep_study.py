@@ -56,22 +56,27 @@ def column_row(args) -> dict:
     from fjfsim.simulation import Simulation, SimulationBlowUp, time_step
     from fjfsim.solver import Solver
 
+    from fjfsim.factory import JujubeSizes, random_quaternions
+
     rng = np.random.default_rng(seed)
     mats = paper_calibrated_materials()
-    side, spacing = 0.2, 0.034
+    sizes = JujubeSizes(0.030, 0.002, 0.022, 0.0015, truncate_sd=2.0)  # the scenes' documented assumption
+    side, spacing = 0.3, 0.036
     per = int(side / spacing)
+    height = spacing * (n // (per * per) + 2)
     b = ModelBuilder(mats)
-    box = trimesh.creation.box(extents=(side, side, 2.0))
-    box.apply_translation((0, 0, 1.0))
+    box = trimesh.creation.box(extents=(side, side, height + 0.2))
+    box.apply_translation((0, 0, 0.5 * (height + 0.2)))
     b.add_wall(Wall.from_trimesh("box", box, "steel"))
+    lengths, widths = sizes.sample(rng, n)
+    quats = random_quaternions(rng, n)
     for k in range(n):
         ix, iy, iz = k % per, (k // per) % per, k // (per * per)
         c = np.array([(ix + 0.5) * spacing - side / 2, (iy + 0.5) * spacing - side / 2, (iz + 0.5) * spacing])
-        L, W = rng.normal(0.030, 0.002), rng.normal(0.022, 0.0015)
-        q = rng.normal(size=4)
-        b.add_clump(shapes.jujube(max(L, W), min(L, W)), "fjf", c, orientation=q / np.linalg.norm(q))
+        b.add_clump(sizes.shape(lengths[k], widths[k]), "fjf", c, orientation=quats[k])
     model = b.finalize("cpu")
-    sim = Simulation(model, Solver(model, time_step(model, fraction), parallel_contact_damping=correction), check_interval=100)
+    dt = time_step(model, fraction, min_radius=sizes.extreme_radii()[0])
+    sim = Simulation(model, Solver(model, dt, parallel_contact_damping=correction), check_interval=100)
     t0 = time.perf_counter()
     row = {"rayleigh_fraction": fraction, "parallel_contact_damping": correction, "n_fruit": n, "dt_s": sim.dt}
     try:
@@ -81,7 +86,8 @@ def column_row(args) -> dict:
             sim.run(watch / 10)
             spins.append(float(np.abs(sim.body("angular_velocity")).max()))
         row.update(stable=True, kinetic_energy_per_fruit_J=sim.kinetic_energy() / n, max_spin_rad_s=max(spins),
-                   column_height_m=float(sim.body("position")[:, 2].max()))
+                   max_speed_m_s=float(np.linalg.norm(sim.body("velocity"), axis=1).max()),
+                   column_top_m=float(sim.body("position")[:, 2].max()), start_top_m=float(height))
     except SimulationBlowUp as exc:
         row.update(stable=False, blew_up_at_s=exc.time, message=str(exc))
     row["wall_s"] = time.perf_counter() - t0

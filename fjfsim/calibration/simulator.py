@@ -295,14 +295,15 @@ class Simulator:
     # -- the callback --------------------------------------------------------------------------
 
     def __call__(self, factors: Sequence[str], values: np.ndarray, replicates: int = 1,
-                 observable: str | None = None) -> np.ndarray:
+                 observable: str | None = None, seed_offset: int = 0) -> np.ndarray:
         """Responses, shape (n, replicates); NaN where a simulation failed twice."""
-        return self.evaluate(factors, values, replicates, observable)["responses"]
+        return self.evaluate(factors, values, replicates, observable, seed_offset)["responses"]
 
     def evaluate(self, factors: Sequence[str], values: np.ndarray, replicates: int = 1,
-                 observable: str | None = None) -> dict:
+                 observable: str | None = None, seed_offset: int = 0) -> dict:
         """Like ``__call__``, also returning the seeds (n, replicates), the simulation keys and the
-        failures of this call: {"responses", "seeds", "keys", "failures"}."""
+        failures of this call: {"responses", "seeds", "keys", "failures"}. ``seed_offset`` shifts
+        the seeds (more replicates at points already run: offset = replicates run there so far)."""
         self.calls += 1
         obs = self.observable(observable)
         values = self._matrix(factors, values)
@@ -314,7 +315,7 @@ class Simulator:
         for i, row in enumerate(values):
             copy_index = seen.get(row.tobytes(), 0)
             seen[row.tobytes()] = copy_index + 1
-            seeds[i] = self.base_seed + copy_index * replicates + np.arange(replicates)
+            seeds[i] = self.base_seed + int(seed_offset) + copy_index * replicates + np.arange(replicates)
         jobs: dict[str, dict] = {}
         keys = np.empty((n, replicates), dtype=object)
         for i, row in enumerate(values):
@@ -356,7 +357,8 @@ class Simulator:
 
     def _resolve(self, jobs: dict[str, dict], obs: Observable) -> None:
         """Fill self._memory for every key of ``jobs``: memory, then store, then simulation."""
-        missing = [k for k in jobs if k not in self._memory]
+        missing = [k for k in jobs if k not in self._memory
+                   or self._memory[k][0] == "ok" and obs.key not in self._memory[k][1]]
         stored = self.store.get_many(missing) if self.store is not None and missing else {}
         pending = []
         for key in missing:

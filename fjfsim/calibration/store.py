@@ -3,7 +3,8 @@
 A simulation is identified by its *spec*: scene name, resolved scene parameters, material
 dict, Rayleigh fraction, solver options, seed and fjfsim version. :func:`simulation_key` is the
 SHA-256 of the spec's canonical JSON (sorted keys; every number, int or float, written as a
-float, so ``300`` and ``300.0`` are one key; tuples as lists). The device is not part of the
+float rounded to 12 significant digits, so ``300`` and ``300.0`` are one key, and so are two
+computations of one design point that differ by round-off; tuples as lists). The device is not part of the
 key: a CPU and a GPU run of one spec are the same simulation, statistically.
 
 Each row holds the results dict (JSON) with status ``ok``, or status ``failed`` with the error
@@ -33,6 +34,9 @@ from pathlib import Path
 import numpy as np
 
 SCHEMA_VERSION = 1
+SIGNIFICANT_DIGITS = 12
+"""Numbers in a spec are rounded to this many significant digits, so values that differ only by
+floating-point round-off (a design point computed two ways) are one simulation."""
 STATUSES = ("ok", "failed")
 
 _SCHEMA = """
@@ -65,7 +69,7 @@ def canonical(value):
         number = float(value)
         if not math.isfinite(number):
             raise ValueError(f"a simulation spec cannot hold the non-finite number {value!r}")
-        return number
+        return float(f"{number:.{SIGNIFICANT_DIGITS}g}")
     if value is None or isinstance(value, str):
         return value
     raise TypeError(f"a simulation spec cannot hold {type(value).__name__} {value!r}")

@@ -19,7 +19,7 @@ import numpy as np
 
 from ..materials import MaterialTable
 from ..model import Model, ModelBuilder
-from ..simulation import Simulation, time_step
+from ..simulation import DEFAULT_RAYLEIGH_FRACTION, Simulation, time_step
 from ..solver import Solver
 
 SCENE_GROUP = "fjfsim.scenes"
@@ -31,7 +31,7 @@ class RunContext:
     """What the framework hands a scene: materials, numerics, randomness and outputs."""
 
     materials: MaterialTable
-    rayleigh_fraction: float = 0.22
+    rayleigh_fraction: float = DEFAULT_RAYLEIGH_FRACTION
     seed: int = 0
     device: str = "cpu"
     output_dir: Path = field(default_factory=Path.cwd)

@@ -6,6 +6,7 @@ from importlib import import_module
 
 TASKS = {
     "simulate": "fjfsim.tasks.simulate",
+    "collect": "fjfsim.tasks.collect",
 }
 
 

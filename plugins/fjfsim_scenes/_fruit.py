@@ -41,3 +41,10 @@ def int_param(name: str, value, low: int) -> int:
     if x < low:
         raise ParameterError(f"{name} = {value!r} must be at least {low}")
     return int(x)
+
+
+def check_keys(scene: str, params, known) -> None:
+    """Raise :class:`ParameterError` for a scene parameter that is not one of ``known`` (a misspelling)."""
+    unknown = sorted(set(params) - set(known) - {"name"})
+    if unknown:
+        raise ParameterError(f"scene {scene!r} has no parameter(s) {unknown}; known: {sorted(known)}")

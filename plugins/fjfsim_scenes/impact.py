@@ -61,7 +61,7 @@ class ImpactScene(Scene):
         else:
             b.add_clump(shape, "fjf", (0.0, 0.0, -(r + 0.5 * gap)), velocity=(0.0, 0.0, 0.5 * speed))
             b.add_clump(shape, "fjf", (0.0, 0.0, r + 0.5 * gap), velocity=(0.0, 0.0, -0.5 * speed))
-        sim = ctx.make_simulation(b, gravity=(0.0, 0.0, 0.0), rayleigh_fraction=p.get("rayleigh_fraction"))
+        sim = ctx.make_simulation(b, gravity=(0.0, 0.0, 0.0))
         fjf = ctx.materials.materials[ctx.materials.index("fjf")]
         other = ctx.materials.materials[ctx.materials.index("steel" if target == "wall" else "fjf")]
         mass = shape.mass(fjf.density)
@@ -83,6 +83,7 @@ class ImpactScene(Scene):
         separation = None
         for _ in range(max_steps):
             sim.step()
+            ctx.record(sim)
             g, vn = gap_and_speed()
             times.append(sim.time)
             overlaps.append(-g)

@@ -40,13 +40,14 @@ class InclineScene(Scene):
         b.add_wall(Wall.from_trimesh("incline", plate(4.0, 0.5), "steel", orientation=q))
         start = -1.5 * downhill + r * normal
         b.add_clump(flat_triplet(r), "fjf", start, orientation=q)
-        sim = ctx.make_simulation(b, rayleigh_fraction=p.get("rayleigh_fraction"))
+        sim = ctx.make_simulation(b)
         times, along = [], []
         every = max(1, int(round(0.002 / sim.dt)))
         n = int(round(duration / sim.dt))
         for k in range(n):
             sim.step()
             if (k + 1) % every == 0:
+                ctx.record(sim, fraction_done=(k + 1) * sim.dt / duration)
                 times.append(sim.time)
                 along.append(float((sim.body("position")[0] - start) @ downhill))
         t, s = np.asarray(times), np.asarray(along)

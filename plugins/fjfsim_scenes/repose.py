@@ -37,55 +37,61 @@ from fjfsim.measure.repose import angle_of_repose
 from fjfsim.model import ModelBuilder, Wall
 from fjfsim.scenes import Scene, SceneResult
 
-from ._fruit import fruit_sizes, int_param
+from ._fruit import check_keys, fruit_sizes, int_param
 
 
-def open_tube(inner_radius: float, height: float, segments: int = 96, rings: int | None = None) -> trimesh.Trimesh:
+def open_tube(inner_radius: float, height: float, segments: int = 48) -> trimesh.Trimesh:
     """The lateral surface of a cylinder, open at both ends (no caps), its axis along +z from z = 0.
 
     A single surface of zero thickness: the engine's wall contact uses the unsigned distance
     to the closest point of a triangle, so fruit are held from either side whatever the
     triangles' winding.  The polygon's vertices lie on a circle of radius
     ``inner_radius / cos(pi / segments)``, so the flat facets are tangent to the circle of
-    ``inner_radius`` (the inside is never narrower than stated).  ``rings`` splits the height
-    into bands (default: bands about as high as a facet is wide), which keeps the triangles
-    compact for the BVH queries.
+    ``inner_radius`` (the inside is never narrower than stated; at a facet edge it is wider by
+    ``inner_radius (1 / cos(pi / segments) - 1)``, 0.27 mm for 0.125 m and 48 segments).
+    Each facet is two full-height triangles: a sphere near the wall then has a few candidate
+    triangles, where splitting the height into bands would multiply them.
     """
     n = int(segments)
     if n < 3:
         raise ValueError(f"open_tube needs at least 3 segments, got {segments}")
     r_vertex = inner_radius / math.cos(math.pi / n)
-    if rings is None:
-        facet = 2.0 * r_vertex * math.sin(math.pi / n)
-        rings = max(1, int(math.ceil(height / max(facet, 1e-9))))
     a = 2.0 * math.pi * np.arange(n) / n
-    z = np.linspace(0.0, height, rings + 1)
-    verts = np.array([(r_vertex * math.cos(t), r_vertex * math.sin(t), zz) for zz in z for t in a])
-    faces = []
-    for k in range(rings):
-        for j in range(n):
-            v00, v01 = k * n + j, k * n + (j + 1) % n
-            v10, v11 = v00 + n, v01 + n
-            faces.append((v00, v01, v11))
-            faces.append((v00, v11, v10))
-    return trimesh.Trimesh(verts, np.asarray(faces), process=False)
+    ring = np.column_stack([r_vertex * np.cos(a), r_vertex * np.sin(a)])
+    verts = np.vstack([np.column_stack([ring, np.zeros(n)]), np.column_stack([ring, np.full(n, height)])])
+    j = np.arange(n)
+    k = (j + 1) % n
+    faces = np.vstack([np.column_stack([j, k, k + n]), np.column_stack([j, k + n, j + n])])
+    return trimesh.Trimesh(verts, faces, process=False)
 
 
-def disc(radius: float, thickness: float, segments: int = 128) -> trimesh.Trimesh:
-    """A closed flat cylinder (the support disc) whose top face is the plane z = 0, centred on the origin."""
-    mesh = trimesh.creation.cylinder(radius=radius, height=thickness, sections=int(segments))
-    mesh.apply_translation((0.0, 0.0, -0.5 * thickness))
-    return mesh
+def disc(radius: float, spacing: float = 0.04, segments: int = 128) -> trimesh.Trimesh:
+    """The support disc: a flat circle of zero thickness in the plane z = 0, centred on the origin.
+
+    Triangulated (Delaunay) over a square lattice of ``spacing`` [m] inside the circle plus
+    ``segments`` points on its edge, so the triangles are compact: a fan from the centre would
+    give every sphere near the centre all of its triangles as wall-contact candidates.
+    """
+    from scipy.spatial import Delaunay
+
+    a = 2.0 * math.pi * np.arange(int(segments)) / int(segments)
+    edge = radius * np.column_stack([np.cos(a), np.sin(a)])
+    g = np.arange(-radius, radius + spacing, spacing)
+    gx, gy = np.meshgrid(g, g)
+    inner = np.column_stack([gx.ravel(), gy.ravel()])
+    inner = inner[np.hypot(inner[:, 0], inner[:, 1]) < radius - 0.5 * spacing]
+    xy = np.vstack([edge, inner])
+    faces = Delaunay(xy).simplices
+    return trimesh.Trimesh(np.column_stack([xy, np.zeros(len(xy))]), faces, process=False)
 
 
 DEFAULTS = {
     "n_particles": 2000,
     "generation_rate_per_s": 1000.0,
     "disc_diameter_m": 0.45,
-    "disc_thickness_m": 0.01,
     "cylinder_inner_diameter_m": 0.25,
     "cylinder_height_m": 0.85,
-    "cylinder_segments": 96,
+    "cylinder_segments": 48,
     "fill_region_height_m": 0.2,
     "packing_fraction": 0.55,
     "lift_speed_m_s": 0.02,
@@ -111,11 +117,11 @@ class ReposeScene(Scene):
 
     def validate(self):
         p = self._p
-        self.n = int_param("scene.n_particles", self.params.get("n_particles", DEFAULTS["n_particles"]), 1)
+        check_keys("repose", self.params, [*DEFAULTS, "sizes"])
+        self.n = int_param("scene.n_particles", p("n_particles"), 1)
         self.sizes = fruit_sizes(self.params.get("sizes"))
         check_range("scene.generation_rate_per_s", p("generation_rate_per_s"), 0.0, 1e6, low_open=True)
         disc_d = check_range("scene.disc_diameter_m", p("disc_diameter_m"), 0.0, 10.0, low_open=True)
-        check_range("scene.disc_thickness_m", p("disc_thickness_m"), 0.0, 1.0, low_open=True)
         cyl_d = check_range("scene.cylinder_inner_diameter_m", p("cylinder_inner_diameter_m"), 0.0, 10.0, low_open=True)
         cyl_h = check_range("scene.cylinder_height_m", p("cylinder_height_m"), 0.0, 10.0, low_open=True)
         int_param("scene.cylinder_segments", p("cylinder_segments"), 8)
@@ -161,7 +167,7 @@ class ReposeScene(Scene):
         keep = m.active_mask()[body] if m.n_spheres else np.zeros(0, bool)
         return sim.sphere_positions()[keep].astype(float), m.spheres.radius.numpy()[: m.n_spheres][keep].astype(float), body[keep]
 
-    def _remove_fallen(self, sim, disc_radius, depth):
+    def _remove_fallen(self, sim, depth):
         """Remove fruit below the disc top by more than ``depth`` (they fell off its edge); returns how many."""
         m = sim.model
         if m.n_bodies == 0:
@@ -189,7 +195,7 @@ class ReposeScene(Scene):
         depth = float(p("removal_depth_m"))
 
         builder = ModelBuilder(ctx.materials)
-        builder.add_wall(Wall.from_trimesh("disc", disc(disc_r, float(p("disc_thickness_m"))), "steel"))
+        builder.add_wall(Wall.from_trimesh("disc", disc(disc_r), "steel"))
         builder.add_wall(Wall.from_trimesh("cylinder", open_tube(cyl_r, cyl_h, int(p("cylinder_segments"))), "steel"))
         r_min, _ = self.sizes.extreme_radii()
         region = CylinderRegion((0.0, 0.0), cyl_r, cyl_h - float(p("fill_region_height_m")), cyl_h)
@@ -201,7 +207,6 @@ class ReposeScene(Scene):
         cyl = sim.model.wall_index("cylinder")
 
         removed = 0
-        series = {"time_s": [], "heap_height_m": [], "cylinder_rim_height_m": []}
         last_series = -math.inf
         # rough duration of each phase, for the progress ETA only
         fill_s = self.n / float(p("generation_rate_per_s")) + math.sqrt(2 * cyl_h / 9.81) + 0.5
@@ -219,13 +224,10 @@ class ReposeScene(Scene):
         def advance(fraction):
             nonlocal removed, last_series
             sim.step(every)
-            removed += self._remove_fallen(sim, disc_r, depth)
+            removed += self._remove_fallen(sim, depth)
             if sim.time - last_series >= ctx.log_interval_s - 1e-12:
                 last_series = sim.time
                 h, z = heap_height(), rim_height()
-                series["time_s"].append(sim.time)
-                series["heap_height_m"].append(h)
-                series["cylinder_rim_height_m"].append(z)
                 if rec is not None:
                     rec.log_scalar("heap_height", sim.time, h)
                     rec.log_scalar("cylinder_rim_height", sim.time, z)
@@ -304,7 +306,6 @@ class ReposeScene(Scene):
             "pixel_size_m": measure.pixel_size_m,
         }
         if rec is not None:
-            ctx.record(sim, force=True, fraction_done=1.0)
             for view in measure.views:
                 ok = np.isfinite(view.boundary_z_m)
                 lines = {"boundary": np.column_stack([view.u_m[ok], view.boundary_z_m[ok]])}

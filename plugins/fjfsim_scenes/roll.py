@@ -46,12 +46,13 @@ class RollScene(Scene):
         b.add_wall(Wall.from_trimesh("incline", plate(6.0, 0.5), "steel", orientation=q))
         start = -2.5 * downhill + r * normal
         b.add_clump(shapes.sphere(r), "fjf", start, velocity=v0 * downhill, angular_velocity=(v0 / r) * axis)
-        sim = ctx.make_simulation(b, rayleigh_fraction=p.get("rayleigh_fraction"))
+        sim = ctx.make_simulation(b)
         times, along, speed = [], [], []
         every = max(1, int(round(0.002 / sim.dt)))
         for k in range(int(round(duration / sim.dt))):
             sim.step()
             if (k + 1) % every == 0:
+                ctx.record(sim, fraction_done=(k + 1) * sim.dt / duration)
                 times.append(sim.time)
                 along.append(float((sim.body("position")[0] - start) @ downhill))
                 speed.append(float(sim.body("velocity")[0] @ downhill))

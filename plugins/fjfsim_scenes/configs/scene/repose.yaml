@@ -1,0 +1,39 @@
+# Cylinder-lifting angle of repose test (Shi et al. 2022, sections 2.4 and 2.5.2). SI units.
+# From the paper: disc diameter, 2000 fruit, generation at 1000/s, lift at 20 mm/s.
+# ASSUMPTION (not in the paper, ERRATA item 8): the cylinder's size and the fruit size
+# distribution below; they are config defaults, not measured data.
+#
+# Quick variant for tests and demos (300 fruit, a narrower cylinder, lift at 0.1 m/s; measured 27.5 s
+# end to end on the 2-core CPU dev machine, Warp CPU kernels run on one core):
+#   fjfsim +scene=repose scene.n_particles=300 scene.cylinder_inner_diameter_m=0.12 \
+#          scene.cylinder_height_m=0.6 scene.lift_speed_m_s=0.1
+# Its heap (about 230 fruit, two to three layers) is far smaller than the paper's; do not compare its
+# angle with the paper's 29.85 deg.
+name: repose
+n_particles: 2000               # fruit generated (paper: 2000)
+generation_rate_per_s: 1000.0   # fruit per second (paper: 1000/s)
+disc_diameter_m: 0.45           # steel support disc (paper: 450 mm); its top face is z = 0
+cylinder_inner_diameter_m: 0.25 # ASSUMPTION: open steel cylinder standing at the disc centre
+cylinder_height_m: 0.85         # ASSUMPTION: 2000 fruit fill ~0.56 m of it at packing fraction 0.55
+cylinder_segments: 48           # facets of the polygonal (triangulated, capless) cylinder mesh
+fill_region_height_m: 0.2       # fruit are generated in the top part of the cylinder and fall in
+packing_fraction: 0.55          # ASSUMPTION used only to check that the fruit fit below the generation region
+lift_speed_m_s: 0.02            # cylinder lift speed (paper: 20 mm/s)
+lift_clearance_m: 0.01          # the lift stops once the cylinder's lower rim is this far above the highest fruit
+settle_ke_per_fruit_j: 2.0e-6   # settled: mean kinetic energy per fruit below this (rms speed ~25 mm/s for 6 g)
+min_settle_s: 0.2               # shortest settling phase (before the lift, and after it)
+max_fill_settle_s: 3.0          # longest settling before the lift (then it lifts anyway; results say fill_settled)
+max_final_settle_s: 8.0         # longest settling of the heap (then it is measured anyway; results say settled)
+removal_depth_m: 0.02           # fruit this far below the disc top fell off its edge and are removed
+update_interval_s: 0.005        # simulated time between particle generation / removal checks
+# measurement (fjfsim.measure.repose.angle_of_repose): two views 90 deg apart, both flanks
+crest_fraction: 0.2             # top part of the heap height left out of the flank fits
+toe_fraction: 0.2               # bottom part left out
+pixel_size_m: null              # silhouette pixel; null: smallest sphere radius / 10
+sizes:                          # ASSUMPTION: fruit length and width, normal, truncated at truncate_sd SDs
+  length_mean_m: 0.030
+  length_sd_m: 0.002
+  width_mean_m: 0.022
+  width_sd_m: 0.0015
+  truncate_sd: 2.0
+  n_spheres: 5                  # sphere elements per fruit (on its long axis)

@@ -1,0 +1,113 @@
+"""The repose and groove scenes on tiny CPU runs: they complete, measure sensibly, reproduce, and reject bad input.
+
+The tiny repose heap (100 fruit) is far smaller than the paper's (2000 fruit), so its angle is not the
+paper's 29.85 deg: with the paper-calibrated materials (rolling friction 0.045 / 0.035) a heap this small
+slumps to about two fruit layers and reads 5-10 deg.  The tests check what must hold at any size: four
+finite flank angles of a heap (positive, well below a column's 90 deg), the same seed giving the same
+numbers, and a steeper heap when rolling is resisted more.
+"""
+
+import math
+
+import numpy as np
+import pytest
+
+from fjfsim.materials import ContactPair, paper_calibrated_materials
+from fjfsim.scenes import RunContext, load_scene
+
+TINY_REPOSE = {
+    "n_particles": 100,
+    "cylinder_inner_diameter_m": 0.09,
+    "cylinder_height_m": 0.33,
+    "fill_region_height_m": 0.1,
+    "generation_rate_per_s": 3000.0,
+    "lift_speed_m_s": 0.1,
+    "max_fill_settle_s": 1.0,
+    "max_final_settle_s": 1.0,
+}
+
+TINY_GROOVE = {
+    "n_particles": 40,
+    "chute_length_m": 0.45,
+    "chute_width_m": 0.08,
+    "side_wall_height_m": 0.06,
+    "reservoir_length_m": 0.15,
+    "reservoir_height_m": 0.15,
+    "stall_time_s": 0.3,
+    "max_discharge_s": 5.0,
+}
+
+
+def run(scene, params, seed=0, materials=None):
+    ctx = RunContext(materials or paper_calibrated_materials(), seed=seed)
+    return load_scene(scene)(params, ctx).run()
+
+
+def with_rolling_friction(mu_r):
+    table = paper_calibrated_materials()
+    table.set_pair("fjf", "fjf", ContactPair("fjf_fjf", 0.25, 0.480, mu_r))
+    table.set_pair("fjf", "steel", ContactPair("fjf_steel", 0.35, 0.309, mu_r))
+    return table
+
+
+def test_tiny_repose_heap_gives_four_angles_and_the_same_seed_reproduces_them():
+    first = run("repose", TINY_REPOSE, seed=7)
+    assert first.complete, first.error
+    m = first.measurement
+    angles = np.asarray(m["angles_deg"])
+    assert angles.shape == (4,) and np.all(np.isfinite(angles))
+    assert np.all((angles > 0.5) & (angles < 60.0)), angles
+    assert m["angle_of_repose_deg"] == pytest.approx(angles.mean())
+    assert m["n_generated"] == 100 and m["n_on_disc"] + m["n_removed"] == 100
+    assert m["heap_height_m"] > 0.02 and m["settled"]
+    second = run("repose", TINY_REPOSE, seed=7)
+    assert second.measurement["angles_deg"] == m["angles_deg"]  # bit for bit on CPU
+    assert second.simulation.steps == first.simulation.steps
+
+
+def test_repose_heap_is_steeper_when_rolling_is_resisted():
+    rough = run("repose", TINY_REPOSE, seed=7, materials=with_rolling_friction(0.2))
+    assert rough.complete, rough.error
+    angle = rough.measurement["angle_of_repose_deg"]
+    assert 15.0 < angle < 50.0  # 29 deg at the time of writing
+    smooth = run("repose", TINY_REPOSE, seed=7).measurement["angle_of_repose_deg"]
+    assert angle > smooth + 5.0
+
+
+def test_tiny_groove_flow_rate_is_positive_and_grows_with_the_incline():
+    rates = {}
+    for incline in (20.0, 35.0):
+        result = run("groove", {**TINY_GROOVE, "incline_deg": incline})
+        assert result.complete, result.error
+        m = result.measurement
+        assert m["n_discharged"] == 40 and m["n_retained"] == 0 and m["n_spilled"] == 0
+        assert m["mass_flow_rate_kg_s"] > 0 and math.isfinite(m["flow_rate_sd_kg_s"])
+        start, end = m["flow_window_s"]
+        assert 0 < start < end and m["flow_window_duration_s"] == pytest.approx(end - start)
+        assert m["discharged_mass_kg"] == pytest.approx(m["batch_mass_kg"])
+        rates[incline] = m["mass_flow_rate_kg_s"]
+    assert rates[35.0] > 1.2 * rates[20.0], rates
+
+
+@pytest.mark.parametrize(
+    "scene, params, message",
+    [
+        ("groove", {"incline_deg": 70}, "scene.incline_deg = 70 is outside the allowed range [0, 60]"),
+        ("groove", {"incline_deg": -5}, "scene.incline_deg"),
+        ("groove", {"n_particles": 0}, "scene.n_particles = 0"),
+        ("groove", {"chute_width_m": 0.02}, "narrower than a fruit"),
+        ("repose", {"n_particles": 0}, "scene.n_particles = 0"),
+        ("repose", {"n_particles": 2.5}, "whole number"),
+        ("repose", {"cylinder_inner_diameter_m": 0.02}, "narrower than a fruit"),
+        ("repose", {"cylinder_inner_diameter_m": 0.5}, "smaller than scene.disc_diameter_m"),
+        ("repose", {"n_particles": 5000}, "fill about"),
+        ("repose", {"lift_speed_m_s": 0.0}, "scene.lift_speed_m_s"),
+        ("repose", {"sizes": {"length_mean_m": 0.03, "colour": 1}}, "unknown keys"),
+    ],
+)
+def test_bad_scene_input_is_rejected_before_simulating(scene, params, message):
+    ctx = RunContext(paper_calibrated_materials())
+    with pytest.raises(ValueError) as err:
+        load_scene(scene)(params, ctx)
+    assert message in str(err.value)
+    assert ctx.simulation is None  # nothing was built
