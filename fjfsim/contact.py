@@ -108,6 +108,50 @@ def rolling_constant_torque(rolling_friction: float, normal_force: float, lever:
     return rolling_friction * wp.max(normal_force, 0.0) * lever
 
 
+@wp.func
+def damping_scale(stiffness: float, group_stiffness: float):
+    """sqrt(k_i / K_i): share of the damping of a contact acting in parallel with others (1 when alone)."""
+    if group_stiffness > stiffness:
+        return wp.sqrt(stiffness / group_stiffness)
+    return 1.0
+
+
+@wp.func
+def hertz_mindlin(
+    pairs: PairParameters,
+    pair: int,
+    radius_eff: float,
+    mass_eff: float,
+    overlap: float,
+    normal: wp.vec3,
+    relative_velocity: wp.vec3,
+    history: wp.vec3,
+    group_stiffness: float,
+    dt: float,
+):
+    """The contact law: slots in order, for one contact.
+
+    ``normal`` points from body i to the other body; ``relative_velocity`` is
+    that of i relative to it at the contact point [m/s]; ``group_stiffness`` is
+    K_i of the parallel contacts (0: no correction).  Returns the force on i [N],
+    the updated tangential history [m] and the normal force F_n [N] (for the
+    rolling slot, which the caller applies per body with its own lever arm).
+    """
+    a = contact_radius(radius_eff, overlap)
+    fn_elastic, kn = hertz_normal(pairs.young_eff[pair], a, overlap)
+    kt = mindlin_stiffness(pairs.shear_eff[pair], a)
+    scale = damping_scale(kn, group_stiffness)
+    zeta = pairs.damping_ratio[pair]
+    cn = restitution_damping(zeta, kn, mass_eff) * scale
+    ct = restitution_damping(zeta, kt, mass_eff) * scale
+    vn = wp.dot(relative_velocity, normal)  # > 0: approaching
+    fn = fn_elastic + cn * vn
+    slip = relative_velocity - vn * normal
+    h = rotate_history(history, normal)
+    ft, h = mindlin_tangential(h, slip, kt, ct, pairs.static_friction[pair] * wp.max(fn, 0.0), dt)
+    return ft - fn * normal, h, fn
+
+
 # ---------------------------------------------------------------------------
 # NumPy reference (float64) of the same law, for tests.
 
@@ -130,3 +174,29 @@ def hertz_max_overlap(young_eff, radius_eff, mass_eff, impact_speed):
 def hertz_energy_reference(young_eff, radius_eff, overlap):
     """Elastic energy stored in a Hertz contact, U = 8/15 E* sqrt(R*) delta^(5/2) [J]."""
     return 8.0 / 15.0 * young_eff * np.sqrt(radius_eff) * overlap**2.5
+
+
+def hertz_mindlin_reference(young_eff, shear_eff, damping_ratio, static_friction, radius_eff, mass_eff, overlap,
+                            normal, relative_velocity, history, dt):
+    """Float64 NumPy version of :func:`hertz_mindlin` (no parallel-contact scale) for tests."""
+    n = np.asarray(normal, float)
+    v = np.asarray(relative_velocity, float)
+    a = math.sqrt(radius_eff * overlap)
+    fn_el, kn = 4.0 / 3.0 * young_eff * a * overlap, 2.0 * young_eff * a
+    kt = 8.0 * shear_eff * a
+    cn = DAMPING_FACTOR * damping_ratio * math.sqrt(kn * mass_eff)
+    ct = DAMPING_FACTOR * damping_ratio * math.sqrt(kt * mass_eff)
+    vn = v @ n
+    fn = fn_el + cn * vn
+    slip = v - vn * n
+    h = np.asarray(history, float)
+    if h @ h > 0:
+        h_t = h - (h @ n) * n
+        h = h_t * (np.linalg.norm(h) / np.linalg.norm(h_t))
+    h = h + slip * dt
+    ft = -kt * h - ct * slip
+    limit = static_friction * max(fn, 0.0)
+    if np.linalg.norm(ft) > limit:
+        ft = ft * limit / np.linalg.norm(ft)
+        h = -(ft + ct * slip) / kt
+    return ft - fn * n, h, fn

@@ -21,16 +21,7 @@ import warp as wp
 
 wp.set_module_options({"enable_backward": False})
 
-from .contact import (
-    PairParameters,
-    contact_radius,
-    hertz_normal,
-    mindlin_stiffness,
-    mindlin_tangential,
-    restitution_damping,
-    rolling_constant_torque,
-    rotate_history,
-)
+from .contact import PairParameters, contact_radius, hertz_mindlin, hertz_normal, rolling_constant_torque
 from .model import BodyArrays, SphereArrays, WallArrays
 
 
@@ -361,32 +352,18 @@ def pair_forces(
         bj = spheres.body[j]
         n = d / dist
         pair = mat_i * pairs.n_materials + bodies.material[bj]
-        radius_eff = ri * rj / (ri + rj)
         mass_j = bodies.mass[bj]
-        mass_eff = mass_i * mass_j / (mass_i + mass_j)
-        a = contact_radius(radius_eff, overlap)
-        fn_elastic, kn = hertz_normal(pairs.young_eff[pair], a, overlap)
-        kt = mindlin_stiffness(pairs.shear_eff[pair], a)
-        scale = float(1.0)
-        if params.multisphere != 0:
-            group = nbr.group_stiffness[i, k]
-            if group > kn:
-                scale = wp.sqrt(kn / group)
-        zeta = pairs.damping_ratio[pair]
-        cn = restitution_damping(zeta, kn, mass_eff) * scale
-        ct = restitution_damping(zeta, kt, mass_eff) * scale
         p = xi + n * (ri - 0.5 * overlap)
         arm_i = p - xbi
         arm_j = p - bodies.position[bj]
         vbj, wbj = contact_velocity(bodies, bj)
         v_rel = (vbi + wp.cross(wbi, arm_i)) - (vbj + wp.cross(wbj, arm_j))
-        vn = wp.dot(v_rel, n)  # > 0: approaching
-        fn = fn_elastic + cn * vn
-        v_t = v_rel - vn * n
-        h = rotate_history(nbr.history[i, k], n)
-        ft, h = mindlin_tangential(h, v_t, kt, ct, pairs.static_friction[pair] * wp.max(fn, 0.0), params.dt)
+        group = float(0.0)
+        if params.multisphere != 0:
+            group = nbr.group_stiffness[i, k]
+        f, h, fn = hertz_mindlin(pairs, pair, ri * rj / (ri + rj), mass_i * mass_j / (mass_i + mass_j), overlap, n,
+                                 v_rel, nbr.history[i, k], group, params.dt)
         nbr.history[i, k] = h
-        f = ft - fn * n  # on body i
         f_i += f
         t_i += wp.cross(arm_i, f)
         wp.atomic_add(bodies.force, bj, -f)
@@ -564,30 +541,17 @@ def wall_forces(
         n = -contacts.normal[s, m]  # from the sphere towards the wall
         overlap = contacts.overlap[s, m]
         pair = bodies.material[b] * pairs.n_materials + walls.material[w]
-        a = contact_radius(r, overlap)
-        fn_elastic, kn = hertz_normal(pairs.young_eff[pair], a, overlap)
-        kt = mindlin_stiffness(pairs.shear_eff[pair], a)
-        scale = float(1.0)
-        if params.multisphere != 0:
-            group = contacts.group_stiffness[s, m]
-            if group > kn:
-                scale = wp.sqrt(kn / group)
-        zeta = pairs.damping_ratio[pair]
-        cn = restitution_damping(zeta, kn, mass) * scale
-        ct = restitution_damping(zeta, kt, mass) * scale
         p = x + n * (r - 0.5 * overlap)
         arm = p - xb
         v_wall = walls.velocity[w] + wp.cross(walls.angular_velocity[w], p - walls.position[w])
         v_rel = vb + wp.cross(wb, arm) - v_wall
-        vn = wp.dot(v_rel, n)
-        fn = fn_elastic + cn * vn
-        v_t = v_rel - vn * n
-        h = rotate_history(contacts.history[s, m], n)
-        ft, h = mindlin_tangential(h, v_t, kt, ct, pairs.static_friction[pair] * wp.max(fn, 0.0), params.dt)
+        group = float(0.0)
+        if params.multisphere != 0:
+            group = contacts.group_stiffness[s, m]
+        f, h, fn = hertz_mindlin(pairs, pair, r, mass, overlap, n, v_rel, contacts.history[s, m], group, params.dt)
         contacts.slot_wall[s, m] = w
         contacts.slot_normal[s, m] = -n
         contacts.slot_history[s, m] = h
-        f = ft - fn * n
         f_b += f
         t_b += wp.cross(arm, f)
         mu_r = pairs.rolling_friction[pair]

@@ -54,6 +54,9 @@ class Snapshot:
 class Simulation:
     """Steps a model in time and guards against blow-ups.
 
+    ``domain`` = (lower, upper) corners [m]: bodies whose centre leaves it are
+    removed at each check (a fruit falling off the disc edge).
+
     Every ``check_interval`` steps the state is checked: a non-finite value or
     a particle faster than ``max_speed`` [m/s] stops the run with
     :class:`SimulationBlowUp` (naming step, time and particle) after restoring
@@ -62,8 +65,11 @@ class Simulation:
 
     STATE_FIELDS = ("position", "orientation", "velocity", "angular_velocity", "angular_momentum", "velocity_change", "angular_velocity_change", "active")
 
-    def __init__(self, model: Model, solver: Solver, max_speed: float = 50.0, check_interval: int = 200):
+    def __init__(self, model: Model, solver: Solver, max_speed: float = 50.0, check_interval: int = 200,
+                 domain=None):
         self.model = model
+        self.domain = None if domain is None else (np.asarray(domain[0], float), np.asarray(domain[1], float))
+        self.removed = 0  # bodies that left the domain
         self.solver = solver
         self.max_speed = check_range("max_speed_m_s", max_speed, 0.0, low_open=True)
         self.check_interval = int(check_interval)
@@ -147,6 +153,19 @@ class Simulation:
                 body,
             )
         self._last_good = self.snapshot()
+        if self.domain is not None:
+            self.remove_outside(*self.domain)
+
+    def remove_outside(self, lower, upper) -> int:
+        """Remove the active bodies whose centre of mass lies outside the box [lower, upper]; returns how many."""
+        x = self.body("position")
+        outside = self.model.active_mask() & ~np.all((x >= lower) & (x <= upper), axis=1)
+        idx = np.flatnonzero(outside)
+        if idx.size:
+            self.model.remove_bodies(idx)
+            self.solver.mark_dirty()
+            self.removed += int(idx.size)
+        return int(idx.size)
 
     def step(self, n: int = 1):
         for _ in range(int(n)):

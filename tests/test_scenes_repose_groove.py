@@ -50,28 +50,32 @@ def with_rolling_friction(mu_r):
     return table
 
 
-def test_tiny_repose_heap_gives_four_angles_and_the_same_seed_reproduces_them():
-    first = run("repose", TINY_REPOSE, seed=7)
-    assert first.complete, first.error
-    m = first.measurement
+@pytest.fixture(scope="module")
+def tiny_heap():
+    """The tiny repose run with the paper-calibrated materials, seed 7 (shared by the tests below)."""
+    return run("repose", TINY_REPOSE, seed=7)
+
+
+def test_tiny_repose_heap_gives_four_angles_and_the_same_seed_reproduces_them(tiny_heap):
+    assert tiny_heap.complete, tiny_heap.error
+    m = tiny_heap.measurement
     angles = np.asarray(m["angles_deg"])
     assert angles.shape == (4,) and np.all(np.isfinite(angles))
     assert np.all((angles > 0.5) & (angles < 60.0)), angles
     assert m["angle_of_repose_deg"] == pytest.approx(angles.mean())
     assert m["n_generated"] == 100 and m["n_on_disc"] + m["n_removed"] == 100
     assert m["heap_height_m"] > 0.02 and m["settled"]
-    second = run("repose", TINY_REPOSE, seed=7)
-    assert second.measurement["angles_deg"] == m["angles_deg"]  # bit for bit on CPU
-    assert second.simulation.steps == first.simulation.steps
+    again = run("repose", TINY_REPOSE, seed=7)
+    assert again.measurement["angles_deg"] == m["angles_deg"]  # bit for bit on CPU
+    assert again.simulation.steps == tiny_heap.simulation.steps
 
 
-def test_repose_heap_is_steeper_when_rolling_is_resisted():
+def test_repose_heap_is_steeper_when_rolling_is_resisted(tiny_heap):
     rough = run("repose", TINY_REPOSE, seed=7, materials=with_rolling_friction(0.2))
     assert rough.complete, rough.error
     angle = rough.measurement["angle_of_repose_deg"]
-    assert 15.0 < angle < 50.0  # 29 deg at the time of writing
-    smooth = run("repose", TINY_REPOSE, seed=7).measurement["angle_of_repose_deg"]
-    assert angle > smooth + 5.0
+    assert 15.0 < angle < 50.0  # 34 deg at the time of writing (27-34 deg over seeds 1, 2, 7)
+    assert angle > tiny_heap.measurement["angle_of_repose_deg"] + 5.0
 
 
 def test_tiny_groove_flow_rate_is_positive_and_grows_with_the_incline():

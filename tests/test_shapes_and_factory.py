@@ -137,3 +137,14 @@ def test_removed_particles_leave_the_simulation():
     sim.step(5)
     assert sim.model.active_mask().sum() == n - 1
     assert sim.kinetic_energy() >= 0
+
+
+def test_particles_leaving_the_domain_are_removed():
+    mats = paper_calibrated_materials()
+    b = ModelBuilder(mats)
+    b.add_clump(shapes.sphere(0.01), "fjf", (0, 0, 0.05))
+    b.add_clump(shapes.sphere(0.01), "fjf", (0.2, 0, 0.05), velocity=(2.0, 0, 0))
+    model = b.finalize("cpu")
+    sim = Simulation(model, Solver(model, time_step(model, 0.11)), check_interval=50, domain=((-0.5, -0.5, -1.0), (0.5, 0.5, 1.0)))
+    sim.run(0.3)
+    assert sim.removed == 1 and sim.model.active_mask().tolist() == [True, False]

@@ -298,8 +298,8 @@ class GrooveScene(Scene):
             flow = mass_flow_rate(events.time_s, events.mass_kg, tuple(float(f) for f in p("window_fractions")),
                                   int(p("sub_window_count")))
         except ValueError as exc:
-            return SceneResult(info, sim, complete=False,
-                               error=f"no flow rate: {exc} ({info['n_discharged']} of {info['n_batch']} fruit left the outlet)")
+            left = f"{info['n_discharged']} of {info['n_batch']} fruit left the outlet"
+            return SceneResult(info, sim, complete=False, error=f"no flow rate: {exc} ({left})")
         info.update({
             "mass_flow_rate_kg_s": flow.mass_flow_rate_kg_s,
             "flow_window_s": [flow.window_s[0] - t_open, flow.window_s[1] - t_open],

@@ -31,7 +31,7 @@ import math
 import numpy as np
 import trimesh
 
-from fjfsim.factory import CylinderRegion, JujubeSizes, ParticleFactory
+from fjfsim.factory import CylinderRegion, ParticleFactory
 from fjfsim.materials import check_range
 from fjfsim.measure.repose import angle_of_repose
 from fjfsim.model import ModelBuilder, Wall
@@ -165,7 +165,8 @@ class ReposeScene(Scene):
         m = sim.model
         body = m.spheres.body.numpy()[: m.n_spheres]
         keep = m.active_mask()[body] if m.n_spheres else np.zeros(0, bool)
-        return sim.sphere_positions()[keep].astype(float), m.spheres.radius.numpy()[: m.n_spheres][keep].astype(float), body[keep]
+        radius = m.spheres.radius.numpy()[: m.n_spheres]
+        return sim.sphere_positions()[keep].astype(float), radius[keep].astype(float), body[keep]
 
     def _remove_fallen(self, sim, depth):
         """Remove fruit below the disc top by more than ``depth`` (they fell off its edge); returns how many."""
@@ -279,11 +280,17 @@ class ReposeScene(Scene):
 
         # 4. measure
         pos, rad, _ = self._spheres(sim)
-        measure = angle_of_repose(
-            pos, rad, center_xy=(0.0, 0.0), floor_z=0.0, pixel_size_m=p("pixel_size_m"),
-            crest_fraction=float(p("crest_fraction")), toe_fraction=float(p("toe_fraction")),
-        )
         n_heap = int(sim.model.active_mask().sum())
+        if n_heap == 0:
+            return SceneResult({"n_removed": removed}, sim, complete=False, error="every fruit fell off the disc: no heap")
+        try:
+            measure = angle_of_repose(
+                pos, rad, center_xy=(0.0, 0.0), floor_z=0.0, pixel_size_m=p("pixel_size_m"),
+                crest_fraction=float(p("crest_fraction")), toe_fraction=float(p("toe_fraction")),
+            )
+        except ValueError as exc:
+            return SceneResult({"n_on_disc": n_heap, "n_removed": removed}, sim, complete=False,
+                               error=f"the heap of {n_heap} fruit could not be measured: {exc}")
         measurement = {
             "angle_of_repose_deg": measure.angle_of_repose_deg,
             "angles_deg": [float(a) for a in measure.angles_deg],
