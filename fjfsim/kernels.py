@@ -285,6 +285,24 @@ def pair_geometry(
         nbr.stiffness[i, k] = kn
 
 
+@wp.struct
+class ContactGroups:
+    """Per body, the other bodies it touches and S = sum_j k_j n_j n_j^T of those contacts, shape (body_capacity, capacity)."""
+
+    other: wp.array2d(dtype=int)
+    tensor: wp.array2d(dtype=wp.mat33)  # [N/m]
+    capacity: int
+
+
+@wp.func
+def find_group(groups: ContactGroups, b: int, n_groups: int, other: int):
+    g = int(-1)
+    for c in range(n_groups):
+        if groups.other[b, c] == other:
+            g = c
+    return g
+
+
 @wp.kernel
 def pair_group_stiffness(
     # Model
@@ -292,27 +310,46 @@ def pair_group_stiffness(
     spheres: SphereArrays,
     # Scratch
     nbr: NeighborArrays,
+    groups: ContactGroups,
 ):
-    """K_i = sum_j k_j (n_i . n_j)^2 over the contacts between body b and each other body (entries stored at b)."""
+    """K_i = sum_j k_j (n_i . n_j)^2 = n_i^T S n_i over the contacts between body b and each other body.
+
+    Entries of a body pair are all stored at the lower body's spheres (half list,
+    contiguous sphere ranges), so one thread per body sees them all; S is
+    accumulated per other body, then read back per contact.  A body touching
+    more than ``groups.capacity`` others leaves the extra contacts uncorrected.
+    """
     b = wp.tid()
     if bodies.active[b] == 0:
         return
     s0 = bodies.sphere_start[b]
     s1 = s0 + bodies.sphere_count[b]
+    n_groups = int(0)
     for i in range(s0, s1):
         for k in range(nbr.count[i]):
-            ki = nbr.stiffness[i, k]
-            if ki <= 0.0:
+            kk = nbr.stiffness[i, k]
+            if kk <= 0.0:
                 continue
             other = spheres.body[nbr.index[i, k]]
-            ni = nbr.normal[i, k]
-            total = float(0.0)
-            for i2 in range(s0, s1):
-                for k2 in range(nbr.count[i2]):
-                    kj = nbr.stiffness[i2, k2]
-                    if kj > 0.0 and spheres.body[nbr.index[i2, k2]] == other:
-                        c = wp.dot(ni, nbr.normal[i2, k2])
-                        total += kj * c * c
+            g = find_group(groups, b, n_groups, other)
+            if g < 0 and n_groups < groups.capacity:
+                g = n_groups
+                groups.other[b, g] = other
+                groups.tensor[b, g] = wp.mat33(0.0)
+                n_groups += 1
+            if g >= 0:
+                n = nbr.normal[i, k]
+                groups.tensor[b, g] = groups.tensor[b, g] + kk * wp.outer(n, n)
+    for i in range(s0, s1):
+        for k in range(nbr.count[i]):
+            kk = nbr.stiffness[i, k]
+            if kk <= 0.0:
+                continue
+            g = find_group(groups, b, n_groups, spheres.body[nbr.index[i, k]])
+            total = kk
+            if g >= 0:
+                n = nbr.normal[i, k]
+                total = wp.dot(n, groups.tensor[b, g] * n)
             nbr.group_stiffness[i, k] = total
 
 

@@ -22,7 +22,10 @@ class Solver:
     Sphere-sphere contacts come from a half Verlet list built with Warp's hash
     grid and kept until some sphere has moved, or some wall has swept, half the
     ``skin`` [m] (default 0.25 x the largest sphere radius).  Lists grow
-    automatically when a sphere has more neighbours than they hold.
+    automatically when a sphere has more neighbours than they hold.  With
+    ``adaptive_skin`` the skin widens (up to one largest radius) while lists
+    last fewer than ~10 steps (pouring) and narrows again (down to 0.1 radius)
+    once they last over ~80 (settled), trading list length against rebuilds.
     ``parallel_contact_damping=False`` turns off the damping scale of
     contacts acting in parallel (see :mod:`fjfsim.kernels`), as in codes that
     do not correct it.
@@ -38,6 +41,7 @@ class Solver:
         wall_candidate_capacity: int = 16,
         max_wall_contacts: int = 4,
         parallel_contact_damping: bool = True,
+        adaptive_skin: bool = True,
     ):
         if not (dt > 0.0 and math.isfinite(dt)):
             raise ValueError(f"time step dt = {dt!r} s must be positive")
@@ -50,6 +54,9 @@ class Solver:
         self.wall_candidate_capacity = int(wall_candidate_capacity)
         self.max_wall_contacts = int(max_wall_contacts)
         self.parallel_contact_damping = bool(parallel_contact_damping)
+        self.adaptive_skin = bool(adaptive_skin)
+        self._skin_scale = 1.0
+        self._steps_since_build = 0
         self.n_builds = 0
         self._grid = None
         self._allocated_spheres = -1
@@ -66,7 +73,19 @@ class Solver:
     # -- set-up --------------------------------------------------------------
     @property
     def skin(self) -> float:
-        return self._skin if self._skin is not None else 0.25 * self.model.max_radius
+        """Current Verlet skin [m]."""
+        base = self._skin if self._skin is not None else 0.25 * self.model.max_radius
+        return base * self._skin_scale
+
+    def _adapt_skin(self):
+        if not self.adaptive_skin or self.n_builds == 0 or self.model.max_radius <= 0:
+            return
+        base = self._skin if self._skin is not None else 0.25 * self.model.max_radius
+        lo, hi = 0.1 * self.model.max_radius / base, 1.0 * self.model.max_radius / base
+        if self._steps_since_build < 10:
+            self._skin_scale = min(self._skin_scale * 1.5, hi)
+        elif self._steps_since_build > 80:
+            self._skin_scale = max(self._skin_scale / 1.25, lo)
 
     def params(self) -> K.StepParameters:
         p = K.StepParameters()
@@ -106,6 +125,12 @@ class Solver:
         return c
 
     def _allocate(self):
+        g = K.ContactGroups()
+        nb = max(self.model.body_capacity, 1)
+        g.capacity = 16
+        g.other = wp.zeros((nb, g.capacity), dtype=int, device=self.device)
+        g.tensor = wp.zeros((nb, g.capacity), dtype=wp.mat33, device=self.device)
+        self.contact_groups = g
         self.neighbors = self._neighbor_arrays(self.neighbor_capacity)
         self._spare = self._neighbor_arrays(self.neighbor_capacity)
         self.wall_contacts = self._wall_contact_arrays()
@@ -129,6 +154,9 @@ class Solver:
         if n == 0:
             self._needs_build = False
             return
+        if not self._needs_build:
+            self._adapt_skin()
+        self._steps_since_build = 0
         skin = self.skin
         cell = 2.0 * m.max_radius + skin
         while True:
@@ -219,7 +247,7 @@ class Solver:
         forces = []
         if p.multisphere:
             forces.append(rec(K.pair_geometry, n_s, [m.bodies, m.spheres, m.pairs, nbr]))
-            forces.append(rec(K.pair_group_stiffness, n_b, [m.bodies, m.spheres, nbr]))
+            forces.append(rec(K.pair_group_stiffness, n_b, [m.bodies, m.spheres, nbr, self.contact_groups]))
         forces.append(rec(K.pair_forces, n_s, [p, m.pairs, m.spheres, m.bodies, nbr]))
         if m.walls:
             wc = self.wall_contacts
@@ -248,6 +276,7 @@ class Solver:
             self._record_step_launches()
         for launch in self._force_launches:
             launch.launch()
+        self._steps_since_build += 1
         if m.walls:
             self._wall_sweep += self._wall_sweep_step
 

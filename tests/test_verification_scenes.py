@@ -63,9 +63,10 @@ def test_restitution_does_not_depend_on_impact_speed(speed):
     assert m["restitution_measured"] == pytest.approx(0.5, rel=0.02)
 
 
-def test_flat_three_sphere_clump_keeps_bulk_restitution():
-    """Three contacts at once (a flat clump landing flat) must still bounce with the input e (within 5 %)."""
-    m = run("impact", {"target": "wall", "particle": "triplet"}, with_pairs(restitution=0.5))
+@pytest.mark.parametrize("target", ["wall", "sphere"])
+def test_flat_three_sphere_clump_keeps_bulk_restitution(target):
+    """Three contacts at once (a flat clump landing flat; two flat clumps meeting face to face) bounce with e (5 %)."""
+    m = run("impact", {"target": target, "particle": "triplet"}, with_pairs(restitution=0.5))
     assert m["restitution_measured"] == pytest.approx(0.5, rel=0.05)
 
 
