@@ -17,7 +17,7 @@ import numpy as np
 from . import __version__
 from .materials import materials_from_config
 from .scenes import RunContext, SceneResult, load_scene
-from .simulation import DEFAULT_RAYLEIGH_FRACTION, SimulationBlowUp
+from .simulation import DEFAULT_RAYLEIGH_FRACTION, SimulationBlowUp, validate_rayleigh_fraction
 
 
 class Progress:
@@ -119,23 +119,24 @@ def run_scene(
 
     output_dir = Path(output_dir)
     materials = materials_from_config(material)
+    validate_rayleigh_fraction(rayleigh_fraction)
     scene_cls = load_scene(scene)
     solver = dict(solver or {})
     _check_writable(output_dir)
-    recorder = make_recorder(output_dir / "run.rrd", enabled=bool(rerun))
     ctx = RunContext(
         materials=materials,
         rayleigh_fraction=rayleigh_fraction,
         seed=int(seed),
         device=device,
         output_dir=output_dir,
-        recorder=recorder,
+        recorder=None,
         progress=Progress(progress_interval_s),
         max_speed_m_s=float(solver.pop("max_speed_m_s", 50.0)),
         log_interval_s=float(log_interval_s),
         solver_options=solver,
     )
     instance = scene_cls(scene_params, ctx)  # validates
+    recorder = ctx.recorder = make_recorder(output_dir / "run.rrd", enabled=bool(rerun))
     t0 = time.perf_counter()
     interrupted = False
     try:
@@ -154,7 +155,8 @@ def run_scene(
         "seed": int(seed),
         "complete": bool(result.complete),
         "error": result.error,
-        "n_particles": int(sim.model.active_mask().sum()) if sim is not None else 0,
+        "n_particles": int(sim.model.n_bodies) if sim is not None else 0,  # simulated (inserted) in all
+        "n_particles_at_end": int(sim.model.active_mask().sum()) if sim is not None else 0,
         "sim_time_s": float(sim.time) if sim is not None else 0.0,
         "wall_time_s": wall,
         "steps": int(sim.steps) if sim is not None else 0,

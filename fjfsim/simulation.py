@@ -24,13 +24,18 @@ class SimulationBlowUp(RuntimeError):
         self.step, self.time, self.body = step, time, body
 
 
+def validate_rayleigh_fraction(rayleigh_fraction) -> float:
+    """The time-step fraction, checked to lie in (0, 0.5]."""
+    return check_range("timestep.rayleigh_fraction", rayleigh_fraction, 0.0, MAX_STABLE_RAYLEIGH_FRACTION, low_open=True)
+
+
 def time_step(model: Model, rayleigh_fraction: float, materials=None, min_radius: float | None = None) -> float:
     """dt = fraction x min over particle materials of the Rayleigh time step of the smallest sphere element [s].
 
     ``min_radius`` overrides the smallest radius (a factory knows its smallest
     possible sphere before inserting any).  The fraction must lie in (0, 0.5].
     """
-    f = check_range("timestep.rayleigh_fraction", rayleigh_fraction, 0.0, MAX_STABLE_RAYLEIGH_FRACTION, low_open=True)
+    f = validate_rayleigh_fraction(rayleigh_fraction)
     r = min_radius if min_radius is not None else model.min_radius
     if not (r > 0 and math.isfinite(r)):
         raise ValueError("cannot size the time step: the model has no sphere yet and no min_radius was given")

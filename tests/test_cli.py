@@ -55,7 +55,7 @@ def test_bad_parameter_stops_before_simulating(tmp_path, override, message):
     proc = fjfsim("+scene=incline", override, f"hydra.run.dir={tmp_path / 'x'}", cwd=tmp_path, check=False)
     assert proc.returncode != 0
     assert message in proc.stderr
-    assert not (tmp_path / "x" / "results.json").exists()
+    assert not (tmp_path / "x" / "results.json").exists() and not (tmp_path / "x" / "run.rrd").exists()
 
 
 def test_unknown_scene_lists_the_choices(tmp_path):
@@ -143,3 +143,24 @@ def test_ctrl_c_leaves_incomplete_results_and_a_readable_recording(tmp_path):
     assert 0 < results["sim_time_s"] < 100
     verify = subprocess.run([sys.executable, "-m", "rerun", "rrd", "verify", str(out / "run.rrd")], capture_output=True, text=True)
     assert verify.returncode == 0, verify.stderr
+
+
+def test_measure_task_reads_a_heap_exported_by_another_code(tmp_path):
+    """A cone of spheres written as an EDEM/LIGGGHTS-style CSV in millimetres is measured like a simulated heap."""
+    rng = np.random.default_rng(0)
+    angle = np.radians(30.0)
+    rows = []
+    for _ in range(4000):  # spheres with centres under a 30 degree cone of base radius 150 mm, radius 10 mm
+        r = 150 * np.sqrt(rng.random())
+        a = 2 * np.pi * rng.random()
+        top = (150 - r) * np.tan(angle)
+        rows.append((r * np.cos(a), r * np.sin(a), rng.random() * top, 10.0))
+    for k in range(400):  # a dense outer layer touching the cone surface
+        a, r = 2 * np.pi * k / 400 * 7.0, 150 * (k + 0.5) / 400
+        rows.append((r * np.cos(a), r * np.sin(a), (150 - r) * np.tan(angle) - 10.0 / np.cos(angle) + 10.0, 10.0))
+    path = tmp_path / "heap.csv"
+    path.write_text("x,y,z,radius\n" + "\n".join(",".join(f"{v:.4f}" for v in row) for row in rows))
+    proc = fjfsim("task=measure", f"task.file={path}", "task.length_unit_m=0.001", f"hydra.run.dir={tmp_path / 'm'}", cwd=tmp_path)
+    result = json.loads((tmp_path / "m" / "measurement.json").read_text())
+    assert len(result["angles_deg"]) == 4
+    assert 20.0 < result["angle_of_repose_deg"] < 32.0  # a rough synthetic heap; accuracy is tested in test_measure_repose

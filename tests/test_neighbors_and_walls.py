@@ -145,3 +145,29 @@ def test_lifting_plate_carries_a_resting_sphere():
     sim.run(0.5)
     assert sim.body("velocity")[0, 2] == pytest.approx(0.05, rel=0.02)
     assert model.wall_arrays.position.numpy()[0, 2] == pytest.approx(0.05 * 0.5, rel=0.01)
+
+
+def test_turntable_carries_a_resting_clump_around():
+    """A wall rotating at omega about z: static friction makes a clump that cannot roll move at omega x r.
+
+    (A sphere would not: a ball on a turntable rolls on circles at 2/7 omega.)
+    """
+    from fjfsim_scenes.impact import flat_triplet
+
+    mats = paper_calibrated_materials()
+    b = ModelBuilder(mats)
+    b.add_wall(Wall.from_trimesh("turntable", two_triangle_floor(), "steel"))
+    r_orbit = 0.05
+    b.add_clump(flat_triplet(0.008), "fjf", (r_orbit, 0, 0.0079))
+    model = b.finalize("cpu")
+    sim = Simulation(model, Solver(model, time_step(model, 0.11)))
+    sim.run(0.05)
+    omega = 2.0
+    sim.solver.set_wall_motion("turntable", angular_velocity=(0, 0, omega))
+    sim.run(0.3)
+    x, v = sim.body("position")[0], sim.body("velocity")[0]
+    assert np.linalg.norm(x[:2]) == pytest.approx(r_orbit, rel=0.02)
+    np.testing.assert_allclose(v[:2], np.cross([0, 0, omega], x)[:2], atol=0.02 * omega * r_orbit)
+    assert sim.body("angular_velocity")[0, 2] == pytest.approx(omega, rel=0.02)
+    q = model.wall_arrays.orientation.numpy()[0]
+    assert 2 * np.arctan2(q[2], q[3]) == pytest.approx(omega * 0.3, rel=0.01)  # the wall turned by omega t

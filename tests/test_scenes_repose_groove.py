@@ -2,9 +2,10 @@
 
 The tiny repose heap (100 fruit) is far smaller than the paper's (2000 fruit), so its angle is not the
 paper's 29.85 deg: with the paper-calibrated materials (rolling friction 0.045 / 0.035) a heap this small
-slumps to about two fruit layers and reads 5-10 deg.  The tests check what must hold at any size: four
-finite flank angles of a heap (positive, well below a column's 90 deg), the same seed giving the same
-numbers, and a steeper heap when rolling is resisted more.
+slumps to about two fruit layers and reads a few degrees to about 10 deg (a 600-fruit heap lifted at
+the paper's 20 mm/s reads 29 deg, see configs/scene/repose.yaml).  The tests check what must hold at
+any size: four finite flank angles of a heap (positive, well below a column's 90 deg), the same seed
+giving the same numbers, and a steeper heap when rolling is resisted more.
 """
 
 import math

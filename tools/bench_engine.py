@@ -31,7 +31,7 @@ def build(case: str, seed: int, device: str):
     from fjfsim import shapes
     from fjfsim.materials import paper_calibrated_materials
     from fjfsim.model import ModelBuilder, Wall
-    from fjfsim.simulation import Simulation, time_step
+    from fjfsim.simulation import DEFAULT_RAYLEIGH_FRACTION, Simulation, time_step
     from fjfsim.solver import Solver
 
     rng = np.random.default_rng(seed)
@@ -63,7 +63,7 @@ def build(case: str, seed: int, device: str):
                     b.add_clump(shapes.sphere(rng.uniform(0.008, 0.012)), "fjf", c)
                 k += 1
     model = b.finalize(device)
-    sim = Simulation(model, Solver(model, time_step(model, 0.22)), check_interval=500)
+    sim = Simulation(model, Solver(model, time_step(model, DEFAULT_RAYLEIGH_FRACTION)), check_interval=500)
     return sim
 
 

@@ -9,7 +9,7 @@ first-order response surface where it has no data, and a factor without effect g
 weight), a Matern 5/2 term with one length scale per factor (ARD), and white noise
 (the seed-to-seed scatter of a DEM run; replicates at one point inform it). Targets are
 standardised; the log hyperparameters are fitted by maximising the log marginal likelihood plus
-weak log-normal priors (L-BFGS-B, several starts), which keeps the fit sane with a handful of
+weak log-normal priors (BFGS, several starts), which keeps the fit sane with a handful of
 points. Predictions are of the latent, noise-free response and its standard deviation.
 """
 
@@ -64,10 +64,15 @@ class GaussianProcess:
         prior_mean = np.array([_PRIOR[n][0] for n in names])
         prior_sd = np.array([_PRIOR[n][1] for n in names])
         bounds = [tuple(np.log(_BOUNDS[n])) for n in names]
+        lower, upper = np.array(bounds).T
 
         def objective(theta):
-            value, grad = self._neg_log_posterior(theta, z)
-            return value + 0.5 * np.sum(((theta - prior_mean) / prior_sd) ** 2), grad + (theta - prior_mean) / prior_sd**2
+            # log posterior + a steep quadratic wall outside the bounds (BFGS is unconstrained; it runs
+            # in NumPy, where L-BFGS-B's compiled core pays BLAS threading costs on such tiny problems)
+            value, grad = self._neg_log_posterior(np.clip(theta, lower, upper), z)
+            outside = np.minimum(theta - lower, 0.0) + np.maximum(theta - upper, 0.0)
+            value += 0.5 * np.sum(((theta - prior_mean) / prior_sd) ** 2) + 50.0 * np.sum(outside**2)
+            return value, grad + (theta - prior_mean) / prior_sd**2 + 100.0 * outside
 
         rng = np.random.default_rng(self.seed)
         extra = [] if theta0 is None or len(theta0) != len(names) else [np.asarray(theta0, dtype=float)]
@@ -75,10 +80,10 @@ class GaussianProcess:
                                          [b[0] for b in bounds], [b[1] for b in bounds]) for _ in range(self.restarts)]
         best = None
         for start in starts:
-            result = optimize.minimize(objective, start, jac=True, method="L-BFGS-B", bounds=bounds)
+            result = optimize.minimize(objective, start, jac=True, method="BFGS", options={"gtol": 1e-4})
             if best is None or result.fun < best.fun:
                 best = result
-        self.theta_ = best.x
+        self.theta_ = np.clip(best.x, lower, upper)
         self._factorise(self.theta_, z)
         return self
 
@@ -102,9 +107,9 @@ class GaussianProcess:
         x = np.atleast_2d(np.asarray(x, dtype=float))
         cross = self._kernel(self.theta_, x, self.x_)
         mean = cross @ self.alpha_
-        v = linalg.solve_triangular(self.chol_, cross.T, lower=True)
+        v = cross @ self.chol_inv_.T  # = (L^-1 cross^T)^T
         prior_var = self._prior_diag(self.theta_, x)
-        var = np.maximum(prior_var - np.sum(v * v, axis=0), 1e-12)
+        var = np.maximum(prior_var - np.sum(v * v, axis=1), 1e-12)
         return self.y_mean_ + self.y_scale_ * mean, self.y_scale_ * np.sqrt(var)
 
     # -- internals -----------------------------------------------------------------------------
@@ -135,6 +140,7 @@ class GaussianProcess:
         k = self._kernel(theta, self.x_, self.x_) + (self._noise_var(theta) + 1e-8) * np.eye(len(z))
         self.chol_ = linalg.cholesky(k, lower=True)
         self.alpha_ = linalg.cho_solve((self.chol_, True), z)
+        self.chol_inv_ = linalg.solve_triangular(self.chol_, np.eye(len(z)), lower=True)
 
     def _neg_log_posterior(self, theta, z):
         """Negative log marginal likelihood and its gradient in the log hyperparameters."""

@@ -133,6 +133,26 @@ class RayExecutor:
         pass
 
 
+def make_executor(kind: str, n_jobs: int = 2, options: Mapping | None = None):
+    """An executor by name: "local" (None: the simulator makes a process pool of ``n_jobs``),
+    "submitit" (SLURM; ``options`` go to ``AutoExecutor.update_parameters``, ``folder`` to its
+    constructor) or "ray" (``options``: ``address`` and ``ray.remote`` options)."""
+    options = dict(options or {})
+    if kind == "local":
+        if options:
+            raise ValueError(f"the local executor takes no options, got {sorted(options)}")
+        return None
+    if kind == "submitit":
+        import submitit
+
+        executor = submitit.AutoExecutor(folder=options.pop("folder", "outputs/submitit"))
+        executor.update_parameters(**options)
+        return executor
+    if kind == "ray":
+        return RayExecutor(options.pop("address", "auto"), **options)
+    raise ValueError(f"executor must be 'local', 'submitit' or 'ray', got {kind!r}")
+
+
 @dataclass(frozen=True)
 class Failure:
     """A simulation that failed twice: which point, which seed, why."""

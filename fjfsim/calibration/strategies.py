@@ -48,7 +48,14 @@ from fjfsim.calibration.analysis import (
     screening_anova,
     solve_for_target,
 )
-from fjfsim.calibration.design import Factor, FactorSpace, central_composite, plackett_burman, steepest_ascent_path
+from fjfsim.calibration.design import (
+    Factor,
+    FactorSpace,
+    box_behnken,
+    central_composite,
+    plackett_burman,
+    steepest_ascent_path,
+)
 from fjfsim.calibration.gp import GaussianProcess
 from fjfsim.calibration.paper_tables import _plain as plain
 from fjfsim.calibration.simulator import Observable, Simulator, material_at
@@ -95,7 +102,8 @@ class FactorSpec:
     center: float | None = None
 
     def factor(self) -> Factor:
-        return Factor(self.label, float(self.low), float(self.high), None if self.center is None else float(self.center))
+        center = None if self.center is None else float(self.center)
+        return Factor(self.label, float(self.low), float(self.high), center)
 
 
 def factors_from_config(section: Mapping, use: Sequence[str] | None = None) -> list[FactorSpec]:
@@ -110,7 +118,8 @@ def factors_from_config(section: Mapping, use: Sequence[str] | None = None) -> l
         entry = section[label]
         extra = set(entry) - {"path", "low", "high", "center"}
         if extra or not {"path", "low", "high"} <= set(entry):
-            raise CalibrationError(f"factor {label}: needs path, low, high (and optionally center), got {sorted(entry)}")
+            raise CalibrationError(f"factor {label}: needs path, low, high (and optionally center), "
+                                   f"got {sorted(entry)}")
         specs.append(FactorSpec(label, str(entry["path"]), float(entry["low"]), float(entry["high"]),
                                 None if entry.get("center") is None else float(entry["center"])))
     return specs
@@ -260,7 +269,8 @@ class PaperSettings:
 
 
 def paper(simulator: Simulator, factors: Sequence[FactorSpec], target: float, *, tolerance: float = 0.5,
-          observable: str | None = None, verification_seeds: int = 5, settings: PaperSettings = PaperSettings()) -> dict:
+          observable: str | None = None, verification_seeds: int = 5,
+          settings: PaperSettings = PaperSettings()) -> dict:
     """The paper's workflow end to end (see the module docstring); returns the result dict."""
     s = settings
     obs = simulator.observable(observable)
@@ -447,25 +457,31 @@ def _largest_physical_half_range(base: Mapping, path: str, centre: float, half: 
 class BayesSettings:
     """Settings of :func:`bayes`."""
 
-    n_init: int = 6
+    n_init: int = 4
     """Initial runs: the centre twice (two seeds: a first estimate of the noise), then a Latin
     hypercube over the coded box."""
     replicates: int = 1
     """Seeds per exploration run."""
     max_simulations: int = 60
-    verify_ratio: float = 0.7
+    verify_ratio: float = 0.6
     """Verify at the proposal once P(pass) >= verify_ratio x the best P(pass) the noise allows."""
     centre_weight: float = 0.02
     """Preference for settings near the centre of the ranges among equally good ones."""
     candidates: int = 2048
     noise_sd: float | None = None
     """Seed-to-seed SD of the response; None: fitted by the Gaussian process."""
+    verify_batch: int = 2
+    """Verification seeds run at a time (the local cores); between batches a verification that can
+    no longer pass is abandoned."""
+    abort_probability: float = 0.05
+    """Abandon a verification when the chance that its final mean passes drops below this."""
     seed: int = 0
     """Seed of the initial design and of the candidate points (not of the simulations)."""
 
 
 def bayes(simulator: Simulator, factors: Sequence[FactorSpec], target: float, *, tolerance: float = 0.5,
-          observable: str | None = None, verification_seeds: int = 5, settings: BayesSettings = BayesSettings()) -> dict:
+          observable: str | None = None, verification_seeds: int = 5,
+          settings: BayesSettings = BayesSettings()) -> dict:
     """Gaussian-process Bayesian optimisation of |mean response - target| (see the module docstring).
 
     Each step fits the GP to every run so far, then maximises over the coded box the probability
@@ -491,6 +507,9 @@ def bayes(simulator: Simulator, factors: Sequence[FactorSpec], target: float, *,
     if _check_count("max_simulations", s.max_simulations, 1) < s.n_init * s.replicates + verification_seeds:
         raise CalibrationError(f"max_simulations {s.max_simulations} cannot hold the initial design "
                                f"({s.n_init} x {s.replicates}) and one verification ({verification_seeds})")
+    _check_count("verify_batch", s.verify_batch, 1)
+    if not 0 <= s.abort_probability < 1:
+        raise CalibrationError(f"abort_probability must be in [0, 1), got {s.abort_probability}")
     if not 0 < s.verify_ratio <= 1:
         raise CalibrationError(f"verify_ratio must be in (0, 1], got {s.verify_ratio}")
     if s.noise_sd is not None:
@@ -589,14 +608,16 @@ def bayes(simulator: Simulator, factors: Sequence[FactorSpec], target: float, *,
                 "gp_sd": float(sd[0]), "noise_sd": noise, "p_pass": p_pass, "p_pass_ceiling": ceiling,
                 "kind": "verify" if verify else "explore"}
         if verify:
-            verification = _verification(simulator, paths, space.to_actual(proposal), verification_seeds, target,
-                                         tolerance, predicted=float(m[0]))
+            verification = _staged_verification(
+                simulator, paths, space.to_actual(proposal), verification_seeds, target, tolerance, float(m[0]),
+                float(sd[0]), noise, seeds_run[at], s.verify_batch, s.abort_probability)
             fresh = verification["responses"][seeds_run[at]:]
             obs_x.extend([proposal] * int(np.isfinite(fresh).sum()))
             obs_y.extend(fresh[np.isfinite(fresh)])
-            seeds_run[at] = max(seeds_run[at], verification_seeds)
+            seeds_run[at] = max(seeds_run[at], len(verification["responses"]))
             verified_at = proposal
-            step |= {"responses": verification["responses"], "mean": verification["mean"], "met": verification["met"]}
+            step |= {"responses": verification["responses"], "new_responses": fresh, "mean": verification["mean"],
+                     "met": verification["met"], "aborted": verification["aborted"]}
             iterations.append(step)
             if verification["met"]:
                 break
@@ -604,7 +625,7 @@ def bayes(simulator: Simulator, factors: Sequence[FactorSpec], target: float, *,
         else:
             run = simulate(proposal, s.replicates, seeds_run[at])
             seeds_run[at] += s.replicates
-            step |= {"responses": run["responses"][0], "seeds": run["seeds"][0]}
+            step |= {"responses": run["responses"][0], "new_responses": run["responses"][0], "seeds": run["seeds"][0]}
             iterations.append(step)
     if verification is None or not verification["met"]:
         result["stopped"] = f"simulation budget of {s.max_simulations} reached before a verification passed"
@@ -623,6 +644,46 @@ def bayes(simulator: Simulator, factors: Sequence[FactorSpec], target: float, *,
     result["simulations"] = tally.counts()
     result["failures"] = tally.failures()
     return plain(result)
+
+
+def _staged_verification(simulator: Simulator, paths, point: np.ndarray, seeds: int, target: float, tolerance: float,
+                         gp_mean: float, gp_sd: float, noise_sd: float, already: int, batch: int,
+                         abort_probability: float) -> dict:
+    """Verification with ``seeds`` seeds at ``point``, run ``batch`` seeds at a time (``already``
+    seeds there are reused), abandoned as soon as the chance that the final mean lands within the
+    tolerance drops below ``abort_probability``.
+
+    That chance: the latent mean f has the GP's N(gp_mean, gp_sd^2) (which already holds the runs made
+    before), updated with the new runs (noise SD ``noise_sd``); the final mean is
+    (sum of the m runs + (seeds - m) f + noise) / seeds."""
+    done = min(already, seeds)
+    values = simulator(paths, point[None, :], done)[0] if done else np.zeros(0)
+    aborted = False
+    while done < seeds:
+        add = min(batch, seeds - done)
+        values = np.concatenate([values, simulator(paths, point[None, :], add, seed_offset=done)[0]])
+        done += add
+        new = values[already:]
+        new = new[np.isfinite(new)]
+        precision = 1 / gp_sd**2 + len(new) / noise_sd**2
+        f_mean = (gp_mean / gp_sd**2 + new.sum() / noise_sd**2) / precision
+        rest = seeds - done
+        if rest == 0 or not np.all(np.isfinite(values)):
+            break
+        final_mean = (values.sum() + rest * f_mean) / seeds
+        final_sd = math.sqrt(rest**2 / precision + rest * noise_sd**2) / seeds
+        if float(_p_within(np.array([final_mean]), np.array([final_sd]), target, tolerance)[0]) < abort_probability:
+            aborted = True
+            break
+    if not aborted and done == seeds:
+        result = _verification(simulator, paths, point, seeds, target, tolerance, predicted=gp_mean)
+        return result | {"aborted": False}
+    ok = values[np.isfinite(values)]
+    mean = float(ok.mean()) if len(ok) else float("nan")
+    return {"seeds": simulator.seeds(len(values)), "responses": values, "completed": int(len(ok)), "mean": mean,
+            "sd": float(ok.std(ddof=1)) if len(ok) > 1 else None, "error": mean - target,
+            "relative_error_pct": 100 * (mean - target) / target, "predicted": gp_mean, "target": target,
+            "tolerance": tolerance, "met": False, "aborted": aborted}
 
 
 def _expected_improvement(offset: np.ndarray, sd: np.ndarray, best: float) -> np.ndarray:
@@ -692,7 +753,8 @@ def _spread(coded: np.ndarray, space: FactorSpace, labels) -> dict:
     out = {"volume_fraction": len(coded) / _RNG_SAMPLES, "sample_count": int(len(coded))}
     if len(coded):
         actual = space.to_actual(coded)
-        out |= {"actual_min": dict(zip(labels, actual.min(axis=0))), "actual_max": dict(zip(labels, actual.max(axis=0))),
+        out |= {"actual_min": dict(zip(labels, actual.min(axis=0))),
+                "actual_max": dict(zip(labels, actual.max(axis=0))),
                 "coded_sd": dict(zip(labels, coded.std(axis=0)))}
     return out
 
@@ -792,8 +854,11 @@ class MultiSettings:
     """Settings of :func:`multi`."""
 
     design: str = "ccd"
-    """"ccd" (rotatable central composite) or "box_behnken"."""
+    """"ccd" (rotatable central composite, inscribed: axial runs at the range limits), "box_behnken"
+    or "lhs" (Latin hypercube of ``n_runs`` points in the cube, plus ``n_center`` centre runs)."""
     n_center: int = 6
+    n_runs: int = 20
+    """Runs of the "lhs" design."""
     replicates: int = 1
     reduce_model: bool = False
     weight_centre: float = 1e-3
@@ -824,17 +889,18 @@ def multi(simulator: Simulator, factors: Sequence[FactorSpec], measurements: Seq
     _check_count("replicates", s.replicates, 1)
     try:
         if s.design == "ccd":
-            design = central_composite(k, "rotatable", _check_count("n_center", s.n_center, 0))
+            design = central_composite(k, "rotatable", _check_count("n_center", s.n_center, 0))  # scaled below
         elif s.design == "box_behnken":
-            from fjfsim.calibration.design import box_behnken
-
             design = box_behnken(k, _check_count("n_center", s.n_center, 0))
+        elif s.design == "lhs":
+            lhs = qmc.LatinHypercube(d=k, rng=np.random.default_rng(s.seed)).random(_check_count("n_runs", s.n_runs, 1))
+            design = np.vstack([2 * lhs - 1, np.zeros((_check_count("n_center", s.n_center, 0), k))])
         else:
-            raise CalibrationError(f"design must be 'ccd' or 'box_behnken', got {s.design!r}")
+            raise CalibrationError(f"design must be 'ccd', 'box_behnken' or 'lhs', got {s.design!r}")
     except ValueError as exc:
         raise CalibrationError(f"bad design settings: {exc}") from None
+    design = design / max(float(np.max(np.abs(design))), 1.0)  # inscribed: every run inside the ranges
     _check_design_fits(design, labels, f"{s.design} design of {k} factors")
-    radius = float(np.max(np.abs(design)))
     design_space = FactorSpace(tuple(Factor(f.name, f.low, f.high, f.linear_center) for f in space.factors))
     actual = design_space.to_actual(design)
     for i, spec in enumerate(factors):

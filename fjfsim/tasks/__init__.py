@@ -6,7 +6,10 @@ from importlib import import_module
 
 TASKS = {
     "simulate": "fjfsim.tasks.simulate",
+    "calibrate": "fjfsim.tasks.calibrate",
+    "paper_tables": "fjfsim.tasks.paper_tables",
     "collect": "fjfsim.tasks.collect",
+    "measure": "fjfsim.tasks.measure",
 }
 
 

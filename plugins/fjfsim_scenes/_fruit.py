@@ -2,20 +2,23 @@
 
 from __future__ import annotations
 
+import yaml
+
 from fjfsim.factory import JujubeSizes
 from fjfsim.materials import ParameterError
 
-# The paper's measured size distribution (its Figure 1) is not in the text (ERRATA item 8).
-# These values are an ASSUMPTION for a grey jujube (length 30 mm, width 22 mm), not measured data;
-# every one is overridable as scene.sizes.<key>.
-DEFAULT_SIZES = {
-    "length_mean_m": 0.030,
-    "length_sd_m": 0.002,
-    "width_mean_m": 0.022,
-    "width_sd_m": 0.0015,
-    "truncate_sd": 2.0,
-    "n_spheres": 5,
-}
+def scene_defaults(scene: str) -> dict:
+    """The defaults of a built-in scene: its shipped ``configs/scene/<scene>.yaml`` (the one place they are set)."""
+    from importlib.resources import files
+
+    values = yaml.safe_load((files("fjfsim_scenes.configs") / "scene" / f"{scene}.yaml").read_text())
+    values.pop("name", None)
+    return values
+
+
+# The paper's measured size distribution (its Figure 1) is not in the text (ERRATA item 8): the shipped
+# values (length 30 +- 2 mm, width 22 +- 1.5 mm) are an ASSUMPTION, not measured data; scene.sizes.<key> overrides.
+DEFAULT_SIZES = scene_defaults("repose")["sizes"]
 
 
 def fruit_sizes(section) -> JujubeSizes:

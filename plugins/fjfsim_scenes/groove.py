@@ -43,32 +43,12 @@ from fjfsim.measure.flow import OutletCrossingDetector, mass_flow_rate
 from fjfsim.model import ModelBuilder, Wall
 from fjfsim.scenes import Scene, SceneResult
 
-from ._fruit import check_keys, fruit_sizes, int_param
+from ._fruit import check_keys, fruit_sizes, int_param, scene_defaults
 from ._geometry import rotate, tilt_about_y
 
 MIN_BATCH = 5  # fewer fruit cannot give a steady window of >= 3 events
 
-DEFAULTS = {
-    "incline_deg": 25.0,
-    "n_particles": 300,
-    "chute_length_m": 1.0,
-    "chute_width_m": 0.12,
-    "side_wall_height_m": 0.10,
-    "reservoir_length_m": 0.30,
-    "reservoir_height_m": 0.30,
-    "gate_speed_m_s": 1.0,
-    "generation_rate_per_s": 5000.0,
-    "packing_fraction": 0.55,
-    "settle_ke_per_fruit_j": 1.0e-5,
-    "min_settle_s": 0.1,
-    "max_settle_s": 2.0,
-    "sample_interval_s": 0.002,
-    "removal_distance_m": 0.05,
-    "stall_time_s": 1.0,
-    "max_discharge_s": 20.0,
-    "window_fractions": [0.1, 0.9],
-    "sub_window_count": 5,
-}
+DEFAULTS = {k: v for k, v in scene_defaults("groove").items() if k != "sizes"}
 
 
 def rectangle(corners) -> tuple[np.ndarray, np.ndarray]:

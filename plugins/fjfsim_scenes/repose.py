@@ -37,7 +37,7 @@ from fjfsim.measure.repose import angle_of_repose
 from fjfsim.model import ModelBuilder, Wall
 from fjfsim.scenes import Scene, SceneResult
 
-from ._fruit import check_keys, fruit_sizes, int_param
+from ._fruit import check_keys, fruit_sizes, int_param, scene_defaults
 
 
 def open_tube(inner_radius: float, height: float, segments: int = 48) -> trimesh.Trimesh:
@@ -85,27 +85,7 @@ def disc(radius: float, spacing: float = 0.04, segments: int = 128) -> trimesh.T
     return trimesh.Trimesh(np.column_stack([xy, np.zeros(len(xy))]), faces, process=False)
 
 
-DEFAULTS = {
-    "n_particles": 2000,
-    "generation_rate_per_s": 1000.0,
-    "disc_diameter_m": 0.45,
-    "cylinder_inner_diameter_m": 0.25,
-    "cylinder_height_m": 0.85,
-    "cylinder_segments": 48,
-    "fill_region_height_m": 0.2,
-    "packing_fraction": 0.55,
-    "lift_speed_m_s": 0.02,
-    "lift_clearance_m": 0.01,
-    "settle_ke_per_fruit_j": 2.0e-6,
-    "min_settle_s": 0.2,
-    "max_fill_settle_s": 3.0,
-    "max_final_settle_s": 8.0,
-    "removal_depth_m": 0.02,
-    "update_interval_s": 0.005,
-    "crest_fraction": 0.2,
-    "toe_fraction": 0.2,
-    "pixel_size_m": None,
-}
+DEFAULTS = {k: v for k, v in scene_defaults("repose").items() if k != "sizes"}
 
 
 class ReposeScene(Scene):

@@ -1,0 +1,14 @@
+# Keys every calibration strategy shares (merged into calibration/<strategy>.yaml).
+use: null                 # factor labels to calibrate, e.g. [A, D, G]; null: every factor of the table
+verification_seeds: 5     # seeds of the verification runs at the optimum
+store: outputs/fjfsim_results.sqlite   # SQLite result store shared by runs and strategies; null: none
+retry_failed: false       # rerun simulations the store holds as failed
+n_jobs: 2                 # simulations at once on local cores (1: in this process)
+# executor: how design points run. "local": a process pool of n_jobs workers. For a cluster, "submitit"
+# sends each simulation to SLURM (the library behind hydra-submitit-launcher; options go to
+# AutoExecutor.update_parameters, e.g. {slurm_partition: gpu, gpus_per_node: 1, timeout_min: 60}), and
+# "ray" runs each as a Ray task (ray.init(address); options to ray.remote, e.g. {num_gpus: 1}).
+executor: local
+executor_options: {}
+simulator: scene          # scene: DEM runs via fjfsim.runner.run_scene; synthetic: a cheap response surface (demo)
+material_dir: null        # also write the calibrated material here (e.g. <my_configs>/material), see the report

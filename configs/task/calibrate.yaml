@@ -1,0 +1,6 @@
+# Calibrate material parameters: fjfsim task=calibrate calibration=<paper|bayes|multi> +scene=repose
+# Writes calibration.json, calibration.md with plots and <material_name>.yaml into Hydra's run dir.
+defaults:
+  - /calibration@_global_.calibration: paper
+
+name: calibrate

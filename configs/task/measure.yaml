@@ -1,0 +1,10 @@
+# Measure the angle of repose of a heap saved as a final state (final_state.npz of any fjfsim run) or as a
+# sphere CSV (x,y,z,radius[,clump_id]) exported from another code, the same way the repose scene does.
+#   fjfsim task=measure task.file=outputs/simulate/<run>/final_state.npz
+#   fjfsim task=measure task.file=heap_edem.csv task.length_unit_m=0.001 task.floor_z_m=0
+name: measure
+file: ???
+length_unit_m: 1.0        # CSV lengths times this = metres (0.001 for a file in mm)
+floor_z_m: 0.0            # height of the support disc's top face
+crest_fraction: 0.2       # top part of the heap height left out of the flank fits
+toe_fraction: 0.2         # bottom part left out

@@ -1,0 +1,110 @@
+"""The calibrate and paper_tables tasks: config composition and end-to-end CLI runs (synthetic simulator)."""
+
+import importlib
+import importlib.util
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+from hydra import compose, initialize_config_module
+from omegaconf import OmegaConf
+
+from fjfsim.calibration.strategies import STRATEGIES, factors_from_config, settings_from_config
+from fjfsim.scenes import available_scenes
+
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def config_module() -> str:
+    """``fjfsim.configs``. With ``python -m pytest`` the checkout comes first on sys.path, and its
+    fjfsim/ has no configs/ (pyproject maps configs/ into the package at install): load it from there."""
+    try:
+        importlib.import_module("fjfsim.configs")
+    except ModuleNotFoundError:
+        spec = importlib.util.spec_from_file_location("fjfsim.configs", ROOT / "configs" / "__init__.py",
+                                                      submodule_search_locations=[str(ROOT / "configs")])
+        module = importlib.util.module_from_spec(spec)
+        sys.modules["fjfsim.configs"] = module
+        spec.loader.exec_module(module)
+    return "fjfsim.configs"
+
+
+def composed(*overrides):
+    with initialize_config_module(config_module=config_module(), version_base="1.3"):
+        return compose(config_name="config", overrides=list(overrides))
+
+
+@pytest.mark.parametrize("strategy", sorted(STRATEGIES))
+def test_every_calibration_config_composes_and_builds_its_settings(strategy):
+    extra = ["calibration.data_file=m.csv"] if strategy == "multi" else []
+    cfg = composed("task=calibrate", f"calibration={strategy}", "+scene=incline", *extra)
+    assert cfg.task.name == "calibrate" and cfg.calibration.name == strategy and cfg.scene.name == "incline"
+    section = OmegaConf.to_container(cfg.calibration, resolve=True)
+    settings_from_config(strategy, section["settings"])
+    factors = factors_from_config(section["factors"], section["use"])
+    assert [f.label for f in factors] == (["A", "D", "G"] if strategy == "multi" else list("ABCDEFGH"))
+    assert section["store"] and section["n_jobs"] == 2 and section["executor"] == "local"
+
+
+def test_calibrate_defaults_to_the_paper_workflow_and_multi_needs_a_data_file():
+    assert composed("task=calibrate").calibration.name == "paper"
+    assert "calibration" not in composed()  # task=simulate has no calibration section
+    cfg = composed("task=calibrate", "calibration=multi")
+    assert OmegaConf.is_missing(cfg.calibration, "data_file")
+
+
+@pytest.mark.skipif("repose" not in available_scenes(), reason="the repose scene is not registered yet")
+def test_calibrate_bayes_with_the_repose_scene_composes():
+    cfg = composed("task=calibrate", "calibration=bayes", "+scene=repose")
+    assert cfg.scene.name == "repose" and cfg.calibration.observable == "angle_of_repose_deg"
+
+
+def test_paper_tables_composes():
+    cfg = composed("task=paper_tables")
+    assert cfg.task.name == "paper_tables"
+
+
+def fjfsim(*args, cwd):
+    return subprocess.run([sys.executable, "-m", "fjfsim.cli", *args], cwd=cwd, capture_output=True, text=True,
+                          timeout=120)
+
+
+def test_cli_paper_tables_writes_json(tmp_path):
+    out = tmp_path / "run"
+    done = fjfsim("task=paper_tables", f"hydra.run.dir={out}", cwd=tmp_path)
+    assert done.returncode == 0, done.stderr
+    results = json.loads((out / "paper_tables.json").read_text())
+    assert {"plackett_burman", "steepest_ascent", "central_composite"} <= set(results)
+    assert (out / "paper_tables.md").exists()
+
+
+def test_cli_calibrate_writes_report_and_a_material_config_that_material_selects(tmp_path):
+    out, configs = tmp_path / "run", tmp_path / "my_configs"
+    done = fjfsim("task=calibrate", "calibration=paper", "+scene.name=repose", "calibration.simulator=synthetic",
+                  "calibration.n_jobs=1", f"calibration.store={tmp_path / 'store.sqlite'}",
+                  f"calibration.material_dir={configs / 'material'}", f"hydra.run.dir={out}", cwd=tmp_path)
+    assert done.returncode == 0, done.stderr
+    result = json.loads((out / "calibration.json").read_text())
+    assert result["strategy"] == "paper" and result["synthetic"] and result["simulations"]["used"] > 30
+    assert {"screening", "steepest_ascent", "ccd"} <= set(result["phases"]) and result["verification"]["completed"] == 5
+    assert {"screening_effects.png", "steepest_ascent.png", "ccd_response_surface.png"} <= set(result["figures"])
+    report = (out / "calibration.md").read_text()
+    assert "## 1. Plackett-Burman screening" in report and "## Verification at the optimum" in report
+    assert (out / "calibrated_paper.yaml").exists()
+    # The written material is a config that material=<name> selects.
+    shown = fjfsim("--config-dir", str(configs), "material=calibrated_paper", "--cfg", "job", cwd=tmp_path)
+    assert shown.returncode == 0, shown.stderr
+    poisson = OmegaConf.create(shown.stdout).material.fjf.poisson
+    assert poisson == pytest.approx(result["optimum"]["actual"]["fjf.poisson"])
+
+
+def test_cli_calibrate_rejects_bad_input_before_simulating(tmp_path):
+    done = fjfsim("task=calibrate", "calibration=bayes", "+scene.name=repose", "calibration.simulator=synthetic",
+                  "calibration.factors.A.high=0.7", "calibration.store=null", f"hydra.run.dir={tmp_path / 'run'}",
+                  cwd=tmp_path)
+    assert done.returncode == 2
+    assert "factor A (fjf.poisson) high: material.fjf.poisson = 0.7 is outside the allowed range" in done.stderr
+    assert not (tmp_path / "run" / "calibration.json").exists()
