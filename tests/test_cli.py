@@ -36,6 +36,21 @@ def test_run_writes_results_final_state_and_recording(tmp_path):
     assert verify.returncode == 0, verify.stderr
 
 
+def test_repose_recording_holds_particles_moving_walls_series_and_the_measurement(tmp_path):
+    from rerun.chunk import RrdReader
+
+    out = tmp_path / "run"
+    proc = fjfsim("+scene=repose", "scene.n_particles=60", "scene.cylinder_inner_diameter_m=0.1", "scene.cylinder_height_m=0.4",
+                  "scene.lift_speed_m_s=0.2", "scene.max_final_settle_s=0.5", "output.log_interval_s=0.02",
+                  f"hydra.run.dir={out}", cwd=tmp_path)
+    assert "angle_of_repose_deg" in proc.stdout and "angles_deg" in proc.stdout
+    paths = {str(p) for p in RrdReader(out / "run.rrd").store().schema().entity_paths()}
+    for expected in ("/world/particles", "/world/walls/cylinder", "/world/walls/disc", "/metrics/kinetic_energy",
+                     "/metrics/particle_count", "/metrics/heap_height"):
+        assert expected in paths, (expected, sorted(paths))
+    assert any(p.startswith("/measurement/view_0") for p in paths) and any(p.startswith("/measurement/view_90") for p in paths)
+
+
 def test_material_override_reaches_the_simulation(tmp_path):
     a = fjfsim("+scene=impact", f"hydra.run.dir={tmp_path / 'a'}", "material.fjf_steel.restitution=0.9",
                "output.rerun=false", cwd=tmp_path)
