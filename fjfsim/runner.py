@@ -6,7 +6,6 @@ Used by the CLI's ``simulate`` task and by calibration/diagnosis, which run many
 from __future__ import annotations
 
 import json
-import math
 import os
 import sys
 import time
@@ -15,6 +14,7 @@ from pathlib import Path
 import numpy as np
 
 from . import __version__
+from .io.jsonable import json_ready
 from .materials import materials_from_config
 from .scenes import RunContext, SceneResult, load_scene
 from .simulation import DEFAULT_RAYLEIGH_FRACTION, SimulationBlowUp, validate_rayleigh_fraction
@@ -52,23 +52,6 @@ def _check_writable(output_dir: Path):
         probe.unlink()
     except OSError as exc:
         raise ValueError(f"output directory {output_dir} is not writable: {exc}") from None
-
-
-def _finite(obj):
-    """Replace non-finite floats by None so results.json never holds NaN/inf."""
-    if isinstance(obj, dict):
-        return {k: _finite(v) for k, v in obj.items()}
-    if isinstance(obj, (list, tuple)):
-        return [_finite(v) for v in obj]
-    if isinstance(obj, (np.floating, float)):
-        return float(obj) if math.isfinite(obj) else None
-    if isinstance(obj, np.integer):
-        return int(obj)
-    if isinstance(obj, np.bool_):
-        return bool(obj)
-    if isinstance(obj, np.ndarray):
-        return _finite(obj.tolist())
-    return obj
 
 
 def write_final_state_of(sim, path: Path, metadata: dict):
@@ -168,7 +151,7 @@ def run_scene(
     }
     if resolved_config is not None:
         results["config"] = resolved_config
-    results = _finite(results)
+    results = json_ready(results)
     if sim is not None and final_state:
         write_final_state_of(sim, output_dir / "final_state.npz", {"scene": scene, "seed": int(seed), "sim_time_s": sim.time})
     recorder.close()

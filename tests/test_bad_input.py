@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 from fjfsim import shapes
-from fjfsim.materials import ContactPair, Material, ParameterError, materials_from_config, paper_calibrated_materials
+from fjfsim.materials import ParameterError, materials_from_config, paper_calibrated_materials
 from fjfsim.model import ModelBuilder
 from fjfsim.simulation import Simulation, SimulationBlowUp, time_step
 from fjfsim.solver import Solver

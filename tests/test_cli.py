@@ -5,7 +5,6 @@ import os
 import subprocess
 import sys
 import textwrap
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -52,7 +51,7 @@ def test_repose_recording_holds_particles_moving_walls_series_and_the_measuremen
 
 
 def test_material_override_reaches_the_simulation(tmp_path):
-    a = fjfsim("+scene=impact", f"hydra.run.dir={tmp_path / 'a'}", "material.fjf_steel.restitution=0.9",
+    fjfsim("+scene=impact", f"hydra.run.dir={tmp_path / 'a'}", "material.fjf_steel.restitution=0.9",
                "output.rerun=false", cwd=tmp_path)
     r = json.loads((tmp_path / "a" / "results.json").read_text())
     assert r["restitution_measured"] == pytest.approx(0.9, rel=0.03)
@@ -175,7 +174,7 @@ def test_measure_task_reads_a_heap_exported_by_another_code(tmp_path):
         rows.append((r * np.cos(a), r * np.sin(a), (150 - r) * np.tan(angle) - 10.0 / np.cos(angle) + 10.0, 10.0))
     path = tmp_path / "heap.csv"
     path.write_text("x,y,z,radius\n" + "\n".join(",".join(f"{v:.4f}" for v in row) for row in rows))
-    proc = fjfsim("task=measure", f"task.file={path}", "task.length_unit_m=0.001", f"hydra.run.dir={tmp_path / 'm'}", cwd=tmp_path)
+    fjfsim("task=measure", f"task.file={path}", "task.length_unit_m=0.001", f"hydra.run.dir={tmp_path / 'm'}", cwd=tmp_path)
     result = json.loads((tmp_path / "m" / "measurement.json").read_text())
     assert len(result["angles_deg"]) == 4
     assert 20.0 < result["angle_of_repose_deg"] < 32.0  # a rough synthetic heap; accuracy is tested in test_measure_repose

@@ -1,7 +1,6 @@
 """Conservation laws: energy of an elastic frictionless gas, angular momentum of a free clump."""
 
 import numpy as np
-import pytest
 import trimesh
 
 from fjfsim import shapes

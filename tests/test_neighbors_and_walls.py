@@ -5,7 +5,6 @@ import pytest
 import trimesh
 
 from fjfsim import shapes
-from fjfsim.contact import hertz_normal_reference
 from fjfsim.materials import effective_young, paper_calibrated_materials
 from fjfsim.model import ModelBuilder, Wall
 from fjfsim.simulation import Simulation, time_step

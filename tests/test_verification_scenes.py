@@ -5,7 +5,6 @@ Each case runs a registered verification scene exactly as ``fjfsim +scene=<name>
 
 import math
 
-import numpy as np
 import pytest
 
 from fjfsim.materials import ContactPair, paper_calibrated_materials

@@ -113,7 +113,6 @@ def main(argv=None):
     for case in a.cases:
         if a.parallel > 1:
             with mp.get_context("spawn").Pool(a.parallel) as pool:
-                t0 = time.perf_counter()
                 res = pool.map(_worker, [(case, a.steps, a.settle, a.seed + i, a.device) for i in range(a.parallel)])
             total = sum(r["sphere_steps_per_s"] for r in res)
             row = dict(res[0], processes=a.parallel, sphere_steps_per_s=total,

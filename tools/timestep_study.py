@@ -19,7 +19,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import math
 import multiprocessing as mp
 import sys
 import time
@@ -50,7 +49,6 @@ def column_row(args) -> dict:
     import warp as wp
 
     wp.config.quiet = True
-    from fjfsim import shapes
     from fjfsim.materials import paper_calibrated_materials
     from fjfsim.model import ModelBuilder, Wall
     from fjfsim.simulation import Simulation, SimulationBlowUp, time_step

@@ -17,6 +17,7 @@ from importlib import resources
 
 import numpy as np
 
+from fjfsim.io.jsonable import json_ready
 from fjfsim.calibration.analysis import (
     CodedRegion,
     ResponseSurface,
@@ -67,7 +68,7 @@ def run(output_dir: pathlib.Path) -> dict:
         *_plot_response_surface(ccd_plot_data, target, output_dir),
     ]
     results["figures"] = [p.name for p in figures]
-    results = _plain(results)
+    results = json_ready(results)
     (output_dir / "paper_tables.json").write_text(json.dumps(results, indent=2, allow_nan=False) + "\n")
     (output_dir / "paper_tables.md").write_text(_markdown(results))
     return results
@@ -351,19 +352,6 @@ def _compare(computed: list[dict], reported: list[dict], anova, response: np.nda
 # -- output --------------------------------------------------------------------------------------
 
 
-def _plain(value):
-    """JSON-ready copy: arrays and tuples to lists, NumPy scalars to Python, non-finite to None."""
-    if isinstance(value, dict):
-        return {str(k): _plain(v) for k, v in value.items()}
-    if isinstance(value, (list, tuple, np.ndarray)):
-        return [_plain(v) for v in value]
-    if isinstance(value, (bool, np.bool_)):
-        return bool(value)
-    if isinstance(value, (int, np.integer)):
-        return int(value)
-    if isinstance(value, (float, np.floating)):
-        return float(value) if math.isfinite(value) else None
-    return value
 
 
 def _fmt(value, digits: int = 4) -> str:

@@ -33,6 +33,8 @@ from pathlib import Path
 
 import numpy as np
 
+from fjfsim.io.jsonable import json_ready
+
 SCHEMA_VERSION = 1
 SIGNIFICANT_DIGITS = 12
 """Numbers in a spec are rounded to this many significant digits, so values that differ only by
@@ -231,7 +233,7 @@ class ResultStore:
             raise ValueError("a 'failed' result needs its error text")
         spec = dict(spec)
         key = simulation_key(spec)
-        results_text = None if results is None else json.dumps(_json_ready(results), allow_nan=False)
+        results_text = None if results is None else json.dumps(json_ready(results), allow_nan=False)
         now = datetime.now(timezone.utc).isoformat(timespec="milliseconds")
 
         def upsert(db: sqlite3.Connection):
@@ -257,16 +259,3 @@ def _row(row) -> StoredResult:
                         int(attempts), created, updated)
 
 
-def _json_ready(value):
-    """Results as JSON can hold them: NumPy values to Python, non-finite floats to None."""
-    if isinstance(value, Mapping):
-        return {str(k): _json_ready(v) for k, v in value.items()}
-    if isinstance(value, (list, tuple, np.ndarray)):
-        return [_json_ready(v) for v in value]
-    if isinstance(value, (bool, np.bool_)):
-        return bool(value)
-    if isinstance(value, (int, np.integer)):
-        return int(value)
-    if isinstance(value, (float, np.floating)):
-        return float(value) if math.isfinite(value) else None
-    return value

@@ -57,7 +57,7 @@ from fjfsim.calibration.design import (
     steepest_ascent_path,
 )
 from fjfsim.calibration.gp import GaussianProcess
-from fjfsim.calibration.paper_tables import _plain as plain
+from fjfsim.io.jsonable import json_ready as plain
 from fjfsim.calibration.simulator import Observable, Simulator, material_at
 from fjfsim.materials import ParameterError, check_range, materials_from_config
 
