@@ -19,6 +19,12 @@ class JujubeSizes:
     The paper's measured distribution (its Figure 1) is not available; the
     defaults used by the scenes are documented assumptions (see configs).
     A sampled width larger than its length is swapped so length >= width.
+
+    Each fruit is the :func:`~fjfsim.shapes.jujube` spheroid of its length and
+    width, or, with ``mesh_file`` (a closed STL/OBJ scan, metres), the clump
+    fitted to that mesh (:func:`~fjfsim.shapes.from_mesh`, ``n_spheres``
+    elements) scaled uniformly to the sampled length (the width then follows
+    the scan's own aspect ratio).
     """
 
     length_mean_m: float
@@ -27,8 +33,12 @@ class JujubeSizes:
     width_sd_m: float
     truncate_sd: float = 2.0
     n_spheres: int = 5
+    mesh_file: str | None = None
 
     def __post_init__(self):
+        if self.mesh_file is not None:
+            template = shapes.from_mesh(self.mesh_file, self.n_spheres, name="scan")
+            object.__setattr__(self, "_template", (template, shapes.length_along_x(template)))
         check_range("sizes.length_mean_m", self.length_mean_m, 0.0, 1.0, low_open=True)
         check_range("sizes.width_mean_m", self.width_mean_m, 0.0, 1.0, low_open=True)
         check_range("sizes.length_sd_m", self.length_sd_m, 0.0, 0.5 * self.length_mean_m)
@@ -52,6 +62,10 @@ class JujubeSizes:
         return np.maximum(L, W), np.minimum(L, W)
 
     def shape(self, length: float, width: float) -> shapes.ClumpShape:
+        """The clump of a fruit of this length and width [m]."""
+        if self.mesh_file is not None:
+            template, template_length = self._template
+            return shapes.scaled(template, length / template_length)
         return shapes.jujube(length, width, self.n_spheres)
 
     def extreme_radii(self) -> tuple[float, float]:

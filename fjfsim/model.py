@@ -87,6 +87,14 @@ class Wall:
     def from_trimesh(cls, name, mesh, material, **kw):
         return cls(name, np.asarray(mesh.vertices, float), np.asarray(mesh.faces, np.int64), material, **kw)
 
+    @classmethod
+    def from_file(cls, name, path, material, scale: float = 1.0, **kw):
+        """A wall from an STL/OBJ/PLY file; ``scale`` converts its units to metres (0.001 for a CAD file in mm)."""
+        import trimesh
+
+        mesh = trimesh.load(str(path), force="mesh")
+        return cls(name, np.asarray(mesh.vertices, float) * scale, np.asarray(mesh.faces, np.int64), material, **kw)
+
 
 class Model:
     """Everything that does not change every step, plus the body/sphere slot storage.

@@ -172,6 +172,18 @@ def from_mesh(mesh, n_spheres: int = 5, name: str = "mesh") -> ClumpShape:
     return ClumpShape(name, offsets, np.asarray(radii, dtype=float), volume, moments.copy())
 
 
+def scaled(shape: ClumpShape, factor: float, name: str | None = None) -> ClumpShape:
+    """The same clump ``factor`` times larger: lengths x s, volume x s^3, inertia per density x s^5."""
+    s = check_range("scale", factor, 0.0, low_open=True)
+    return ClumpShape(name or shape.name, shape.offsets * s, shape.radii * s, shape.volume * s**3, shape.inertia_per_density * s**5)
+
+
+def length_along_x(shape: ClumpShape) -> float:
+    """Extent of the sphere elements along the body's long (x) axis [m]."""
+    x = shape.offsets[:, 0]
+    return float((x + shape.radii).max() - (x - shape.radii).min())
+
+
 def from_spheres(offsets, radii, name: str = "clump", grid: int = 96) -> ClumpShape:
     """A clump whose true shape is the union of the given spheres (offsets [m], radii [m]).
 

@@ -170,3 +170,14 @@ def test_turntable_carries_a_resting_clump_around():
     assert sim.body("angular_velocity")[0, 2] == pytest.approx(omega, rel=0.02)
     q = model.wall_arrays.orientation.numpy()[0]
     assert 2 * np.arctan2(q[2], q[3]) == pytest.approx(omega * 0.3, rel=0.01)  # the wall turned by omega t
+
+
+def test_wall_from_a_cad_file_in_millimetres(tmp_path):
+    path = tmp_path / "plate.stl"
+    plate = trimesh.creation.box(extents=(200.0, 200.0, 10.0))
+    plate.apply_translation((0, 0, -5.0))
+    plate.export(path)
+    wall = Wall.from_file("plate", path, "steel", scale=0.001)
+    assert np.allclose(wall.vertices.max(0), [0.1, 0.1, 0.0]) and len(wall.faces) == 12
+    overlap, delta, _ = resting_overlap(trimesh.Trimesh(wall.vertices, wall.faces), (0.02, 0.01))
+    assert overlap == pytest.approx(delta, rel=0.03)

@@ -148,3 +148,18 @@ def test_particles_leaving_the_domain_are_removed():
     sim = Simulation(model, Solver(model, time_step(model, 0.11)), check_interval=50, domain=((-0.5, -0.5, -1.0), (0.5, 0.5, 1.0)))
     sim.run(0.3)
     assert sim.removed == 1 and sim.model.active_mask().tolist() == [True, False]
+
+
+def test_factory_fruit_from_a_scanned_mesh_scaled_to_the_sampled_length(tmp_path):
+    path = tmp_path / "scan.stl"
+    ellipsoid_mesh(0.016, 0.011, 0.010).export(path)
+    sizes = JujubeSizes(0.030, 0.002, 0.022, 0.0015, n_spheres=4, mesh_file=str(path))
+    template = shapes.from_mesh(path, n_spheres=4)
+    L, W = sizes.sample(np.random.default_rng(0), 3)
+    for length in L:
+        s = sizes.shape(length, 0.0)
+        assert s.n_spheres == 4
+        assert shapes.length_along_x(s) == pytest.approx(length)
+        factor = length / shapes.length_along_x(template)
+        assert s.volume == pytest.approx(template.volume * factor**3)
+        np.testing.assert_allclose(s.inertia_per_density, template.inertia_per_density * factor**5)

@@ -30,7 +30,8 @@ def fruit_sizes(section) -> JujubeSizes:
         raise ParameterError(f"scene.sizes has unknown keys {sorted(unknown)}; known: {sorted(values)}")
     values.update({k: v for k, v in section.items() if v is not None})
     n = int_param("scene.sizes.n_spheres", values.pop("n_spheres"), 1)
-    return JujubeSizes(**{k: float(v) for k, v in values.items()}, n_spheres=n)
+    mesh_file = values.pop("mesh_file", None)
+    return JujubeSizes(**{k: float(v) for k, v in values.items()}, n_spheres=n, mesh_file=mesh_file)
 
 
 def int_param(name: str, value, low: int) -> int:

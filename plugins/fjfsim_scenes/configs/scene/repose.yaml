@@ -42,3 +42,4 @@ sizes:                          # ASSUMPTION: fruit length and width, normal, tr
   width_sd_m: 0.0015
   truncate_sd: 2.0
   n_spheres: 5                  # sphere elements per fruit (on its long axis)
+  mesh_file: null               # a closed STL/OBJ scan of a fruit [m]: each fruit is its fitted clump scaled to its length
