@@ -2,7 +2,7 @@
 defaults:
   - material: paper_calibrated
   - task: simulate
-  - override hydra/launcher: joblib   # multirun (-m) uses both local cores
+  - override hydra/launcher: local    # multirun (-m): joblib on both local cores (configs/hydra/launcher/)
   - _self_
 
 seed: 0            # controls every random choice of a run
@@ -34,5 +34,3 @@ hydra:
     subdir: ${hydra:job.num}
   job:
     chdir: false
-  launcher:
-    n_jobs: 2               # one simulation per core; Warp runs CPU kernels single-threaded

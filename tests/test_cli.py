@@ -178,3 +178,10 @@ def test_measure_task_reads_a_heap_exported_by_another_code(tmp_path):
     result = json.loads((tmp_path / "m" / "measurement.json").read_text())
     assert len(result["angles_deg"]) == 4
     assert 20.0 < result["angle_of_repose_deg"] < 32.0  # a rough synthetic heap; accuracy is tested in test_measure_repose
+
+
+def test_multirun_launchers_compose_local_joblib_by_default_and_slurm_on_request(tmp_path):
+    local = fjfsim("+scene=groove", "--cfg", "hydra", cwd=tmp_path).stdout
+    assert "JoblibLauncher" in local and "n_jobs: 2" in local
+    slurm = fjfsim("hydra/launcher=slurm", "+scene=groove", "--cfg", "hydra", cwd=tmp_path).stdout
+    assert "submitit" in slurm.lower() and "cpus_per_task: 1" in slurm and "n_jobs" not in slurm
