@@ -3,17 +3,12 @@
 # ASSUMPTION (not in the paper, ERRATA item 8): the cylinder's size and the fruit size
 # distribution below; they are config defaults, not measured data.
 #
-# Quick variant for tests and demos (300 fruit, a narrower cylinder, lift at 0.1 m/s; measured 27 s end
-# to end on the 2-core CPU dev machine, where Warp runs CPU kernels on one core):
+# Quick variant for tests and demos (~22 s wall here; a flat heap from the fast lift, not comparable with 29.85 deg):
 #   fjfsim +scene=repose scene.n_particles=300 scene.cylinder_inner_diameter_m=0.12 \
 #          scene.cylinder_height_m=0.6 scene.lift_speed_m_s=0.1
-# Its heap (about 230 fruit, two to three layers, collapsed by the fast lift) is far smaller than the
-# paper's and reads 8-11 deg; do not compare it with the paper's 29.85 deg.
-# A mid-size check at the paper's lift speed,
-#   scene.n_particles=600 scene.cylinder_inner_diameter_m=0.2 scene.cylinder_height_m=0.5,
-# took 244 s end to end and gave 29.2 deg (28.1, 27.8, 31.2, 29.8; seed 0, paper-calibrated materials).
-# The default run (2000 fruit, ~15 s simulated at dt = 83 us) is slow on CPU: 7.9 s simulated in the
-# first 10 min (100-230 steps/s as fruit leave the disc), so expect 20-30 min there.
+# Small real heap at the paper's lift speed (~62 s wall here, 26.8 deg with seed 0), for calibration trials:
+#   fjfsim +scene=repose scene.n_particles=400 scene.cylinder_inner_diameter_m=0.16 \
+#          scene.cylinder_height_m=0.6 scene.disc_diameter_m=0.3
 name: repose
 n_particles: 2000               # fruit generated (paper: 2000)
 generation_rate_per_s: 1000.0   # fruit per second (paper: 1000/s)
