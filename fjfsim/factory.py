@@ -170,11 +170,8 @@ class ParticleFactory:
         if want <= 0:
             return 0
         m = sim.model
-        active = m.active_mask()
-        sphere_body = m.spheres.body.numpy()[: m.n_spheres]
-        keep = active[sphere_body] if m.n_spheres else np.zeros(0, bool)
-        placed_x = list(sim.sphere_positions()[keep].astype(float))
-        placed_r = list(m.spheres.radius.numpy()[: m.n_spheres][keep].astype(float))
+        x, r, _ = sim.active_spheres()
+        placed_x, placed_r = list(x.astype(float)), list(r.astype(float))
         tree = cKDTree(np.asarray(placed_x)) if placed_x else None
         r_max_existing = max(placed_r) if placed_r else 0.0
         new_x, new_r = [], []

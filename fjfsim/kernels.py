@@ -112,20 +112,6 @@ def rotation_quat(omega: wp.vec3, dt: float):
 
 
 @wp.func
-def world_inverse_inertia_times(q: wp.quat, inertia: wp.vec3, v: wp.vec3):
-    """I_world^-1 v = R diag(1/I) R^T v for principal moments ``inertia`` in the body frame."""
-    vb = wp.quat_rotate_inv(q, v)
-    return wp.quat_rotate(q, wp.cw_div(vb, inertia))
-
-
-@wp.func
-def world_inertia_times(q: wp.quat, inertia: wp.vec3, v: wp.vec3):
-    """I_world v = R diag(I) R^T v."""
-    vb = wp.quat_rotate_inv(q, v)
-    return wp.quat_rotate(q, wp.cw_mul(vb, inertia))
-
-
-@wp.func
 def contact_velocity(bodies: BodyArrays, b: int):
     """Velocity and angular velocity of body b at the force evaluation time t_n.
 

@@ -57,16 +57,14 @@ def _check_writable(output_dir: Path):
 def write_final_state_of(sim, path: Path, metadata: dict):
     from .io.state_file import write_final_state
 
-    m = sim.model
-    active = m.active_mask()
+    active = sim.model.active_mask()
     bodies = np.flatnonzero(active)
-    sphere_body = m.spheres.body.numpy()[: m.n_spheres]
-    keep = active[sphere_body]
+    x, r, sphere_body = sim.active_spheres()
     write_final_state(
         path,
-        sphere_position=sim.sphere_positions()[keep],
-        sphere_radius=m.spheres.radius.numpy()[: m.n_spheres][keep],
-        sphere_clump_id=sphere_body[keep],
+        sphere_position=x,
+        sphere_radius=r,
+        sphere_clump_id=sphere_body,
         clump_id=bodies,
         clump_position=sim.body("position")[active],
         clump_orientation=sim.body("orientation")[active],

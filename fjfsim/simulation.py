@@ -95,6 +95,13 @@ class Simulation:
     def sphere_positions(self) -> np.ndarray:
         return self.model.spheres.position.numpy()[: self.model.n_spheres]
 
+    def active_spheres(self):
+        """Positions [m] (M, 3), radii [m] (M,) and body indices (M,) of the sphere elements of active bodies."""
+        m = self.model
+        body = m.spheres.body.numpy()[: m.n_spheres]
+        keep = m.active_mask()[body] if m.n_spheres else np.zeros(0, bool)
+        return self.sphere_positions()[keep], m.spheres.radius.numpy()[: m.n_spheres][keep], body[keep]
+
     def kinetic_energy(self) -> float:
         """Translational plus rotational kinetic energy of the active bodies [J]."""
         m = self.model

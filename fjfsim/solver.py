@@ -59,7 +59,6 @@ class Solver:
         self._steps_since_build = 0
         self.n_builds = 0
         self._grid = None
-        self._allocated_spheres = -1
         self._wall_reach = _wall_reach(model)
         self._wall_sweep = 0.0
         self._needs_build = True
@@ -74,13 +73,16 @@ class Solver:
     @property
     def skin(self) -> float:
         """Current Verlet skin [m]."""
-        base = self._skin if self._skin is not None else 0.25 * self.model.max_radius
-        return base * self._skin_scale
+        return self._base_skin * self._skin_scale
+
+    @property
+    def _base_skin(self) -> float:
+        return self._skin if self._skin is not None else 0.25 * self.model.max_radius
 
     def _adapt_skin(self):
         if not self.adaptive_skin or self.n_builds == 0 or self.model.max_radius <= 0:
             return
-        base = self._skin if self._skin is not None else 0.25 * self.model.max_radius
+        base = self._base_skin
         lo, hi = 0.1 * self.model.max_radius / base, 1.0 * self.model.max_radius / base
         if self._steps_since_build < 10:
             self._skin_scale = min(self._skin_scale * 1.5, hi)
@@ -258,22 +260,29 @@ class Solver:
             forces.append(rec(K.integrate_walls, len(m.walls), [p, m.wall_arrays]))
         forces.append(rec(K.integrate_bodies, n_b, [p, m.bodies]))
         self._force_launches = forces
-        self._recorded_for = (n_s, n_b, id(self.neighbors), id(self.wall_contacts), m.multisphere)
+        self._recorded_for = self._launch_key()
+
+    def _launch_key(self):
+        """What the recorded launches depend on: sizes in use and the list arrays they point to."""
+        m = self.model
+        return (m.n_spheres, m.n_bodies, id(self.neighbors), id(self.wall_contacts), m.multisphere)
+
+    def _ensure_launches(self):
+        if getattr(self, "_recorded_for", None) != self._launch_key():
+            self._record_step_launches()
 
     def step(self):
         """Advance the model by one time step dt."""
         m = self.model
         if m.n_spheres == 0:
             return
-        key = (m.n_spheres, m.n_bodies, id(self.neighbors), id(self.wall_contacts), m.multisphere)
-        if getattr(self, "_recorded_for", None) != key:
-            self._record_step_launches()
+        self._ensure_launches()
         self._max_disp_sq.zero_()
         self._kinematics.launch()
         moved = math.sqrt(float(self._max_disp_sq.numpy()[0]))
         if self._needs_build or moved + self._wall_sweep > 0.5 * self.skin:
             self.rebuild()
-            self._record_step_launches()
+            self._ensure_launches()
         for launch in self._force_launches:
             launch.launch()
         self._steps_since_build += 1

@@ -22,8 +22,7 @@ from ..model import Model, ModelBuilder
 from ..simulation import DEFAULT_RAYLEIGH_FRACTION, Simulation, time_step
 from ..solver import Solver
 
-SCENE_GROUP = "fjfsim.scenes"
-CONFIG_GROUP = "fjfsim.configs"
+SCENE_GROUP = "fjfsim.scenes"  # configs: group "fjfsim.configs", read by the Hydra search-path plugin
 
 
 @dataclass
@@ -86,14 +85,11 @@ class RunContext:
             pos, rot = m.wall_arrays.position.numpy(), m.wall_arrays.orientation.numpy()
             for k, w in enumerate(m.walls):
                 rec.log_mesh_pose(w.name, sim.time, pos[k], rot[k])
-        active = m.active_mask()
-        sphere_body = m.spheres.body.numpy()[: m.n_spheres]
-        keep = active[sphere_body] if len(sphere_body) else np.zeros(0, bool)
+        x, r, sphere_body = sim.active_spheres()
         speed = np.linalg.norm(sim.body("velocity"), axis=1)[sphere_body] if m.n_bodies else np.zeros(0)
-        rec.log_particles(sim.time, sim.sphere_positions()[keep], m.spheres.radius.numpy()[: m.n_spheres][keep],
-                          sphere_body[keep], speed[keep])
+        rec.log_particles(sim.time, x, r, sphere_body, speed)
         rec.log_scalar("kinetic_energy", sim.time, sim.kinetic_energy())
-        rec.log_scalar("particle_count", sim.time, float(active.sum()))
+        rec.log_scalar("particle_count", sim.time, float(m.active_mask().sum()))
 
 
 @dataclass

@@ -23,6 +23,12 @@ def tilt_about_y(angle_deg: float) -> np.ndarray:
     return np.array([0.0, np.sin(half), 0.0, np.cos(half)])
 
 
+def inclined_plate(angle_deg: float, length: float, width: float = 0.5):
+    """A plate tilted by ``angle_deg`` about +y: its mesh, orientation (x, y, z, w), downhill and normal unit vectors."""
+    q = tilt_about_y(angle_deg)
+    return plate(length, width), q, rotate(q, [1.0, 0.0, 0.0]), rotate(q, [0.0, 0.0, 1.0])
+
+
 def rotate(q_xyzw, v) -> np.ndarray:
     """Rotate vector(s) v by the unit quaternion q (x, y, z, w)."""
     q = np.asarray(q_xyzw, dtype=float)

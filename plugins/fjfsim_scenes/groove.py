@@ -180,11 +180,11 @@ class GrooveScene(Scene):
         def chute_coords(x):
             return rotate(q * np.array([-1.0, -1.0, -1.0, 1.0]), x)  # world -> chute frame (origin at 0)
 
-        removed_out, spilled = 0, 0
+        spilled = 0
 
         def remove_gone():
             """Remove fruit past the outlet (by ``removal`` along or below the chute) and fruit spilled below its floor."""
-            nonlocal removed_out, spilled
+            nonlocal spilled
             m = sim.model
             if m.n_bodies == 0:
                 return
@@ -197,7 +197,6 @@ class GrooveScene(Scene):
             if gone.size:
                 m.remove_bodies(gone)
                 sim.solver.mark_dirty()
-                removed_out += int(past.sum())
                 spilled += int(below.sum())
 
         def ke_per_fruit():

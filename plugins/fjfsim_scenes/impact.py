@@ -21,6 +21,7 @@ from fjfsim.materials import check_range, effective_young
 from fjfsim.model import ModelBuilder, Wall
 from fjfsim.scenes import Scene, SceneResult
 
+from ._fruit import scene_defaults
 from ._geometry import plate
 
 
@@ -39,20 +40,21 @@ class ImpactScene(Scene):
     name = "impact"
 
     def validate(self):
+        self.params = {**scene_defaults(self.name), **self.params}
         p = self.params
-        if p.get("target", "wall") not in ("wall", "sphere"):
+        if p["target"] not in ("wall", "sphere"):
             raise ValueError(f"scene.target = {p.get('target')!r}: choose 'wall' or 'sphere'")
-        if p.get("particle", "sphere") not in ("sphere", "triplet"):
+        if p["particle"] not in ("sphere", "triplet"):
             raise ValueError(f"scene.particle = {p.get('particle')!r}: choose 'sphere' or 'triplet'")
-        check_range("scene.impact_speed_m_s", p.get("impact_speed_m_s", 1.0), 0.0, 100.0, low_open=True)
-        check_range("scene.radius_m", p.get("radius_m", 0.01), 0.0, 1.0, low_open=True)
+        check_range("scene.impact_speed_m_s", p["impact_speed_m_s"], 0.0, 100.0, low_open=True)
+        check_range("scene.radius_m", p["radius_m"], 0.0, 1.0, low_open=True)
 
     def run(self) -> SceneResult:
         p, ctx = self.params, self.context
-        target = p.get("target", "wall")
-        speed = float(p.get("impact_speed_m_s", 1.0))
-        r = float(p.get("radius_m", 0.01))
-        shape = shapes.sphere(r) if p.get("particle", "sphere") == "sphere" else flat_triplet(r)
+        target = p["target"]
+        speed = float(p["impact_speed_m_s"])
+        r = float(p["radius_m"])
+        shape = shapes.sphere(r) if p["particle"] == "sphere" else flat_triplet(r)
         gap = 0.05 * r
         b = ModelBuilder(ctx.materials)
         if target == "wall":
@@ -95,7 +97,7 @@ class ImpactScene(Scene):
         d = np.asarray(overlaps)
         measurement = {
             "target": target,
-            "particle": p.get("particle", "sphere"),
+            "particle": p["particle"],
             "impact_speed_m_s": speed,
             "time_step_s": sim.dt,
             "hertz_contact_duration_s": t_hertz,

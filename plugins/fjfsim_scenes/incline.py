@@ -15,7 +15,8 @@ from fjfsim.materials import check_range
 from fjfsim.model import ModelBuilder, Wall
 from fjfsim.scenes import Scene, SceneResult
 
-from ._geometry import fit_acceleration, plate, rotate, tilt_about_y
+from ._fruit import scene_defaults
+from ._geometry import fit_acceleration, inclined_plate
 from .impact import flat_triplet
 
 
@@ -23,21 +24,20 @@ class InclineScene(Scene):
     name = "incline"
 
     def validate(self):
+        self.params = {**scene_defaults(self.name), **self.params}
         p = self.params
-        check_range("scene.incline_deg", p.get("incline_deg", 10.0), 0.0, 60.0)
-        check_range("scene.radius_m", p.get("radius_m", 0.01), 0.0, 1.0, low_open=True)
-        check_range("scene.duration_s", p.get("duration_s", 1.0), 0.0, 100.0, low_open=True)
+        check_range("scene.incline_deg", p["incline_deg"], 0.0, 60.0)
+        check_range("scene.radius_m", p["radius_m"], 0.0, 1.0, low_open=True)
+        check_range("scene.duration_s", p["duration_s"], 0.0, 100.0, low_open=True)
 
     def run(self) -> SceneResult:
         p, ctx = self.params, self.context
-        theta = float(p.get("incline_deg", 10.0))
-        r = float(p.get("radius_m", 0.01))
-        duration = float(p.get("duration_s", 1.0))
-        q = tilt_about_y(theta)
-        downhill = rotate(q, [1.0, 0.0, 0.0])
-        normal = rotate(q, [0.0, 0.0, 1.0])
+        theta = float(p["incline_deg"])
+        r = float(p["radius_m"])
+        duration = float(p["duration_s"])
+        mesh, q, downhill, normal = inclined_plate(theta, 4.0)
         b = ModelBuilder(ctx.materials)
-        b.add_wall(Wall.from_trimesh("incline", plate(4.0, 0.5), "steel", orientation=q))
+        b.add_wall(Wall.from_trimesh("incline", mesh, "steel", orientation=q))
         start = -1.5 * downhill + r * normal
         b.add_clump(flat_triplet(r), "fjf", start, orientation=q)
         sim = ctx.make_simulation(b)
@@ -56,7 +56,7 @@ class InclineScene(Scene):
         measurement = {
             "incline_deg": theta,
             "drift_m": drift,
-            "slid": bool(abs(drift) > float(p.get("slide_threshold_m", 1e-3))),
+            "slid": bool(abs(drift) > float(p["slide_threshold_m"])),
             "acceleration_m_s2": fit_acceleration(t[half], s[half]),
             "time_step_s": sim.dt,
         }

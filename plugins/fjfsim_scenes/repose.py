@@ -142,11 +142,8 @@ class ReposeScene(Scene):
     # -- helpers -------------------------------------------------------------
     def _spheres(self, sim):
         """Positions [m], radii [m] and body index of the spheres of active fruit."""
-        m = sim.model
-        body = m.spheres.body.numpy()[: m.n_spheres]
-        keep = m.active_mask()[body] if m.n_spheres else np.zeros(0, bool)
-        radius = m.spheres.radius.numpy()[: m.n_spheres]
-        return sim.sphere_positions()[keep].astype(float), radius[keep].astype(float), body[keep]
+        x, r, body = sim.active_spheres()
+        return x.astype(float), r.astype(float), body
 
     def _remove_fallen(self, sim, depth):
         """Remove fruit below the disc top by more than ``depth`` (they fell off its edge); returns how many."""

@@ -19,31 +19,31 @@ from fjfsim.materials import check_range
 from fjfsim.model import ModelBuilder, Wall
 from fjfsim.scenes import Scene, SceneResult
 
-from ._geometry import fit_acceleration, plate, rotate, tilt_about_y
+from ._fruit import scene_defaults
+from ._geometry import fit_acceleration, inclined_plate
 
 
 class RollScene(Scene):
     name = "roll"
 
     def validate(self):
+        self.params = {**scene_defaults(self.name), **self.params}
         p = self.params
-        check_range("scene.incline_deg", p.get("incline_deg", 0.0), 0.0, 60.0)
-        check_range("scene.initial_speed_m_s", p.get("initial_speed_m_s", 0.5), 0.0, 20.0)
-        check_range("scene.radius_m", p.get("radius_m", 0.01), 0.0, 1.0, low_open=True)
-        check_range("scene.duration_s", p.get("duration_s", 3.0), 0.0, 100.0, low_open=True)
+        check_range("scene.incline_deg", p["incline_deg"], 0.0, 60.0)
+        check_range("scene.initial_speed_m_s", p["initial_speed_m_s"], 0.0, 20.0)
+        check_range("scene.radius_m", p["radius_m"], 0.0, 1.0, low_open=True)
+        check_range("scene.duration_s", p["duration_s"], 0.0, 100.0, low_open=True)
 
     def run(self) -> SceneResult:
         p, ctx = self.params, self.context
-        theta = float(p.get("incline_deg", 0.0))
-        v0 = float(p.get("initial_speed_m_s", 0.5))
-        r = float(p.get("radius_m", 0.01))
-        duration = float(p.get("duration_s", 3.0))
-        q = tilt_about_y(theta)
-        downhill = rotate(q, [1.0, 0.0, 0.0])
-        normal = rotate(q, [0.0, 0.0, 1.0])
+        theta = float(p["incline_deg"])
+        v0 = float(p["initial_speed_m_s"])
+        r = float(p["radius_m"])
+        duration = float(p["duration_s"])
+        mesh, q, downhill, normal = inclined_plate(theta, 6.0)
         axis = np.cross(normal, downhill)  # rolling downhill spins about normal x downhill
         b = ModelBuilder(ctx.materials)
-        b.add_wall(Wall.from_trimesh("incline", plate(6.0, 0.5), "steel", orientation=q))
+        b.add_wall(Wall.from_trimesh("incline", mesh, "steel", orientation=q))
         start = -2.5 * downhill + r * normal
         b.add_clump(shapes.sphere(r), "fjf", start, velocity=v0 * downhill, angular_velocity=(v0 / r) * axis)
         sim = ctx.make_simulation(b)
