@@ -354,7 +354,7 @@ def _compare(computed: list[dict], reported: list[dict], anova, response: np.nda
 
 
 
-def _fmt(value, digits: int = 4) -> str:
+def format_number(value, digits: int = 4) -> str:
     if value is None:
         return ""
     if isinstance(value, str):
@@ -366,14 +366,14 @@ def _fmt(value, digits: int = 4) -> str:
     return f"{value:.{digits}g}"
 
 
-def _table(headers: list[str], rows: list[list]) -> str:
+def markdown_table(headers: list[str], rows: list[list]) -> str:
     lines = ["| " + " | ".join(headers) + " |", "|" + "---|" * len(headers)]
-    lines += ["| " + " | ".join(_fmt(v).replace("|", "\\|") for v in row) + " |" for row in rows]
+    lines += ["| " + " | ".join(format_number(v).replace("|", "\\|") for v in row) + " |" for row in rows]
     return "\n".join(lines) + "\n"
 
 
 def _comparison_table(comparison: list[dict]) -> str:
-    return _table(
+    return markdown_table(
         ["Source", "SS", "SS printed", "diff", "diff %", "rounding bound", "within", "df", "df printed",
          "F", "F printed", "p", "p printed"],
         [[c["source"], c["sum_of_squares"], c["reported_sum_of_squares"], c["difference"],
@@ -382,8 +382,8 @@ def _comparison_table(comparison: list[dict]) -> str:
     )
 
 
-def _anova_table(rows: list[dict]) -> str:
-    return _table(
+def markdown_anova(rows: list[dict]) -> str:
+    return markdown_table(
         ["Source", "Sum of squares", "df", "Mean square", "F", "p"],
         [[r["source"], r["sum_of_squares"], r["df"], r["mean_square"], r["f_value"], r["p_value"]] for r in rows],
     )
@@ -427,7 +427,7 @@ def _markdown(results: dict) -> str:
         f"another run order: {pb['design_is_standard_pb12']} (standard run of paper runs 1-13: "
         f"{pb['standard_run_of_each_paper_run']}).",
         "",
-        _anova_table(pb["anova"]),
+        markdown_anova(pb["anova"]),
         "Computed vs printed Table 4:",
         "",
         _comparison_table(pb["comparison"]),
@@ -436,12 +436,12 @@ def _markdown(results: dict) -> str:
         "",
         "Main effects (mean at +1 minus mean at -1; I, J, K are dummy columns, a measure of noise):",
         "",
-        _table(list(pb["main_effects"]), [list(pb["main_effects"].values())]),
+        markdown_table(list(pb["main_effects"]), [list(pb["main_effects"].values())]),
         "## (b) Steepest ascent (Table 5)",
         "",
         f"Target {target} deg; relative error = {sa['relative_error_definition']}.",
         "",
-        _table(["Run", *CCD_FACTORS, "Angle (deg)", "Rel. error %", "Printed %"],
+        markdown_table(["Run", *CCD_FACTORS, "Angle (deg)", "Rel. error %", "Printed %"],
                [[r["run"], *(r[f] for f in CCD_FACTORS), r["angle_deg"], r["relative_error_pct"], p]
                 for r, p in zip(sa["runs"], sa["reported"]["relative_error_pct"])]),
         f"- Best run: {sa['best_run']}; its neighbours give the interval runs {sa['interval_around_best_run']} "
@@ -466,11 +466,11 @@ def _markdown(results: dict) -> str:
         "",
         "Full quadratic fit of Table 7 (coded units, partial SS):",
         "",
-        _anova_table(full["anova"]),
+        markdown_anova(full["anova"]),
         "Computed vs printed Table 8:",
         "",
         _comparison_table(ccd["comparison_with_table8"]),
-        _table(["Statistic", "computed", "printed"], fit_rows),
+        markdown_table(["Statistic", "computed", "printed"], fit_rows),
         f"R^2 with alpha = 1.6818 instead of 1.68: {ccd['coding_sensitivity']['alpha_1_6818']:.4f}; with Table 6's "
         "rounded actual levels coded linearly: "
         f"{ccd['coding_sensitivity']['table6_actual_levels_linearly_coded']:.4f}. "
@@ -481,7 +481,7 @@ def _markdown(results: dict) -> str:
         "",
         "Eq. (14)'s terms refitted to Table 7, actual units (Table 6 +/-1 levels):",
         "",
-        _table(["Term", "refit", "Eq. (14) printed"], eq14_rows),
+        markdown_table(["Term", "refit", "Eq. (14) printed"], eq14_rows),
         f"Eq. (14) evaluated at Table 7's runs (Table 6 actual levels): RMS residual "
         f"{ccd['eq14_against_table7']['rms_residual_deg']:.2f} deg, mean prediction "
         f"{ccd['eq14_against_table7']['mean_prediction_deg']:.2f} vs mean response "
@@ -490,7 +490,7 @@ def _markdown(results: dict) -> str:
         f"At the reported optimum (A, D, G) = {tuple(ccd['reported']['optimum_actual'].values())}, coded "
         f"{tuple(round(v, 4) for v in opt['coded'])}:",
         "",
-        _table(["Model", "Predicted angle (deg)"], [
+        markdown_table(["Model", "Predicted angle (deg)"], [
             ["Eq. (14), actual units", opt["eq14_actual_units_deg"]],
             ["Eq. (14), read as coded units", opt["eq14_read_as_coded_deg"]],
             ["project full quadratic", opt["full_quadratic_deg"]],
@@ -500,7 +500,7 @@ def _markdown(results: dict) -> str:
         f"Search for the target {target} deg on the project's full quadratic (closest to centre; level set: "
         f"sampled points within {LEVEL_SET_TOLERANCE_DEG} deg):",
         "",
-        _table(["Region (coded)", "Reachable interval (deg)", "Reachable", "Closest to centre (actual)",
+        markdown_table(["Region (coded)", "Reachable interval (deg)", "Reachable", "Closest to centre (actual)",
                 "Level-set points", "Level-set actual ranges"], search_rows),
         "Figures: " + ", ".join(results["figures"]),
         "",

@@ -12,9 +12,9 @@ from pathlib import Path
 import numpy as np
 import yaml
 
-from fjfsim.calibration.paper_tables import _anova_table as anova_table
-from fjfsim.calibration.paper_tables import _fmt as fmt
-from fjfsim.calibration.paper_tables import _table as table
+from fjfsim.calibration.paper_tables import format_number as fmt
+from fjfsim.calibration.paper_tables import markdown_anova as anova_table
+from fjfsim.calibration.paper_tables import markdown_table as table
 
 
 def write(result: dict, output_dir: str | Path, material_name: str, material_dir: str | Path | None = None,
