@@ -1,10 +1,26 @@
 """The Hertz–Mindlin (no-slip) contact law, assembled from small sub-models.
 
 Slots, evaluated in this fixed order (as in LAMMPS' GRANULAR package):
-geometry -> normal (Hertz) -> damping (from restitution) -> Coulomb limit ->
+geometry -> normal (Hertz) -> damping (from restitution) -> cohesion -> Coulomb limit ->
 tangential (Mindlin spring with history) -> rolling (constant torque, EDEM type A).
 Each slot is a stateless ``@wp.func``; the NumPy functions at the bottom are the
 reference implementation the tests compare against.
+
+Four slots take a replaceable sub-model (:class:`SubModel`), chosen per run by the model
+extensions (:mod:`fjfsim.extensions`): ``cohesion`` (an attraction subtracted from the normal
+force), ``friction`` (the friction coefficient of the Coulomb limit), ``rolling`` (rolling
+resistance) and ``restitution`` (the damping ratio). :func:`assemble_contact_law` builds one
+contact function from a :class:`ContactLaw`; the force kernels are generated from it
+(:func:`fjfsim.kernels.force_kernels`), so an unused sub-model costs nothing and the base law
+compiles to exactly the plain Hertz–Mindlin code. Sub-model signatures (``params`` is the
+pair's ``wp.vec4`` of extension parameters, packed by the extension):
+
+* cohesion(params, radius_eff, overlap, contact_radius) -> attraction [N] (>= 0)
+* friction(params, static_friction, slip_speed) -> friction coefficient [-]
+* restitution(params, damping_ratio, impact_speed) -> damping ratio -beta [-]
+* rolling(params, rolling_friction, normal_force, normal_stiffness, radius_eff, mass_eff,
+  rolling_rate, normal, rolling_state, dt) -> (torque on i [N m], share of the constant
+  torque still applied [-], new rolling_state)
 
 Symbols: E* effective Young's modulus [Pa], G* effective shear modulus [Pa],
 R* effective radius [m], m* effective mass [kg], delta normal overlap [m].
@@ -13,6 +29,7 @@ R* effective radius [m], m* effective mass [kg], delta normal overlap [m].
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
 
 import numpy as np
 import warp as wp
@@ -41,6 +58,11 @@ class PairParameters:
     damping_ratio: wp.array(dtype=float)  # -beta [-]
     static_friction: wp.array(dtype=float)  # mu_s [-]
     rolling_friction: wp.array(dtype=float)  # mu_r [-]
+    # parameters of the sub-model in each replaceable slot, packed by its extension (zeros: base law)
+    cohesion_parameters: wp.array(dtype=wp.vec4)
+    friction_parameters: wp.array(dtype=wp.vec4)
+    rolling_parameters: wp.array(dtype=wp.vec4)
+    restitution_parameters: wp.array(dtype=wp.vec4)
     n_materials: int
 
 
@@ -116,40 +138,142 @@ def damping_scale(stiffness: float, group_stiffness: float):
     return 1.0
 
 
-@wp.func
-def hertz_mindlin(
-    pairs: PairParameters,
-    pair: int,
-    radius_eff: float,
-    mass_eff: float,
-    overlap: float,
-    normal: wp.vec3,
-    relative_velocity: wp.vec3,
-    history: wp.vec3,
-    group_stiffness: float,
-    dt: float,
-):
-    """The contact law: slots in order, for one contact.
+# ---------------------------------------------------------------------------
+# Replaceable slots: the base sub-models and the assembled law.
 
-    ``normal`` points from body i to the other body; ``relative_velocity`` is
-    that of i relative to it at the contact point [m/s]; ``group_stiffness`` is
-    K_i of the parallel contacts (0: no correction).  Returns the force on i [N],
-    the updated tangential history [m] and the normal force F_n [N] (for the
-    rolling slot, which the caller applies per body with its own lever arm).
+SLOTS = ("cohesion", "friction", "rolling", "restitution")
+
+
+@wp.func
+def no_cohesion(params: wp.vec4, radius_eff: float, overlap: float, contact_radius: float) -> float:
+    """Base cohesion slot: no attraction [N]."""
+    return 0.0
+
+
+@wp.func
+def static_friction_coefficient(params: wp.vec4, static_friction: float, slip_speed: float) -> float:
+    """Base friction slot: the Coulomb coefficient is mu_s at every slip speed."""
+    return static_friction
+
+
+@wp.func
+def constant_restitution(params: wp.vec4, damping_ratio: float, impact_speed: float) -> float:
+    """Base restitution slot: -beta of the pair's restitution at every impact speed."""
+    return damping_ratio
+
+
+@wp.func
+def constant_torque_rolling(params: wp.vec4, rolling_friction: float, normal_force: float, normal_stiffness: float,
+                            radius_eff: float, mass_eff: float, rolling_rate: wp.vec3, normal: wp.vec3,
+                            rolling_state: wp.vec3, dt: float):
+    """Base rolling slot: no contact torque here; the whole EDEM type-A torque mu_r F_n R is applied
+    per body by the integrator (see :func:`rolling_constant_torque`)."""
+    return wp.vec3(0.0), 1.0, rolling_state
+
+
+@dataclass(frozen=True)
+class SubModel:
+    """The ``@wp.func`` filling a slot; ``stateful`` if it keeps per-contact state (rolling
+    torque or impact speed), which the kernels then carry from step to step."""
+
+    name: str
+    func: object
+    stateful: bool = False
+
+
+BASE_SUB_MODELS = {
+    "cohesion": SubModel("none", no_cohesion),
+    "friction": SubModel("static", static_friction_coefficient),
+    "rolling": SubModel("constant_torque", constant_torque_rolling),
+    "restitution": SubModel("constant", constant_restitution),
+}
+
+
+@dataclass(frozen=True)
+class ContactLaw:
+    """The sub-model chosen for each replaceable slot (the base law when built with no arguments)."""
+
+    cohesion: SubModel = BASE_SUB_MODELS["cohesion"]
+    friction: SubModel = BASE_SUB_MODELS["friction"]
+    rolling: SubModel = BASE_SUB_MODELS["rolling"]
+    restitution: SubModel = BASE_SUB_MODELS["restitution"]
+
+    @property
+    def key(self) -> tuple[str, ...]:
+        return tuple(getattr(self, slot).name for slot in SLOTS)
+
+    @property
+    def stateful(self) -> bool:
+        """True if some sub-model keeps per-contact state."""
+        return any(getattr(self, slot).stateful for slot in SLOTS)
+
+
+MIN_IMPACT_SPEED = 1.0e-6
+"""Impact speed [m/s] recorded for a contact that starts without approach (marks it as begun)."""
+
+
+_assembled: dict = {}
+
+
+def assemble_contact_law(law: ContactLaw = ContactLaw()):
+    """The contact function of ``law`` (a ``@wp.func``, cached per sub-model choice).
+
+    ``contact(pairs, pair, radius_eff, mass_eff, overlap, normal, relative_velocity, history,
+    state, group_stiffness, dt) -> (force on i, history, normal load F_n, k_n, state)``:
+    ``normal`` points from body i to the other body; ``relative_velocity`` is that of i
+    relative to it at the contact point [m/s]; ``group_stiffness`` is K_i of the parallel
+    contacts (0: no correction). F_n is the compressive load (Hertz + damping) that sets the
+    Coulomb and rolling limits; a cohesion attraction lowers the normal force but not F_n.
+    ``state`` (per contact, carried only if ``law.stateful``) holds the rolling sub-model's
+    state in xyz and the impact speed in w.
     """
-    a = contact_radius(radius_eff, overlap)
-    fn_elastic, kn = hertz_normal(pairs.young_eff[pair], a, overlap)
-    kt = mindlin_stiffness(pairs.shear_eff[pair], a)
-    scale = damping_scale(kn, group_stiffness)
-    zeta = pairs.damping_ratio[pair]
-    cn = restitution_damping(zeta, kn, mass_eff) * scale
-    ct = restitution_damping(zeta, kt, mass_eff) * scale
-    vn = wp.dot(relative_velocity, normal)  # > 0: approaching
-    fn = fn_elastic + cn * vn
-    slip = relative_velocity - vn * normal
-    h = rotate_history(history, normal)
-    ft, h = mindlin_tangential(h, slip, kt, ct, pairs.static_friction[pair] * wp.max(fn, 0.0), dt)
-    return ft - fn * normal, h, fn
+    if law.key in _assembled:
+        return _assembled[law.key]
+    cohesion = law.cohesion.func
+    friction = law.friction.func
+    restitution = law.restitution.func
+    track_impact = law.restitution.stateful
+
+    @wp.func
+    def contact(
+        pairs: PairParameters,
+        pair: int,
+        radius_eff: float,
+        mass_eff: float,
+        overlap: float,
+        normal: wp.vec3,
+        relative_velocity: wp.vec3,
+        history: wp.vec3,
+        state: wp.vec4,
+        group_stiffness: float,
+        dt: float,
+    ):
+        a = contact_radius(radius_eff, overlap)
+        fn_elastic, kn = hertz_normal(pairs.young_eff[pair], a, overlap)
+        kt = mindlin_stiffness(pairs.shear_eff[pair], a)
+        scale = damping_scale(kn, group_stiffness)
+        vn = wp.dot(relative_velocity, normal)  # > 0: approaching
+        new_state = state
+        if wp.static(track_impact):
+            if state[3] == 0.0:
+                new_state = wp.vec4(state[0], state[1], state[2], wp.max(vn, MIN_IMPACT_SPEED))
+        zeta = restitution(pairs.restitution_parameters[pair], pairs.damping_ratio[pair], new_state[3])
+        cn = restitution_damping(zeta, kn, mass_eff) * scale
+        ct = restitution_damping(zeta, kt, mass_eff) * scale
+        fn = fn_elastic + cn * vn
+        attraction = cohesion(pairs.cohesion_parameters[pair], radius_eff, overlap, a)
+        slip = relative_velocity - vn * normal
+        mu = friction(pairs.friction_parameters[pair], pairs.static_friction[pair], wp.length(slip))
+        h = rotate_history(history, normal)
+        ft, h = mindlin_tangential(h, slip, kt, ct, mu * wp.max(fn, 0.0), dt)
+        return ft - (fn - attraction) * normal, h, fn, kn, new_state
+
+    _assembled[law.key] = contact
+    return contact
+
+
+hertz_mindlin = assemble_contact_law(ContactLaw())
+"""The base law: Hertz normal, restitution damping, Mindlin tangential with Coulomb limit."""
 
 
 # ---------------------------------------------------------------------------

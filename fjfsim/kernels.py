@@ -21,7 +21,7 @@ import warp as wp
 
 wp.set_module_options({"enable_backward": False})
 
-from .contact import PairParameters, contact_radius, hertz_mindlin, hertz_normal, rolling_constant_torque
+from .contact import ContactLaw, PairParameters, assemble_contact_law, contact_radius, hertz_normal, rolling_constant_torque
 from .model import BodyArrays, SphereArrays, WallArrays
 
 
@@ -32,6 +32,7 @@ class NeighborArrays:
     index: wp.array2d(dtype=int)  # neighbour sphere j
     count: wp.array(dtype=int)  # entries per sphere, shape (sphere_capacity,)
     history: wp.array2d(dtype=wp.vec3)  # tangential spring displacement of i relative to j [m]
+    state: wp.array2d(dtype=wp.vec4)  # sub-model state: rolling torque on i [N m] (xyz), impact speed [m/s] (w)
     stiffness: wp.array2d(dtype=float)  # scratch: k_n of the contact this step, 0 if apart [N/m]
     normal: wp.array2d(dtype=wp.vec3)  # scratch: unit normal from i to j
     group_stiffness: wp.array2d(dtype=float)  # scratch: K_i of the body pair [N/m]
@@ -47,12 +48,14 @@ class WallContactArrays:
     slot_wall: wp.array2d(dtype=int)  # -1: empty
     slot_normal: wp.array2d(dtype=wp.vec3)
     slot_history: wp.array2d(dtype=wp.vec3)  # [m]
+    slot_state: wp.array2d(dtype=wp.vec4)  # sub-model state (see NeighborArrays.state)
     # contacts of this step
     n_contact: wp.array(dtype=int)
     wall: wp.array2d(dtype=int)
     normal: wp.array2d(dtype=wp.vec3)  # unit, from the wall towards the sphere centre
     overlap: wp.array2d(dtype=float)  # [m]
     history: wp.array2d(dtype=wp.vec3)  # carried over from the matching slot [m]
+    state: wp.array2d(dtype=wp.vec4)  # carried over from the matching slot
     stiffness: wp.array2d(dtype=float)  # k_n [N/m]
     group_stiffness: wp.array2d(dtype=float)  # K_i [N/m]
 
@@ -187,11 +190,14 @@ def build_neighbor_list(
             continue
         if n < capacity:
             h = wp.vec3(0.0)
+            st = wp.vec4(0.0)
             for k in range(previous.count[i]):
                 if previous.index[i, k] == j:
                     h = previous.history[i, k]
+                    st = previous.state[i, k]
             built.index[i, n] = j
             built.history[i, n] = h
+            built.state[i, n] = st
         n += 1
     if n > capacity:
         wp.atomic_max(required, 0, n)
@@ -339,68 +345,6 @@ def pair_group_stiffness(
             nbr.group_stiffness[i, k] = total
 
 
-@wp.kernel
-def pair_forces(
-    # Model
-    params: StepParameters,
-    pairs: PairParameters,
-    spheres: SphereArrays,
-    # State (bodies: read kinematics, accumulate force/torque)
-    bodies: BodyArrays,
-    nbr: NeighborArrays,
-):
-    """Hertz–Mindlin forces of the sphere pairs in sphere i's half list, added to both bodies."""
-    i = wp.tid()
-    bi = spheres.body[i]
-    if bodies.active[bi] == 0:
-        return
-    xi = spheres.position[i]
-    ri = spheres.radius[i]
-    xbi = bodies.position[bi]
-    vbi, wbi = contact_velocity(bodies, bi)
-    mass_i = bodies.mass[bi]
-    mat_i = bodies.material[bi]
-    f_i = wp.vec3(0.0)
-    t_i = wp.vec3(0.0)
-    roll_i = float(0.0)
-    for k in range(nbr.count[i]):
-        j = nbr.index[i, k]
-        d = spheres.position[j] - xi
-        dist = wp.length(d)
-        rj = spheres.radius[j]
-        overlap = ri + rj - dist
-        if overlap <= 0.0:
-            nbr.history[i, k] = wp.vec3(0.0)
-            continue
-        bj = spheres.body[j]
-        n = d / dist
-        pair = mat_i * pairs.n_materials + bodies.material[bj]
-        mass_j = bodies.mass[bj]
-        p = xi + n * (ri - 0.5 * overlap)
-        arm_i = p - xbi
-        arm_j = p - bodies.position[bj]
-        vbj, wbj = contact_velocity(bodies, bj)
-        v_rel = (vbi + wp.cross(wbi, arm_i)) - (vbj + wp.cross(wbj, arm_j))
-        group = float(0.0)
-        if params.multisphere != 0:
-            group = nbr.group_stiffness[i, k]
-        f, h, fn = hertz_mindlin(pairs, pair, ri * rj / (ri + rj), mass_i * mass_j / (mass_i + mass_j), overlap, n,
-                                 v_rel, nbr.history[i, k], group, params.dt)
-        nbr.history[i, k] = h
-        f_i += f
-        t_i += wp.cross(arm_i, f)
-        wp.atomic_add(bodies.force, bj, -f)
-        wp.atomic_add(bodies.torque, bj, wp.cross(arm_j, -f))
-        mu_r = pairs.rolling_friction[pair]
-        if mu_r > 0.0:
-            roll_i += rolling_constant_torque(mu_r, fn, wp.length(arm_i))
-            wp.atomic_add(bodies.rolling_torque, bj, rolling_constant_torque(mu_r, fn, wp.length(arm_j)))
-    wp.atomic_add(bodies.force, bi, f_i)
-    wp.atomic_add(bodies.torque, bi, t_i)
-    if roll_i > 0.0:
-        wp.atomic_add(bodies.rolling_torque, bi, roll_i)
-
-
 # ---------------------------------------------------------------------------
 # sphere-wall contacts
 
@@ -492,6 +436,7 @@ def wall_detect(
     for m in range(n_found):
         w = contacts.wall[s, m]
         h = wp.vec3(0.0)
+        st = wp.vec4(0.0)
         best = float(0.7)
         for k in range(max_contacts):
             if contacts.slot_wall[s, k] == w:
@@ -499,7 +444,9 @@ def wall_detect(
                 if align > best:
                     best = align
                     h = contacts.slot_history[s, k]
+                    st = contacts.slot_state[s, k]
         contacts.history[s, m] = h
+        contacts.state[s, m] = st
         if params.multisphere != 0:
             pair = bodies.material[b] * pairs.n_materials + walls.material[w]
             fn, kn = hertz_normal(pairs.young_eff[pair], contact_radius(r, contacts.overlap[s, m]), contacts.overlap[s, m])
@@ -533,60 +480,174 @@ def wall_group_stiffness(
             contacts.group_stiffness[s, m] = total
 
 
-@wp.kernel
-def wall_forces(
-    # Model
-    params: StepParameters,
-    pairs: PairParameters,
-    spheres: SphereArrays,
-    walls: WallArrays,
-    max_contacts: int,
-    # State
-    bodies: BodyArrays,
-    contacts: WallContactArrays,
-):
-    """Hertz–Mindlin forces between sphere s and the walls it touches (walls are infinitely massive)."""
-    s = wp.tid()
-    b = spheres.body[s]
-    n_found = contacts.n_contact[s]
-    if bodies.active[b] == 0:
-        return
-    x = spheres.position[s]
-    r = spheres.radius[s]
-    xb = bodies.position[b]
-    vb, wb = contact_velocity(bodies, b)
-    mass = bodies.mass[b]
-    f_b = wp.vec3(0.0)
-    t_b = wp.vec3(0.0)
-    roll = float(0.0)
-    for m in range(n_found):
-        w = contacts.wall[s, m]
-        n = -contacts.normal[s, m]  # from the sphere towards the wall
-        overlap = contacts.overlap[s, m]
-        pair = bodies.material[b] * pairs.n_materials + walls.material[w]
-        p = x + n * (r - 0.5 * overlap)
-        arm = p - xb
-        v_wall = walls.velocity[w] + wp.cross(walls.angular_velocity[w], p - walls.position[w])
-        v_rel = vb + wp.cross(wb, arm) - v_wall
-        group = float(0.0)
-        if params.multisphere != 0:
-            group = contacts.group_stiffness[s, m]
-        f, h, fn = hertz_mindlin(pairs, pair, r, mass, overlap, n, v_rel, contacts.history[s, m], group, params.dt)
-        contacts.slot_wall[s, m] = w
-        contacts.slot_normal[s, m] = -n
-        contacts.slot_history[s, m] = h
-        f_b += f
-        t_b += wp.cross(arm, f)
-        mu_r = pairs.rolling_friction[pair]
-        if mu_r > 0.0:
-            roll += rolling_constant_torque(mu_r, fn, wp.length(arm))
-    for m in range(n_found, max_contacts):
-        contacts.slot_wall[s, m] = -1
-    if n_found > 0:
-        wp.atomic_add(bodies.force, b, f_b)
-        wp.atomic_add(bodies.torque, b, t_b)
-        if roll > 0.0:
-            wp.atomic_add(bodies.rolling_torque, b, roll)
+# ---------------------------------------------------------------------------
+# force kernels, generated per contact law
+
+
+_force_kernels: dict = {}
+
+
+def force_kernels(law: ContactLaw = ContactLaw()):
+    """``(pair_forces, wall_forces)`` kernels of ``law``, compiled once per sub-model choice.
+
+    The slot functions are captured at code generation (``wp.static``), so the base law's
+    kernels contain no extension code, and per-contact sub-model state is read and written
+    only when some sub-model keeps it.
+    """
+    if law.key in _force_kernels:
+        return _force_kernels[law.key]
+    contact = assemble_contact_law(law)
+    rolling = law.rolling.func
+    stateful = law.stateful
+    contact_torque = law.rolling.stateful
+
+    @wp.kernel(module="unique")
+    def pair_forces(
+        # Model
+        params: StepParameters,
+        pairs: PairParameters,
+        spheres: SphereArrays,
+        # State (bodies: read kinematics, accumulate force/torque)
+        bodies: BodyArrays,
+        nbr: NeighborArrays,
+    ):
+        """Contact forces of the sphere pairs in sphere i's half list, added to both bodies."""
+        i = wp.tid()
+        bi = spheres.body[i]
+        if bodies.active[bi] == 0:
+            return
+        xi = spheres.position[i]
+        ri = spheres.radius[i]
+        xbi = bodies.position[bi]
+        vbi, wbi = contact_velocity(bodies, bi)
+        mass_i = bodies.mass[bi]
+        mat_i = bodies.material[bi]
+        f_i = wp.vec3(0.0)
+        t_i = wp.vec3(0.0)
+        roll_i = float(0.0)
+        for k in range(nbr.count[i]):
+            j = nbr.index[i, k]
+            d = spheres.position[j] - xi
+            dist = wp.length(d)
+            rj = spheres.radius[j]
+            overlap = ri + rj - dist
+            if overlap <= 0.0:
+                nbr.history[i, k] = wp.vec3(0.0)
+                if wp.static(stateful):
+                    nbr.state[i, k] = wp.vec4(0.0)
+                continue
+            bj = spheres.body[j]
+            n = d / dist
+            pair = mat_i * pairs.n_materials + bodies.material[bj]
+            mass_j = bodies.mass[bj]
+            p = xi + n * (ri - 0.5 * overlap)
+            arm_i = p - xbi
+            arm_j = p - bodies.position[bj]
+            vbj, wbj = contact_velocity(bodies, bj)
+            v_rel = (vbi + wp.cross(wbi, arm_i)) - (vbj + wp.cross(wbj, arm_j))
+            group = float(0.0)
+            if params.multisphere != 0:
+                group = nbr.group_stiffness[i, k]
+            radius_eff = ri * rj / (ri + rj)
+            mass_eff = mass_i * mass_j / (mass_i + mass_j)
+            state = wp.vec4(0.0)
+            if wp.static(stateful):
+                state = nbr.state[i, k]
+            f, h, fn, kn, state = contact(pairs, pair, radius_eff, mass_eff, overlap, n, v_rel, nbr.history[i, k],
+                                          state, group, params.dt)
+            nbr.history[i, k] = h
+            f_i += f
+            t_i += wp.cross(arm_i, f)
+            wp.atomic_add(bodies.force, bj, -f)
+            wp.atomic_add(bodies.torque, bj, wp.cross(arm_j, -f))
+            mu_r = pairs.rolling_friction[pair]
+            share = float(1.0)
+            if wp.static(contact_torque):
+                m_roll, share, roll_state = rolling(pairs.rolling_parameters[pair], mu_r, fn, kn, radius_eff, mass_eff,
+                                                    wbi - wbj, n, wp.vec3(state[0], state[1], state[2]), params.dt)
+                state = wp.vec4(roll_state[0], roll_state[1], roll_state[2], state[3])
+                t_i += m_roll
+                wp.atomic_add(bodies.torque, bj, -m_roll)
+            if wp.static(stateful):
+                nbr.state[i, k] = state
+            if mu_r > 0.0 and share > 0.0:
+                roll_i += share * rolling_constant_torque(mu_r, fn, wp.length(arm_i))
+                wp.atomic_add(bodies.rolling_torque, bj, share * rolling_constant_torque(mu_r, fn, wp.length(arm_j)))
+        wp.atomic_add(bodies.force, bi, f_i)
+        wp.atomic_add(bodies.torque, bi, t_i)
+        if roll_i > 0.0:
+            wp.atomic_add(bodies.rolling_torque, bi, roll_i)
+
+    @wp.kernel(module="unique")
+    def wall_forces(
+        # Model
+        params: StepParameters,
+        pairs: PairParameters,
+        spheres: SphereArrays,
+        walls: WallArrays,
+        max_contacts: int,
+        # State
+        bodies: BodyArrays,
+        contacts: WallContactArrays,
+    ):
+        """Contact forces between sphere s and the walls it touches (walls are infinitely massive)."""
+        s = wp.tid()
+        b = spheres.body[s]
+        n_found = contacts.n_contact[s]
+        if bodies.active[b] == 0:
+            return
+        x = spheres.position[s]
+        r = spheres.radius[s]
+        xb = bodies.position[b]
+        vb, wb = contact_velocity(bodies, b)
+        mass = bodies.mass[b]
+        f_b = wp.vec3(0.0)
+        t_b = wp.vec3(0.0)
+        roll = float(0.0)
+        for m in range(n_found):
+            w = contacts.wall[s, m]
+            n = -contacts.normal[s, m]  # from the sphere towards the wall
+            overlap = contacts.overlap[s, m]
+            pair = bodies.material[b] * pairs.n_materials + walls.material[w]
+            p = x + n * (r - 0.5 * overlap)
+            arm = p - xb
+            v_wall = walls.velocity[w] + wp.cross(walls.angular_velocity[w], p - walls.position[w])
+            v_rel = vb + wp.cross(wb, arm) - v_wall
+            group = float(0.0)
+            if params.multisphere != 0:
+                group = contacts.group_stiffness[s, m]
+            state = wp.vec4(0.0)
+            if wp.static(stateful):
+                state = contacts.state[s, m]
+            f, h, fn, kn, state = contact(pairs, pair, r, mass, overlap, n, v_rel, contacts.history[s, m], state,
+                                          group, params.dt)
+            contacts.slot_wall[s, m] = w
+            contacts.slot_normal[s, m] = -n
+            contacts.slot_history[s, m] = h
+            f_b += f
+            t_b += wp.cross(arm, f)
+            mu_r = pairs.rolling_friction[pair]
+            share = float(1.0)
+            if wp.static(contact_torque):
+                m_roll, share, roll_state = rolling(pairs.rolling_parameters[pair], mu_r, fn, kn, r, mass,
+                                                    wb - walls.angular_velocity[w], n,
+                                                    wp.vec3(state[0], state[1], state[2]), params.dt)
+                state = wp.vec4(roll_state[0], roll_state[1], roll_state[2], state[3])
+                t_b += m_roll
+            if wp.static(stateful):
+                contacts.slot_state[s, m] = state
+            if mu_r > 0.0 and share > 0.0:
+                roll += share * rolling_constant_torque(mu_r, fn, wp.length(arm))
+        for m in range(n_found, max_contacts):
+            contacts.slot_wall[s, m] = -1
+        if n_found > 0:
+            wp.atomic_add(bodies.force, b, f_b)
+            wp.atomic_add(bodies.torque, b, t_b)
+            if roll > 0.0:
+                wp.atomic_add(bodies.rolling_torque, b, roll)
+
+    _force_kernels[law.key] = (pair_forces, wall_forces)
+    return pair_forces, wall_forces
 
 
 # ---------------------------------------------------------------------------

@@ -110,6 +110,7 @@ class MaterialTable:
 
     materials: list[Material] = field(default_factory=list)
     pairs: dict[tuple[str, str], ContactPair] = field(default_factory=dict)
+    extensions: list = field(default_factory=list)  # fjfsim.extensions.ExtensionSetting, one per replaced slot
 
     def add_material(self, material: Material) -> int:
         for i, m in enumerate(self.materials):
@@ -162,10 +163,15 @@ def materials_from_config(section) -> MaterialTable:
 
     Entries with density/poisson/shear_modulus are solids; an entry named
     ``<a>_<b>`` with restitution/static_friction/rolling_friction is the pair of
-    solids a and b.  Every value is validated (see :class:`Material`, :class:`ContactPair`).
+    solids a and b; the reserved entry ``extensions`` holds model extensions
+    (:func:`fjfsim.extensions.extension_settings`).  Every value is validated
+    (see :class:`Material`, :class:`ContactPair`).
     """
+    from .extensions import MATERIAL_KEY, extension_settings
+
     section = dict(section)
     table = MaterialTable()
+    table.extensions = extension_settings(section.pop(MATERIAL_KEY, None))
     pairs = {}
     for name, values in section.items():
         values = dict(values)

@@ -13,7 +13,8 @@ from dataclasses import dataclass, field
 import numpy as np
 import warp as wp
 
-from .contact import PairParameters, damping_ratio
+from .contact import SLOTS, PairParameters, damping_ratio
+from .extensions import contact_law
 from .materials import MaterialTable, effective_shear, effective_young
 from .shapes import ClumpShape
 
@@ -147,6 +148,7 @@ class Model:
         self.spheres = s
 
         self.pairs = self._pair_parameters()
+        self.contact_law = contact_law(materials.extensions)
         self._build_walls()
 
     # -- materials -----------------------------------------------------------
@@ -172,6 +174,15 @@ class Model:
         p.damping_ratio = wp.array(table["zeta"], dtype=float, device=d)
         p.static_friction = wp.array(table["mu_s"], dtype=float, device=d)
         p.rolling_friction = wp.array(table["mu_r"], dtype=float, device=d)
+        slots = {slot: np.zeros((n * n, 4)) for slot in SLOTS}
+        for setting in self.materials.extensions:
+            for a, ma in enumerate(mats):
+                for c, mc in enumerate(mats):
+                    pair = self.materials.pairs.get((ma.name, mc.name))
+                    if pair is not None:
+                        slots[setting.extension.slot][a * n + c] = setting.pack(pair)
+        for slot, values in slots.items():
+            setattr(p, f"{slot}_parameters", wp.array(values, dtype=wp.vec4, device=d))
         p.n_materials = n
         return p
 

@@ -103,6 +103,7 @@ class Solver:
         a.index = wp.zeros((ns, capacity), dtype=int, device=d)
         a.count = wp.zeros(ns, dtype=int, device=d)
         a.history = wp.zeros((ns, capacity), dtype=wp.vec3, device=d)
+        a.state = wp.zeros((ns, capacity), dtype=wp.vec4, device=d)
         a.stiffness = wp.zeros((ns, capacity), dtype=float, device=d)
         a.normal = wp.zeros((ns, capacity), dtype=wp.vec3, device=d)
         a.group_stiffness = wp.zeros((ns, capacity), dtype=float, device=d)
@@ -117,11 +118,13 @@ class Solver:
         c.slot_wall = wp.full((ns, mc), -1, dtype=int, device=d)
         c.slot_normal = wp.zeros((ns, mc), dtype=wp.vec3, device=d)
         c.slot_history = wp.zeros((ns, mc), dtype=wp.vec3, device=d)
+        c.slot_state = wp.zeros((ns, mc), dtype=wp.vec4, device=d)
         c.n_contact = wp.zeros(ns, dtype=int, device=d)
         c.wall = wp.zeros((ns, mc), dtype=int, device=d)
         c.normal = wp.zeros((ns, mc), dtype=wp.vec3, device=d)
         c.overlap = wp.zeros((ns, mc), dtype=float, device=d)
         c.history = wp.zeros((ns, mc), dtype=wp.vec3, device=d)
+        c.state = wp.zeros((ns, mc), dtype=wp.vec4, device=d)
         c.stiffness = wp.zeros((ns, mc), dtype=float, device=d)
         c.group_stiffness = wp.zeros((ns, mc), dtype=float, device=d)
         return c
@@ -246,17 +249,18 @@ class Solver:
         nbr = self.neighbors
         rec = lambda kernel, dim, inputs, outputs=(): wp.launch(kernel, dim=dim, inputs=inputs, outputs=list(outputs), device=d, record_cmd=True)
         self._kinematics = rec(K.update_sphere_positions, n_s, [m.bodies, m.spheres], [self._max_disp_sq])
+        pair_forces, wall_forces = K.force_kernels(m.contact_law)
         forces = []
         if p.multisphere:
             forces.append(rec(K.pair_geometry, n_s, [m.bodies, m.spheres, m.pairs, nbr]))
             forces.append(rec(K.pair_group_stiffness, n_b, [m.bodies, m.spheres, nbr, self.contact_groups]))
-        forces.append(rec(K.pair_forces, n_s, [p, m.pairs, m.spheres, m.bodies, nbr]))
+        forces.append(rec(pair_forces, n_s, [p, m.pairs, m.spheres, m.bodies, nbr]))
         if m.walls:
             wc = self.wall_contacts
             forces.append(rec(K.wall_detect, n_s, [p, m.bodies, m.spheres, m.wall_arrays, m.pairs, self.max_wall_contacts, wc]))
             if p.multisphere:
                 forces.append(rec(K.wall_group_stiffness, n_b, [m.bodies, wc]))
-            forces.append(rec(K.wall_forces, n_s, [p, m.pairs, m.spheres, m.wall_arrays, self.max_wall_contacts, m.bodies, wc]))
+            forces.append(rec(wall_forces, n_s, [p, m.pairs, m.spheres, m.wall_arrays, self.max_wall_contacts, m.bodies, wc]))
             forces.append(rec(K.integrate_walls, len(m.walls), [p, m.wall_arrays]))
         forces.append(rec(K.integrate_bodies, n_b, [p, m.bodies]))
         self._force_launches = forces
@@ -293,7 +297,7 @@ class Solver:
 def _copy_columns(src: K.NeighborArrays, dst: K.NeighborArrays):
     """Copy a neighbour list into one of larger capacity (same rows, first columns)."""
     k = src.index.shape[1]
-    for name in ("index", "history"):
+    for name in ("index", "history", "state"):
         host = getattr(dst, name).numpy()
         host[:, :k] = getattr(src, name).numpy()
         getattr(dst, name).assign(host)

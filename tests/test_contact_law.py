@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 import warp as wp
 
-from fjfsim.contact import (PairParameters, damping_ratio, hertz_mindlin, hertz_mindlin_reference,
+from fjfsim.contact import (SLOTS, PairParameters, damping_ratio, hertz_mindlin, hertz_mindlin_reference,
                             hertz_normal_reference)
 
 
@@ -16,7 +16,8 @@ def evaluate_law(pairs: PairParameters, radius_eff: wp.array(dtype=float), mass_
                  history: wp.array(dtype=wp.vec3), dt: float,
                  force_out: wp.array(dtype=wp.vec3), history_out: wp.array(dtype=wp.vec3), fn_out: wp.array(dtype=float)):
     i = wp.tid()
-    f, h, fn = hertz_mindlin(pairs, 0, radius_eff[i], mass_eff[i], overlap[i], normal[i], velocity[i], history[i], 0.0, dt)
+    f, h, fn, kn, state = hertz_mindlin(pairs, 0, radius_eff[i], mass_eff[i], overlap[i], normal[i], velocity[i], history[i],
+                                        wp.vec4(0.0), 0.0, dt)
     force_out[i] = f
     history_out[i] = h
     fn_out[i] = fn
@@ -32,6 +33,8 @@ def test_warp_law_matches_numpy_reference_sticking_and_sliding():
     p.damping_ratio = wp.array([damping_ratio(e)], dtype=float)
     p.static_friction = wp.array([mu], dtype=float)
     p.rolling_friction = wp.array([0.0], dtype=float)
+    for slot in SLOTS:
+        setattr(p, f"{slot}_parameters", wp.zeros(1, dtype=wp.vec4))
     p.n_materials = 1
     normal = rng.normal(size=(n, 3))
     normal /= np.linalg.norm(normal, axis=1, keepdims=True)

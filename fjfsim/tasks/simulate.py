@@ -8,6 +8,7 @@ from pathlib import Path
 from hydra.core.hydra_config import HydraConfig
 from omegaconf import OmegaConf
 
+from ..extensions import material_with_extensions
 from ..runner import run_scene
 from ..scenes import available_scenes
 
@@ -26,7 +27,8 @@ def run(cfg):
         results = run_scene(
             name,
             scene_params,
-            OmegaConf.to_container(cfg.material, resolve=True),
+            material_with_extensions(OmegaConf.to_container(cfg.material, resolve=True),
+                                     OmegaConf.to_container(cfg.extension, resolve=True) if cfg.get("extension") else None),
             out,
             seed=cfg.seed,
             device=cfg.device,
