@@ -9,6 +9,8 @@ of radius ``radius_m`` in a flat triangle, landing flat: three contacts at once)
 Writes ``restitution_measured`` (separation over approach normal speed),
 ``contact_duration_s`` (first to last instant with overlap, interpolated between
 steps), ``max_overlap_m``, and the Hertz values of the elastic case for comparison.
+A particle held at rest in contact at the time limit (an attraction, e.g. the cohesion
+extension) gives ``restitution_measured = 0`` and ``stuck: true``.
 """
 
 from __future__ import annotations
@@ -92,7 +94,9 @@ class ImpactScene(Scene):
             if len(overlaps) > 2 and overlaps[-1] < 0 and max(overlaps) > 0 and vn < 0:
                 separation = -vn
                 break
-        complete = separation is not None
+        # held by an attraction (a cohesion extension): still in contact and at rest at the time limit
+        stuck = separation is None and max(overlaps) > 0 and overlaps[-1] > 0 and abs(vn) < 0.01 * speed
+        complete = separation is not None or stuck
         t = np.asarray(times)
         d = np.asarray(overlaps)
         measurement = {
@@ -103,7 +107,9 @@ class ImpactScene(Scene):
             "hertz_contact_duration_s": t_hertz,
             "hertz_max_overlap_m": hertz_max_overlap(young_eff, radius_eff, mass_eff / shape.n_spheres, speed),
         }
-        if complete:
+        if stuck:
+            measurement.update(restitution_measured=0.0, stuck=True, max_overlap_m=float(d.max()))
+        elif complete:
             inside = np.flatnonzero(d > 0)
             i0, i1 = inside[0], inside[-1]
             t_in = t[i0 - 1] + (t[i0] - t[i0 - 1]) * (-d[i0 - 1]) / (d[i0] - d[i0 - 1])
