@@ -1,9 +1,11 @@
 """Restitution that depends on impact speed (restitution slot).
 
-e(v) = min(1, e_0 (v / v_ref)^(-alpha)): e_0 is the pair's restitution at the reference speed
-v_ref and alpha the power (alpha = 1/4 is the classic elastic-plastic impact law, Johnson 1985).
-The impact speed v is the normal approach speed at the first step of a contact, kept for the
-contact's life; the damping ratio -beta(e(v)) of paper Eq. 7 follows. alpha = 0 is neutral.
+e(v) = e_0 (max(v, v_ref) / v_ref)^(-alpha): e_0 is the pair's restitution, kept up to the
+reference speed v_ref, and alpha the power of its fall above it (alpha = 1/4 is the classic
+elastic-plastic impact law, Johnson 1985). Below v_ref the restitution stays e_0 rather than
+rising towards 1, so slow contacts in a settling heap keep their damping. The impact speed v
+is the normal approach speed at the first step of a contact, kept for the contact's life; the
+damping ratio -beta(e(v)) of paper Eq. 7 follows. alpha = 0 is neutral.
 """
 
 from __future__ import annotations
@@ -18,13 +20,11 @@ from fjfsim.extensions import Extension, ExtensionParameter
 
 @wp.func
 def speed_dependent_restitution(params: wp.vec4, damping_ratio: float, impact_speed: float) -> float:
-    """-beta of e(v) = e_0 (v / v_ref)^(-alpha), with e_0 = params[0], alpha = params[1], v_ref = params[2]."""
+    """-beta of e(v) = e_0 (max(v, v_ref) / v_ref)^(-alpha), with e_0 = params[0], alpha = params[1], v_ref = params[2]."""
     alpha = params[1]
-    if alpha == 0.0:
+    if alpha == 0.0 or impact_speed <= params[2]:
         return damping_ratio
-    e = params[0] * wp.pow(wp.max(impact_speed, 1.0e-3) / params[2], -alpha)
-    if e >= 1.0:
-        return 0.0
+    e = params[0] * wp.pow(impact_speed / params[2], -alpha)
     ln_e = wp.log(e)
     return -ln_e / wp.sqrt(ln_e * ln_e + wp.pi * wp.pi)
 
@@ -32,12 +32,12 @@ def speed_dependent_restitution(params: wp.vec4, damping_ratio: float, impact_sp
 class SpeedDependentRestitution(Extension):
     slot = "restitution"
     sub_model = SubModel("speed_power_law", speed_dependent_restitution, stateful=True)
-    description = "restitution falling with impact speed, e = e_0 (v / v_ref)^-alpha"
+    description = "restitution falling with impact speed above v_ref, e = e_0 (v / v_ref)^-alpha"
     parameters = (
         ExtensionParameter("speed_exponent", "-", neutral=0.0, default=0.25, low=0.0, high=1.0,
                            description="alpha; 0 keeps the restitution constant"),
         ExtensionParameter("reference_speed_m_s", "m/s", neutral=1.0, default=1.0, low=0.01, high=20.0,
-                           description="impact speed at which e equals the pair's restitution", fitted=False),
+                           description="impact speed up to which e is the pair's restitution", fitted=False),
     )
 
     def pack(self, values, pair):
@@ -45,4 +45,4 @@ class SpeedDependentRestitution(Extension):
 
 
 def restitution_reference(restitution: float, speed_exponent: float, reference_speed: float, impact_speed: float) -> float:
-    return min(1.0, restitution * (max(impact_speed, 1e-3) / reference_speed) ** (-speed_exponent))
+    return restitution * (max(impact_speed, reference_speed) / reference_speed) ** (-speed_exponent)
