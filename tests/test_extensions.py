@@ -78,8 +78,8 @@ def test_neutral_extension_leaves_a_colliding_clump_pile_bit_identical(name):
 def test_speed_dependent_restitution_follows_its_power_law(tmp_path):
     """Measured e at 0.5, 2 and 4 m/s against e = e_0 (max(v, v_ref) / v_ref)^-alpha (e_0 = 0.35 fruit-steel)."""
     ext = {"speed_restitution": {"speed_exponent": 0.3, "reference_speed_m_s": 1.0}}
-    for v in (0.5, 2.0, 4.0):
-        r = run("impact", {"impact_speed_m_s": v}, ext, tmp_path / f"v{v}")
+    for v in (0.5, 2.0, 4.0):  # a fine step (>= 40 steps a contact), as in the base law's restitution check
+        r = run("impact", {"impact_speed_m_s": v}, ext, tmp_path / f"v{v}", rayleigh_fraction=0.03)
         expected = restitution_reference(0.35, 0.3, 1.0, v)
         assert r["restitution_measured"] == pytest.approx(expected, rel=0.025), v
 
