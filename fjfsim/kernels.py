@@ -501,6 +501,19 @@ def force_kernels(law: ContactLaw = ContactLaw()):
     stateful = law.stateful
     contact_torque = law.rolling.stateful
 
+    @wp.func
+    def rolling_slot(pairs: PairParameters, pair: int, fn: float, kn: float, radius_eff: float, mass_eff: float,
+                     rolling_rate: wp.vec3, n: wp.vec3, state: wp.vec4, dt: float):
+        """The rolling sub-model's contact torque on i, the share of the constant torque left, and the state."""
+        m_roll = wp.vec3(0.0)
+        share = float(1.0)
+        if wp.static(contact_torque):
+            rs = wp.vec3(state[0], state[1], state[2])
+            m_roll, share, rs = rolling(pairs.rolling_parameters[pair], pairs.rolling_friction[pair], fn, kn, radius_eff,
+                                        mass_eff, rolling_rate, n, rs, dt)
+            state = wp.vec4(rs[0], rs[1], rs[2], state[3])
+        return m_roll, share, state
+
     @wp.kernel(module="unique")
     def pair_forces(
         # Model
@@ -561,11 +574,8 @@ def force_kernels(law: ContactLaw = ContactLaw()):
             wp.atomic_add(bodies.force, bj, -f)
             wp.atomic_add(bodies.torque, bj, wp.cross(arm_j, -f))
             mu_r = pairs.rolling_friction[pair]
-            share = float(1.0)
+            m_roll, share, state = rolling_slot(pairs, pair, fn, kn, radius_eff, mass_eff, wbi - wbj, n, state, params.dt)
             if wp.static(contact_torque):
-                m_roll, share, roll_state = rolling(pairs.rolling_parameters[pair], mu_r, fn, kn, radius_eff, mass_eff,
-                                                    wbi - wbj, n, wp.vec3(state[0], state[1], state[2]), params.dt)
-                state = wp.vec4(roll_state[0], roll_state[1], roll_state[2], state[3])
                 t_i += m_roll
                 wp.atomic_add(bodies.torque, bj, -m_roll)
             if wp.static(stateful):
@@ -627,13 +637,9 @@ def force_kernels(law: ContactLaw = ContactLaw()):
             f_b += f
             t_b += wp.cross(arm, f)
             mu_r = pairs.rolling_friction[pair]
-            share = float(1.0)
-            if wp.static(contact_torque):
-                m_roll, share, roll_state = rolling(pairs.rolling_parameters[pair], mu_r, fn, kn, r, mass,
-                                                    wb - walls.angular_velocity[w], n,
-                                                    wp.vec3(state[0], state[1], state[2]), params.dt)
-                state = wp.vec4(roll_state[0], roll_state[1], roll_state[2], state[3])
-                t_b += m_roll
+            m_roll, share, state = rolling_slot(pairs, pair, fn, kn, r, mass, wb - walls.angular_velocity[w], n, state,
+                                                params.dt)
+            t_b += m_roll
             if wp.static(stateful):
                 contacts.slot_state[s, m] = state
             if mu_r > 0.0 and share > 0.0:
