@@ -10,6 +10,7 @@ TASKS = {
     "paper_tables": "fjfsim.tasks.paper_tables",
     "collect": "fjfsim.tasks.collect",
     "measure": "fjfsim.tasks.measure",
+    "diagnose": "fjfsim.tasks.diagnose",
 }
 
 

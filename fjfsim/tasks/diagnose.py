@@ -1,0 +1,69 @@
+"""``task=diagnose``: diagnose the model against measured data (:mod:`fjfsim.diagnosis`).
+
+    fjfsim task=diagnose data=<file.yaml|file.csv>        # or a shipped one: data=demo_synthetic, data=paper_repose
+    fjfsim task=diagnose data=my.yaml material=my_material +extension=cohesion   # diagnose an extended model
+
+The base model is ``material`` (with any ``+extension=...`` switched on); every condition is its
+scene's shipped config with the row's overrides. Writes diagnosis.json, diagnosis.md and PNG plots
+into Hydra's run dir. Bad input (data file, material, settings) exits with status 2 before any
+simulation.
+"""
+
+from __future__ import annotations
+
+import sys
+from importlib.resources import files
+from pathlib import Path
+
+from hydra.core.hydra_config import HydraConfig
+from omegaconf import OmegaConf
+
+from ..calibration.store import ResultStore
+from ..diagnosis import ConditionRunner, DataError, diagnose, load_dataset, settings_from_mapping
+from ..diagnosis.report import write
+from ..diagnosis.verdict import check_inputs
+from ..extensions import material_with_extensions
+from ..materials import ParameterError
+
+
+def shipped_data(name: str) -> Path | None:
+    """The shipped measured-data file ``fjfsim/data/measured/<name>.yaml``, if there is one."""
+    path = files("fjfsim.data") / "measured" / f"{name}.yaml"
+    return Path(str(path)) if path.is_file() else None
+
+
+def run(cfg):
+    c = OmegaConf.to_container(cfg.diagnosis, resolve=True)
+    out = Path(HydraConfig.get().runtime.output_dir)
+    store_path, n_jobs = c.pop("store", None), c.pop("n_jobs", 2)
+    try:
+        if OmegaConf.is_missing(cfg, "data"):
+            raise DataError("no measured data; add data=<file.yaml|file.csv> (shipped: data=demo_synthetic, "
+                            "data=paper_repose)")
+        path = Path(str(cfg.data))
+        if not path.exists() and shipped_data(str(cfg.data)) is not None:
+            path = shipped_data(str(cfg.data))
+        dataset = load_dataset(path)
+        settings = settings_from_mapping(c)
+        material = material_with_extensions(OmegaConf.to_container(cfg.material, resolve=True),
+                                            OmegaConf.to_container(cfg.extension, resolve=True)
+                                            if cfg.get("extension") else None)
+        check_inputs(dataset, material, settings)
+        if isinstance(n_jobs, bool) or not isinstance(n_jobs, int) or n_jobs < 1:
+            raise ValueError(f"diagnosis.n_jobs = {n_jobs!r} must be a whole number >= 1")
+        store = ResultStore(store_path or out / "results.sqlite")
+    except (DataError, ParameterError, ValueError, KeyError, TypeError) as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        sys.exit(2)
+    with ConditionRunner(material, store, n_jobs=n_jobs, base_seed=int(cfg.seed),
+                         rayleigh_fraction=cfg.timestep.rayleigh_fraction,
+                         solver=OmegaConf.to_container(cfg.solver, resolve=True), device=cfg.device,
+                         output_dir=out / "simulations") as runner:
+        result = diagnose(dataset, material, runner, settings)
+    files_out = write(result, out)
+    print(f"diagnose: {result['verdict']}")
+    print(f"  error before {result['error_before']:.3g}, after {result['error_after']:.3g} "
+          f"({result['gain_pct']:.0f} %); {result['simulations']['distinct']} simulations "
+          f"({result['simulations']['new']} run now, {result['simulations']['reused']} reused), {result['wall_time_s']:.0f} s")
+    print(f"  outputs: {files_out['json']}, {files_out['markdown']}")
+    return result

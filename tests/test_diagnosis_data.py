@@ -1,0 +1,118 @@
+"""Measured-data files for the diagnosis: the shipped ones load, and every kind of bad row is refused
+with a message naming the row, before any simulation."""
+
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+import yaml
+
+from fjfsim.diagnosis.data import DataError, check_conditions, load_dataset, scene_observables
+from fjfsim.materials import materials_from_config
+
+ROOT = Path(__file__).resolve().parents[1]
+MEASURED = ROOT / "fjfsim" / "data" / "measured"
+GOOD_ROW = {"name": "incline_25", "scene": "incline", "conditions": {"incline_deg": 25.0}, "observable": "acceleration_m_s2",
+            "mean": 1.5, "sd": 0.1, "n": 5, "provenance": "bench test, 2026"}
+
+
+def write(tmp_path, rows, **top) -> Path:
+    path = tmp_path / "data.yaml"
+    path.write_text(yaml.safe_dump({"measurements": rows, **top}))
+    return path
+
+
+def test_shipped_paper_measurement_is_the_29_85_degree_angle_of_repose_with_its_assumed_sd_said():
+    data = load_dataset(MEASURED / "paper_repose.yaml")
+    (row,) = data.rows
+    assert (row.scene, row.observable, row.mean, row.n) == ("repose", "angle_of_repose_deg", 29.85, 3)
+    assert not data.synthetic and "assumed" in row.notes.lower()
+    assert "does NOT report the SD" in (MEASURED / "paper_repose.yaml").read_text()
+
+
+def test_shipped_demo_dataset_is_labelled_synthetic_with_its_hidden_effect_and_recipe():
+    data = load_dataset(MEASURED / "demo_synthetic.yaml")
+    assert data.synthetic and len(data) >= 10
+    assert "SYNTHETIC" in data.provenance and "tools/make_demo_dataset.py" in data.provenance
+    assert "cohesion" in data.description and "NOT MEASURED DATA" in data.description
+
+
+def test_a_good_row_loads_with_scene_prefixed_conditions_and_file_level_provenance(tmp_path):
+    row = {k: v for k, v in GOOD_ROW.items() if k not in ("conditions", "provenance")} | {"scene.incline_deg": 25}
+    data = load_dataset(write(tmp_path, [row], provenance="lab notebook 3"))
+    assert data.rows[0].conditions == {"incline_deg": 25} and data.rows[0].provenance == "lab notebook 3"
+    assert data.rows[0].standard_error == pytest.approx(0.1 / 5 ** 0.5)
+
+
+def test_csv_format_reads_the_same_row(tmp_path):
+    path = tmp_path / "data.csv"
+    path.write_text("# comment\nname,scene,observable,scene.incline_deg,mean,sd,n,provenance\n"
+                    "incline_25,incline,acceleration_m_s2,25,1.5,0.1,5,bench\n")
+    (row,) = load_dataset(path).rows
+    assert (row.name, row.conditions, row.mean, row.n) == ("incline_25", {"incline_deg": 25.0}, 1.5, 5)
+
+
+@pytest.mark.parametrize("change, message", [
+    ({"mean": None}, "missing field(s) ['mean']"),
+    ({"sd": None}, "missing field(s) ['sd']"),
+    ({"scene": "trampoline"}, "unknown scene 'trampoline'"),
+    ({"observable": "colour"}, "unknown observable 'colour' of scene 'incline'"),
+    ({"sd": 0.0}, "sd = 0.0 must be positive"),
+    ({"sd": -0.1}, "must be positive"),
+    ({"mean": float("nan")}, "mean = nan is not finite"),
+    ({"sd": float("nan")}, "sd = nan is not finite"),
+    ({"n": 0}, "n = 0 must be a whole number of repeats >= 1"),
+    ({"n": 2.5}, "must be a whole number"),
+    ({"mean": "high"}, "mean = 'high' is not a number"),
+    ({"conditions": {"incline_degs": 25}}, "has no parameter(s) ['incline_degs']"),
+    ({"provenance": None}, "missing field(s) ['provenance']"),
+    ({"colour": "red"}, "unknown field(s) ['colour']"),
+])
+def test_invalid_row_is_refused_naming_the_row(tmp_path, change, message):
+    bad = {**GOOD_ROW, "name": "second"} | change
+    rows = [dict(GOOD_ROW, conditions={"incline_deg": 20.0}), {k: v for k, v in bad.items() if v is not None}]
+    with pytest.raises(DataError) as err:
+        load_dataset(write(tmp_path, rows))
+    assert message in str(err.value) and "measurement 2" in str(err.value)
+
+
+def test_invalid_csv_row_names_its_line(tmp_path):
+    path = tmp_path / "data.csv"
+    path.write_text("scene,observable,mean,sd,n,provenance\nincline,acceleration_m_s2,1.5,0.1,5,a\n"
+                    "incline,acceleration_m_s2,1.5,-1,5,b\n")
+    with pytest.raises(DataError, match=r"row 3: sd = -1.0 must be positive"):
+        load_dataset(path)
+
+
+def test_duplicate_condition_and_empty_files_are_refused(tmp_path):
+    with pytest.raises(DataError, match="same observable at the same condition"):
+        load_dataset(write(tmp_path, [GOOD_ROW, dict(GOOD_ROW, name="again")]))
+    with pytest.raises(DataError, match="non-empty list"):
+        load_dataset(write(tmp_path, []))
+    with pytest.raises(DataError, match="cannot be read"):
+        load_dataset(tmp_path / "missing.yaml")
+
+
+def test_a_condition_outside_the_scene_range_is_refused_by_the_scene_before_any_run(tmp_path):
+    data = load_dataset(write(tmp_path, [dict(GOOD_ROW, conditions={"incline_deg": 75.0})]))
+    material = yaml.safe_load((ROOT / "configs" / "material" / "paper_calibrated.yaml").read_text())
+    with pytest.raises(DataError, match=r"measurement 'incline_25'.*incline_deg"):
+        check_conditions(data, materials_from_config(material))
+
+
+def test_every_builtin_scene_declares_its_observables():
+    for scene in ("impact", "incline", "roll", "repose", "groove"):
+        assert scene_observables(scene)
+
+
+def test_cli_bad_data_exits_2_before_any_simulation(tmp_path):
+    path = write(tmp_path, [dict(GOOD_ROW, sd=0)])
+    proc = subprocess.run([sys.executable, "-m", "fjfsim.cli", "task=diagnose", f"data={path}",
+                           f"hydra.run.dir={tmp_path / 'run'}"], capture_output=True, text=True, cwd=tmp_path)
+    assert proc.returncode == 2, proc.stderr
+    assert "measurement 1" in proc.stderr and "must be positive" in proc.stderr
+    assert not (tmp_path / "outputs").exists() and not (tmp_path / "run" / "results.sqlite").exists()  # no store: nothing ran
+    proc = subprocess.run([sys.executable, "-m", "fjfsim.cli", "task=diagnose", f"hydra.run.dir={tmp_path / 'run2'}"],
+                          capture_output=True, text=True, cwd=tmp_path)
+    assert proc.returncode == 2 and "add data=" in proc.stderr
