@@ -93,6 +93,21 @@ def test_bayes_hits_the_target_in_fewer_simulations_than_the_paper():
     assert used["bayes"] < used["paper"] / 2, used
 
 
+def test_bayes_judges_each_point_once_on_its_first_seeds():
+    synthetic = SyntheticSimulator()
+    for rep in range(3):
+        result = bayes(simulator(synthetic, base_seed=100 * rep), FACTORS, TARGET, settings=BayesSettings(seed=rep))
+        checks = result["verifications"]
+        # each verified point is judged once, on seeds base + 0..4, whichever steps ran them; only the last passes
+        assert len({c["point"] for c in checks}) == len(checks) and checks[-1]["met"]
+        assert not any(c["met"] for c in checks[:-1])
+        assert all(c["seeds"] == list(range(100 * rep, 100 * rep + 5)) for c in checks)
+        assert result["verification"] == {k: v for k, v in checks[-1].items() if k not in ("point", "coded")}
+        # the count is what was simulated: the initial design plus one run per seed a step asked for
+        steps = result["phases"]["iterations"]
+        assert result["simulations"]["used"] == 3 + sum(len(it["new_responses"]) for it in steps)
+
+
 def test_a_second_strategy_reuses_the_first_ones_simulations(tmp_path):
     from fjfsim.calibration.store import ResultStore
 
@@ -219,3 +234,18 @@ def test_bayes_gives_up_on_an_unreachable_target():
     with pytest.raises(TargetUnreachable, match="looks unreachable") as info:
         bayes(simulator(run), FACTORS, 60.0)
     assert info.value.reachable[1] < 55 and run.calls <= 25
+
+
+def test_multi_names_the_unreachable_measurement_and_its_interval(tmp_path):
+    path = tmp_path / "m.csv"
+    rows = measured({"A": 0.3, "D": 0.5, "G": 0.45})
+    rows[1] = "angle,repose,angle_of_repose_deg,,60,0.5"  # far above anything the ranges give
+    path.write_text("\n".join(rows) + "\n")
+    measurements = load_measurements(path)
+    run = Recording()
+    with pytest.raises(TargetUnreachable, match=r"measurement angle = 60 is unreachable .* spans \[") as info:
+        multi(simulator(run, observables_for(measurements, lambda scene: {})), FACTORS[:1] + FACTORS[3:4] + FACTORS[6:7],
+              measurements)
+    low, high = info.value.reachable
+    assert 20 < low < high < 45 and "design" in info.value.partial["phases"]
+    assert "verification" not in info.value.partial  # stopped before verifying anything

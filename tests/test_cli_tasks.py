@@ -3,6 +3,7 @@
 import importlib
 import importlib.util
 import json
+import os
 import subprocess
 import sys
 from pathlib import Path
@@ -67,9 +68,9 @@ def test_paper_tables_composes():
     assert cfg.task.name == "paper_tables"
 
 
-def fjfsim(*args, cwd):
+def fjfsim(*args, cwd, env=None):
     return subprocess.run([sys.executable, "-m", "fjfsim.cli", *args], cwd=cwd, capture_output=True, text=True,
-                          timeout=120)
+                          timeout=120, env=env)
 
 
 def test_cli_paper_tables_writes_json(tmp_path):
@@ -99,6 +100,36 @@ def test_cli_calibrate_writes_report_and_a_material_config_that_material_selects
     assert shown.returncode == 0, shown.stderr
     poisson = OmegaConf.create(shown.stdout).material.fjf.poisson
     assert poisson == pytest.approx(result["optimum"]["actual"]["fjf.poisson"])
+
+
+def test_a_calibrated_material_is_selected_by_name_without_config_dir(tmp_path, monkeypatch):
+    from hydra_plugins.fjfsim_searchpath import USER_CONFIG_ENV
+
+    env = {k: v for k, v in os.environ.items() if k != USER_CONFIG_ENV}
+    monkeypatch.delenv(USER_CONFIG_ENV, raising=False)
+    out = tmp_path / "run"
+    done = fjfsim("task=calibrate", "calibration=bayes", "+scene.name=repose", "calibration.simulator=synthetic",
+                  "calibration.n_jobs=1", "calibration.store=null", "calibration.material_name=my_fjf",
+                  f"hydra.run.dir={out}", cwd=tmp_path, env=env)
+    assert done.returncode == 0, done.stderr
+    written = tmp_path / "fjfsim_configs" / "material" / "my_fjf.yaml"  # the default user config folder
+    assert written.exists() and "fjfsim material=my_fjf" in done.stdout
+    optimum = json.loads((out / "calibration.json").read_text())["optimum"]["actual"]
+    monkeypatch.chdir(tmp_path)
+    material = composed("material=my_fjf").material
+    for path, value in optimum.items():
+        assert OmegaConf.select(material, path) == pytest.approx(value)
+    assert material.steel.shear_modulus == composed().material.steel.shear_modulus  # the rest: the base material
+    # $FJFSIM_CONFIG_DIR names another user folder
+    elsewhere = tmp_path / "elsewhere"
+    done = fjfsim("task=calibrate", "calibration=bayes", "+scene.name=repose", "calibration.simulator=synthetic",
+                  "calibration.n_jobs=1", "calibration.store=null", "calibration.material_name=their_fjf",
+                  f"hydra.run.dir={out}", cwd=tmp_path, env=env | {USER_CONFIG_ENV: str(elsewhere)})
+    assert done.returncode == 0, done.stderr
+    assert (elsewhere / "material" / "their_fjf.yaml").exists()
+    monkeypatch.setenv(USER_CONFIG_ENV, str(elsewhere))
+    assert composed("material=their_fjf").material.fjf.poisson == pytest.approx(
+        json.loads((out / "calibration.json").read_text())["optimum"]["actual"]["fjf.poisson"])
 
 
 def test_cli_calibrate_rejects_bad_input_before_simulating(tmp_path):

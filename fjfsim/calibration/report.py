@@ -37,8 +37,9 @@ def write(result: dict, output_dir: str | Path, material_name: str, material_dir
 
 
 def write_material(result: dict, path: Path) -> Path:
-    """The calibrated material as a config file that ``material=<name>`` selects (from a folder
-    on Hydra's search path, e.g. ``--config-dir <dir>`` whose ``material/`` holds it)."""
+    """The calibrated material as a config file that ``material=<name>`` selects from a folder on
+    the config search path whose ``material/`` holds it: the user config folder (see
+    ``hydra_plugins.fjfsim_searchpath``) or ``--config-dir <dir>``."""
     path.parent.mkdir(parents=True, exist_ok=True)
     verification = result.get("verification") or {}
     if result["strategy"] == "multi":
@@ -161,11 +162,15 @@ def _bayes_sections(result: dict) -> list[str]:
     labels = [f["label"] for f in result["factors"]]
     out = ["## 1. Initial design", "", phases["initial_design"]["design"] + ".", "",
            _design_table(phases["initial_design"], labels), "", "## 2. Iterations", ""]
-    rows = [[i + 1, it["kind"] + (" (abandoned)" if it.get("aborted") else ""), it["simulations_before"],
+    rows = [[i + 1, it["kind"], it["simulations_before"], it["point"], it["runs_at_point"],
              ", ".join(f"{v:+.2f}" for v in it["coded"].values()), it["gp_mean"], it["gp_sd"], it["p_pass"],
-             " ".join(fmt(v, 4) for v in it["responses"])] for i, it in enumerate(phases["iterations"])]
-    out += [table(["Step", "Kind", "Sims before", "Coded point (" + ",".join(labels) + ")", "GP mean", "GP SD",
-                   "P(pass)", "Responses"], rows), ""]
+             " ".join(fmt(v, 4) for v in it["responses"]),
+             "" if "met" not in it else f"{it['verification_mean']:.4g}: {'met' if it['met'] else 'failed'}"]
+            for i, it in enumerate(phases["iterations"])]
+    out += ["Each point's runs use the seeds base + 0, 1, ...; its first runs up to the verification count are its "
+            "verification, judged once (last column) when they are all done.", "",
+            table(["Step", "Kind", "Sims before", "Point", "Runs there", "Coded point (" + ",".join(labels) + ")",
+                   "GP mean", "GP SD", "P(pass)", "Responses", "Verification"], rows), ""]
     model = result.get("model")
     if model:
         out += ["## 3. Surrogate", "", f"{model['kernel']}; noise SD {model['noise_sd']:.3g}; "

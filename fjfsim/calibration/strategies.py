@@ -5,8 +5,9 @@
   in the bracket of the target, a second-order response surface, the setting that hits the target,
   verification runs there.
 * :func:`bayes` -- Bayesian optimisation of the same problem with a Gaussian-process surrogate of
-  the mean response (:mod:`fjfsim.calibration.gp`): it simulates where a 5-seed verification is
-  most likely to pass and verifies as soon as that is likely, stopping when a verification passes.
+  the mean response and a fitted noise term (:mod:`fjfsim.calibration.gp`). Every run at a point is
+  one of that point's verification seeds; each step adds a seed where a 5-seed verification is most
+  likely to pass per simulation still needed (or explores), stopping when a verification passes.
 * :func:`multi` -- several measurements at once (angle of repose plus groove flow rates at several
   inclines, from a measured-data file, :func:`load_measurements`): one design simulated for each
   measurement, a response surface each, the joint best fit, and an identifiability report (the set
@@ -457,24 +458,23 @@ def _largest_physical_half_range(base: Mapping, path: str, centre: float, half: 
 class BayesSettings:
     """Settings of :func:`bayes`."""
 
-    n_init: int = 4
-    """Initial runs: the centre twice (two seeds: a first estimate of the noise), then a Latin
-    hypercube over the coded box."""
+    n_init: int = 3
+    """Initial runs: the centre twice (two seeds: a first estimate of the noise, and the first two
+    verification seeds there), then a Latin hypercube of ``n_init - 2`` points over the coded box."""
     replicates: int = 1
     """Seeds per exploration run."""
     max_simulations: int = 60
-    verify_ratio: float = 0.6
-    """Verify at the proposal once P(pass) >= verify_ratio x the best P(pass) the noise allows."""
+    verify_ratio: float = 0.5
+    """Add verification seeds at a point once P(its verification passes) >= verify_ratio x the best
+    P(pass) the noise allows for the seeds it still needs."""
     centre_weight: float = 0.02
     """Preference for settings near the centre of the ranges among equally good ones."""
     candidates: int = 2048
     noise_sd: float | None = None
     """Seed-to-seed SD of the response; None: fitted by the Gaussian process."""
-    verify_batch: int = 2
-    """Verification seeds run at a time (the local cores); between batches a verification that can
-    no longer pass is abandoned."""
-    abort_probability: float = 0.05
-    """Abandon a verification when the chance that its final mean passes drops below this."""
+    verify_batch: int = 1
+    """Verification seeds added to a point at a time (2 keeps both local cores busy, at the price of
+    a seed more where a verification turns out to fail)."""
     seed: int = 0
     """Seed of the initial design and of the candidate points (not of the simulations)."""
 
@@ -484,32 +484,36 @@ def bayes(simulator: Simulator, factors: Sequence[FactorSpec], target: float, *,
           settings: BayesSettings = BayesSettings()) -> dict:
     """Gaussian-process Bayesian optimisation of |mean response - target| (see the module docstring).
 
-    Each step fits the GP to every run so far, then maximises over the coded box the probability
-    that a ``verification_seeds``-seed verification there passes,
+    Every point x keeps the simulator's seed sequence: its j-th run uses seed ``base_seed + j``, so
+    its first ``verification_seeds`` (n) runs are its verification, whatever the step that asked for
+    them; it is judged once, when it has n runs: passed (the search ends) or failed (never verified
+    again, its runs stay in the surrogate). Each step fits the GP to every run so far and scores, for
+    each point with m < n runs (sum S) and for the best new point, the probability that its n-seed
+    verification passes,
 
-        P(x) = Phi((T + tol - mu) / s) - Phi((T - tol - mu) / s),   s^2 = sigma^2(x) + sigma_n^2 / n_verify,
+        P = Phi((T + tol - M) / s) - Phi((T - tol - M) / s),
+        M = (S + r mu) / n,  s^2 = (r^2 sigma^2 + r sigma_n^2) / n^2,  r = n - m
 
-    (mu, sigma: the GP's latent mean and SD; sigma_n: its noise SD), less ``centre_weight`` |x|^2 / k.
-    If P at the proposal reaches ``verify_ratio`` times its noise-limited ceiling
-    2 Phi(tol sqrt(n_verify) / sigma_n) - 1, the proposal is verified with ``verification_seeds``
-    seeds (reusing any runs made there); a passing verification ends the search, a failing one adds
-    its runs to the GP. Otherwise the proposal is simulated with ``replicates`` new seeds.
+    (mu, sigma: the GP's latent mean and SD there; sigma_n: its noise SD), less ``centre_weight``
+    |x|^2 / k for a new point. Points whose P reaches ``verify_ratio`` times its noise-limited
+    ceiling 2 Phi(n tol / (sigma_n sqrt(r))) - 1 are eligible; the one with the largest P / r (chance
+    of a pass per simulation still needed) gets ``verify_batch`` more seeds. Without an eligible
+    point, the search explores: ``replicates`` runs where the expected gain in closeness to the
+    target is largest.
     """
     s = settings
     obs = simulator.observable(observable)
     target, tolerance = check_target(obs.key, target, tolerance)
     space = validate_factors(factors, simulator.base_material, minimum=1)
     paths, labels, k = [f.path for f in factors], [f.label for f in factors], len(factors)
-    _check_count("verification_seeds", verification_seeds, 2)
+    n_verify = _check_count("verification_seeds", verification_seeds, 2)
     _check_count("replicates", s.replicates, 1)
     _check_count("n_init", s.n_init, 3)
     _check_count("candidates", s.candidates, 16)
-    if _check_count("max_simulations", s.max_simulations, 1) < s.n_init * s.replicates + verification_seeds:
+    if _check_count("max_simulations", s.max_simulations, 1) < s.n_init * s.replicates + n_verify:
         raise CalibrationError(f"max_simulations {s.max_simulations} cannot hold the initial design "
-                               f"({s.n_init} x {s.replicates}) and one verification ({verification_seeds})")
+                               f"({s.n_init} x {s.replicates}) and one verification ({n_verify})")
     _check_count("verify_batch", s.verify_batch, 1)
-    if not 0 <= s.abort_probability < 1:
-        raise CalibrationError(f"abort_probability must be in [0, 1), got {s.abort_probability}")
     if not 0 < s.verify_ratio <= 1:
         raise CalibrationError(f"verify_ratio must be in (0, 1], got {s.verify_ratio}")
     if s.noise_sd is not None:
@@ -525,42 +529,52 @@ def bayes(simulator: Simulator, factors: Sequence[FactorSpec], target: float, *,
     def partial() -> dict:
         return plain(result | {"simulations": tally.counts(), "failures": tally.failures()})
 
-    points: list[np.ndarray] = []      # coded points run, one entry per distinct point
-    seeds_run: list[int] = []          # seeds run so far at each point
-    obs_x, obs_y = [], []              # one row per simulation
+    points: list[np.ndarray] = []       # coded points run, one entry per distinct point
+    runs: list[list[float]] = []        # responses at each point in seed order (NaN: failed)
+    judged: dict[int, dict] = {}        # verifications of points with n runs, by point
 
-    def simulate(coded: np.ndarray, replicates: int, offset: int) -> dict:
-        run = _run(simulator, paths, space.to_actual(coded[None, :]), replicates, seed_offset=offset)
-        for y in run["responses"][0]:
-            if np.isfinite(y):
-                obs_x.append(coded)
-                obs_y.append(y)
-        return run
+    def index_of(coded: np.ndarray) -> int | None:
+        return next((i for i, q in enumerate(points) if np.max(np.abs(q - coded)) < 1e-9), None)
+
+    def simulate(coded: np.ndarray, count: int) -> tuple[int, np.ndarray]:
+        at = index_of(coded)
+        if at is None:
+            points.append(coded)
+            runs.append([])
+            at = len(points) - 1
+        values = simulator(paths, space.to_actual(points[at][None, :]), count, seed_offset=len(runs[at]))[0]
+        runs[at].extend(float(v) for v in values)
+        return at, values
+
+    def judge(at: int, predicted: float) -> dict | None:
+        if at in judged or len(runs[at]) < n_verify or not np.all(np.isfinite(runs[at][:n_verify])):
+            return None  # not yet, already, or never: a failed run there means its verification cannot pass
+        judged[at] = _verification(simulator, paths, space.to_actual(points[at]), n_verify, target, tolerance,
+                                   predicted=predicted)  # its n runs are done: read back, nothing simulated
+        return judged[at]
 
     run0 = _run(simulator, paths, space.to_actual(init), s.replicates)
     for coded, ys in zip(init, run0["responses"]):
-        same = [i for i, q in enumerate(points) if np.array_equal(q, coded)]
-        if same:  # a repeated row ran with the next seeds
-            seeds_run[same[0]] += s.replicates
-        else:
+        at = index_of(coded)
+        if at is None:
             points.append(coded)
-            seeds_run.append(s.replicates)
-        obs_x.extend([coded] * int(np.isfinite(ys).sum()))
-        obs_y.extend(ys[np.isfinite(ys)])
+            runs.append([])
+            at = len(points) - 1
+        runs[at].extend(float(v) for v in ys)  # a repeated row ran with the next seeds
     result["phases"]["initial_design"] = {"design": "centre x 2 + Latin hypercube", "coded": init, **run0}
     iterations: list[dict] = []
     result["phases"]["iterations"] = iterations
     verification, verified_at = None, None
-    failed_verification: set[int] = set()
     gp = None
     while True:
         used = tally.counts()["used"]
+        obs_x = np.array([p for p, ys in zip(points, runs) for y in ys if np.isfinite(y)])
+        obs_y = np.array([y for ys in runs for y in ys if np.isfinite(y)])
         if len(obs_y) < 2:
             raise CalibrationError(f"only {len(obs_y)} simulations completed; cannot fit the surrogate", partial())
-        gp = GaussianProcess(noise_sd=s.noise_sd, seed=s.seed).fit(np.array(obs_x), np.array(obs_y),
+        gp = GaussianProcess(noise_sd=s.noise_sd, seed=s.seed).fit(obs_x, obs_y,
                                                                     theta0=None if gp is None else gp.theta_)
         noise = max(gp.fitted_noise_sd, 1e-9)
-        ceiling = 2 * stats.norm.cdf(tolerance * math.sqrt(verification_seeds) / noise) - 1
         candidates = np.vstack([2 * qmc.Sobol(d=k, rng=rng).random(s.candidates) - 1, np.array(points)])
         mean_c, sd_c = gp.predict(candidates)
         if len(obs_y) >= 2 * k + 2 and _log_p_within(mean_c, 2 * sd_c, target, tolerance).max() < math.log(1e-6):
@@ -570,65 +584,68 @@ def bayes(simulator: Simulator, factors: Sequence[FactorSpec], target: float, *,
                 f"surrogate's mean spans [{interval[0]:.4g}, {interval[1]:.4g}], and even with its uncertainty "
                 f"doubled P(|response - target| <= {tolerance:g}) < 1e-6 everywhere", interval, partial())
 
+        def ceiling(remaining: int) -> float:
+            return 2 * stats.norm.cdf(tolerance * n_verify / (noise * math.sqrt(remaining))) - 1
+
         penalty = lambda x: s.centre_weight * np.sum(np.atleast_2d(x) ** 2, axis=1) / k  # noqa: E731
 
         def pass_score(x: np.ndarray) -> np.ndarray:
             m, sd = gp.predict(x)
-            return _log_p_within(m, np.sqrt(sd**2 + noise**2 / verification_seeds), target, tolerance) - penalty(x)
+            return _log_p_within(m, np.sqrt(sd**2 + noise**2 / n_verify), target, tolerance) - penalty(x)
 
-        best_distance = float(np.min(np.abs(gp.predict(np.array(points))[0] - target)))
-
-        def improvement_score(x: np.ndarray) -> np.ndarray:
-            m, sd = gp.predict(x)
-            return np.log(_expected_improvement(m - target, sd, best_distance) + 1e-300) - penalty(x)
-
-        candidate = _maximise(pass_score, candidates[np.argsort(pass_score(candidates))[-8:]], rng)
-        m, sd = gp.predict(candidate)
-        p_pass = float(_p_within(m, np.sqrt(sd**2 + noise**2 / verification_seeds), target, tolerance)[0])
-        near = [i for i, q in enumerate(points) if np.max(np.abs(q - candidate)) < 1e-9]
-        # a point whose verification failed is never verified again (that would pick seeds until one passes)
-        verify = p_pass >= s.verify_ratio * ceiling and not (near and near[0] in failed_verification)
-        if verify:
-            proposal = candidate
+        # options: (P(pass), runs still needed, point index or None for a new point, coded point)
+        options = []
+        for at, ys in enumerate(runs):
+            values = np.array(ys[:n_verify])
+            if len(values) >= n_verify or not np.all(np.isfinite(values)):
+                continue  # judged, or a failed run there: its verification cannot pass
+            r = n_verify - len(values)
+            m, sd = gp.predict(points[at])
+            p = _p_within((values.sum() + r * m) / n_verify, np.sqrt(r * r * sd**2 + r * noise**2) / n_verify,
+                          target, tolerance)
+            options.append((float(p[0]), r, at, points[at]))
+        fresh = _maximise(pass_score, candidates[np.argsort(pass_score(candidates))[-8:]], rng)
+        if index_of(fresh) is None:
+            m, sd = gp.predict(fresh)
+            p = _p_within(m, np.sqrt(sd**2 + noise**2 / n_verify), target, tolerance)
+            options.append((float(p[0]), n_verify, None, fresh))
+        eligible = [o for o in options if o[0] >= s.verify_ratio * ceiling(o[1])]
+        if eligible:
+            p_pass, remaining, at, proposal = max(eligible, key=lambda o: o[0] / o[1])
+            kind, count, p_ceiling = "verify", min(s.verify_batch, remaining), ceiling(remaining)
         else:
+            best_distance = float(np.min(np.abs(gp.predict(np.array(points))[0] - target)))
+
+            def improvement_score(x: np.ndarray) -> np.ndarray:
+                m, sd = gp.predict(x)
+                return np.log(_expected_improvement(m - target, sd, best_distance) + 1e-300) - penalty(x)
+
             proposal = _maximise(improvement_score, candidates[np.argsort(improvement_score(candidates))[-8:]], rng)
+            at = index_of(proposal)
+            remaining = n_verify - (0 if at is None else min(len(runs[at]), n_verify))
             m, sd = gp.predict(proposal)
-            p_pass = float(_p_within(m, np.sqrt(sd**2 + noise**2 / verification_seeds), target, tolerance)[0])
-            near = [i for i, q in enumerate(points) if np.max(np.abs(q - proposal)) < 1e-9]
-        at = near[0] if near else None
-        prior_seeds = seeds_run[at] if at is not None else 0
-        cost = max(verification_seeds - prior_seeds, 0) if verify else s.replicates
-        if used + cost > s.max_simulations:
+            p_pass = float(_p_within(m, np.sqrt(sd**2 + noise**2 / n_verify), target, tolerance)[0])
+            kind, count, p_ceiling = "explore", s.replicates, ceiling(max(remaining, 1))
+        if used + count > s.max_simulations:
             break
-        if at is None:
-            points.append(proposal)
-            seeds_run.append(0)
-            at = len(points) - 1
+        m, sd = gp.predict(proposal)
         step = {"simulations_before": used, "coded": dict(zip(labels, proposal)), "gp_mean": float(m[0]),
-                "gp_sd": float(sd[0]), "noise_sd": noise, "p_pass": p_pass, "p_pass_ceiling": ceiling,
-                "kind": "verify" if verify else "explore"}
-        if verify:
-            verification = _staged_verification(
-                simulator, paths, space.to_actual(proposal), verification_seeds, target, tolerance, float(m[0]),
-                float(sd[0]), noise, seeds_run[at], s.verify_batch, s.abort_probability)
-            fresh = verification["responses"][seeds_run[at]:]
-            obs_x.extend([proposal] * int(np.isfinite(fresh).sum()))
-            obs_y.extend(fresh[np.isfinite(fresh)])
-            seeds_run[at] = max(seeds_run[at], len(verification["responses"]))
-            verified_at = proposal
-            step |= {"responses": verification["responses"], "new_responses": fresh, "mean": verification["mean"],
-                     "met": verification["met"], "aborted": verification["aborted"]}
-            iterations.append(step)
-            if verification["met"]:
-                break
-            failed_verification.add(at)
-        else:
-            run = simulate(proposal, s.replicates, seeds_run[at])
-            seeds_run[at] += s.replicates
-            step |= {"responses": run["responses"][0], "new_responses": run["responses"][0], "seeds": run["seeds"][0]}
-            iterations.append(step)
-    if verification is None or not verification["met"]:
+                "gp_sd": float(sd[0]), "noise_sd": noise, "p_pass": p_pass, "p_pass_ceiling": p_ceiling, "kind": kind}
+        at, values = simulate(proposal, count)
+        step |= {"point": at, "runs_at_point": len(runs[at]), "responses": values, "new_responses": values}
+        judged_now = judge(at, float(m[0]))
+        if judged_now is not None:
+            step |= {"verification_mean": judged_now["mean"], "met": judged_now["met"]}
+        iterations.append(step)
+        if judged_now is not None and judged_now["met"]:
+            verification, verified_at = judged_now, points[at]
+            break
+    if verification is None:
         result["stopped"] = f"simulation budget of {s.max_simulations} reached before a verification passed"
+        if judged:  # report the closest verification that was made
+            at = min(judged, key=lambda i: abs(judged[i]["error"]))
+            verification, verified_at = judged[at], points[at]
+    result["verifications"] = [{"point": at, "coded": dict(zip(labels, points[at])), **v} for at, v in judged.items()]
     optimum_coded = (verified_at if verified_at is not None
                      else np.array(points)[np.argmin(np.abs(gp.predict(np.array(points))[0] - target))])
     optimum = space.to_actual(optimum_coded)
@@ -636,7 +653,8 @@ def bayes(simulator: Simulator, factors: Sequence[FactorSpec], target: float, *,
     result["model"] = {"kind": "gaussian process", "kernel": "constant + ARD linear + ARD Matern 5/2 + white noise",
                        "length_scales_coded": dict(zip(labels, gp.length_scales)),
                        "linear_weights": dict(zip(labels, gp.linear_weights)), "noise_sd": gp.fitted_noise_sd,
-                       "training_simulations": len(obs_y), "near_optimal_set": near_set}
+                       "training_simulations": int(sum(np.isfinite(y) for ys in runs for y in ys)),
+                       "near_optimal_set": near_set}
     result["optimum"] = {"coded": dict(zip(labels, optimum_coded)), "actual": dict(zip(paths, optimum)),
                          "by_label": dict(zip(labels, optimum)), "predicted": float(gp.predict(optimum_coded)[0][0])}
     result["verification"] = verification
@@ -644,46 +662,6 @@ def bayes(simulator: Simulator, factors: Sequence[FactorSpec], target: float, *,
     result["simulations"] = tally.counts()
     result["failures"] = tally.failures()
     return plain(result)
-
-
-def _staged_verification(simulator: Simulator, paths, point: np.ndarray, seeds: int, target: float, tolerance: float,
-                         gp_mean: float, gp_sd: float, noise_sd: float, already: int, batch: int,
-                         abort_probability: float) -> dict:
-    """Verification with ``seeds`` seeds at ``point``, run ``batch`` seeds at a time (``already``
-    seeds there are reused), abandoned as soon as the chance that the final mean lands within the
-    tolerance drops below ``abort_probability``.
-
-    That chance: the latent mean f has the GP's N(gp_mean, gp_sd^2) (which already holds the runs made
-    before), updated with the new runs (noise SD ``noise_sd``); the final mean is
-    (sum of the m runs + (seeds - m) f + noise) / seeds."""
-    done = min(already, seeds)
-    values = simulator(paths, point[None, :], done)[0] if done else np.zeros(0)
-    aborted = False
-    while done < seeds:
-        add = min(batch, seeds - done)
-        values = np.concatenate([values, simulator(paths, point[None, :], add, seed_offset=done)[0]])
-        done += add
-        new = values[already:]
-        new = new[np.isfinite(new)]
-        precision = 1 / gp_sd**2 + len(new) / noise_sd**2
-        f_mean = (gp_mean / gp_sd**2 + new.sum() / noise_sd**2) / precision
-        rest = seeds - done
-        if rest == 0 or not np.all(np.isfinite(values)):
-            break
-        final_mean = (values.sum() + rest * f_mean) / seeds
-        final_sd = math.sqrt(rest**2 / precision + rest * noise_sd**2) / seeds
-        if float(_p_within(np.array([final_mean]), np.array([final_sd]), target, tolerance)[0]) < abort_probability:
-            aborted = True
-            break
-    if not aborted and done == seeds:
-        result = _verification(simulator, paths, point, seeds, target, tolerance, predicted=gp_mean)
-        return result | {"aborted": False}
-    ok = values[np.isfinite(values)]
-    mean = float(ok.mean()) if len(ok) else float("nan")
-    return {"seeds": simulator.seeds(len(values)), "responses": values, "completed": int(len(ok)), "mean": mean,
-            "sd": float(ok.std(ddof=1)) if len(ok) > 1 else None, "error": mean - target,
-            "relative_error_pct": 100 * (mean - target) / target, "predicted": gp_mean, "target": target,
-            "tolerance": tolerance, "met": False, "aborted": aborted}
 
 
 def _expected_improvement(offset: np.ndarray, sd: np.ndarray, best: float) -> np.ndarray:

@@ -4,7 +4,10 @@ Reads the ``calibration`` config section (configs/calibration/<name>.yaml), the 
 the scene of ``+scene=<name>`` (paper, bayes) or the measured-data file (multi), runs the strategy
 on a :class:`~fjfsim.calibration.simulator.Simulator` backed by the result store, and writes
 calibration.json, calibration.md (tables and plots per phase) and the calibrated material
-``<material_name>.yaml`` into Hydra's run dir. Bad input exits with status 2 before any simulation;
+``<material_name>.yaml`` into Hydra's run dir, and the material also into ``calibration.material_dir``:
+by default ("user") the ``material/`` folder of the user config folder (``$FJFSIM_CONFIG_DIR``, else
+``./fjfsim_configs``), which fjfsim's search-path plugin puts on the config search path, so that
+``fjfsim material=<material_name>`` uses it. Bad input exits with status 2 before any simulation;
 a calibration stopped on the way (e.g. an unreachable target) writes what it has and exits with 1.
 """
 
@@ -14,6 +17,7 @@ import sys
 from pathlib import Path
 
 from hydra.core.hydra_config import HydraConfig
+from hydra_plugins.fjfsim_searchpath import user_config_dir
 from omegaconf import OmegaConf
 
 from ..calibration import report, strategies
@@ -43,7 +47,7 @@ def run(cfg):
     except (ParameterError, ValueError, KeyError) as exc:
         _fail(f"error: {exc}", 2)
     result["synthetic"] = c["simulator"] == "synthetic"
-    files = report.write(result, out, c["material_name"], c.get("material_dir"), title=c["name"])
+    files = report.write(result, out, c["material_name"], _material_dir(c.get("material_dir")), title=c["name"])
     _summary(result, files)
     return result
 
@@ -86,6 +90,13 @@ def _prepare(cfg, c: dict, out: Path):
     return function, simulator, inputs
 
 
+def _material_dir(value) -> Path | None:
+    """Where else the calibrated material goes: "user" the user config folder's material/, null nowhere."""
+    if value is None:
+        return None
+    return user_config_dir() / "material" if value == "user" else Path(value)
+
+
 def _scene_defaults(cfg, scene: str) -> dict:
     """The scene's parameters: the +scene config when it is that scene, else scene/<name>.yaml."""
     if cfg.get("scene") is not None and cfg.scene.get("name") == scene:
@@ -117,6 +128,10 @@ def _summary(result: dict, files: dict) -> None:
         print(f"  FAILED twice: seed {f['seed']} at {f['point']}: {f['error'].splitlines()[0]}")
     print(f"  outputs: {files['json']}, {files['markdown']}" +
           (f", material {files['material'][-1]}" if files.get("material") else ""))
+    if len(files.get("material", [])) > 1:
+        print(f"  use it with: fjfsim material={Path(files['material'][-1]).stem} ..."
+              + ("" if Path(files["material"][-1]).parent == user_config_dir() / "material"
+                 else f" --config-dir {Path(files['material'][-1]).parent.parent}"))
 
 
 def _fail(message: str, status: int):

@@ -11,4 +11,7 @@ n_jobs: 2                 # simulations at once on local cores (1: in this proce
 executor: local
 executor_options: {}
 simulator: scene          # scene: DEM runs via fjfsim.runner.run_scene; synthetic: a cheap response surface (demo)
-material_dir: null        # also write the calibrated material here (e.g. <my_configs>/material), see the report
+# Also write the calibrated material here. "user": the material/ folder of the user config folder
+# ($FJFSIM_CONFIG_DIR, else ./fjfsim_configs), which is on fjfsim's config search path, so that
+# material=<material_name> selects it; a path: that folder (use it with --config-dir <its parent>); null: only the run dir.
+material_dir: user
