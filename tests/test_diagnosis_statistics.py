@@ -55,7 +55,8 @@ def test_trend_finds_a_slope_and_not_noise():
 def test_grid_is_dense_near_neutral_and_spans_the_range():
     cand = Candidate(load_extension("cohesion"), load_extension("cohesion").parameter("energy_density"))
     grid = cand.grid(4)
-    assert grid.tolist() == [0.0, 1.25e5, 2.5e5, 5e5, 1e6]
+    high = cand.parameter.high
+    assert grid.tolist() == [0.0, high / 8, high / 4, high / 2, high]
     friction = load_extension("kinetic_friction")
     grid = Candidate(friction, friction.parameter("kinetic_ratio")).grid(3)
     assert grid[-1] == 1.0 and grid[0] == pytest.approx(0.05) and grid[-2] == pytest.approx(1 - 0.95 / 4)

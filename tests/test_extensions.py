@@ -157,7 +157,7 @@ def _quat_mul(a, b):
 
 def test_cohesion_deepens_the_resting_overlap_to_the_force_balance():
     """A sphere resting on a plate: 4/3 E* sqrt(R) d^1.5 = m g + k_c pi R d (SJKR) at equilibrium."""
-    energy_density = 2.0e5
+    energy_density = 1.0e5
     materials = materials_from_config(material_with_extensions(MATERIAL, {"cohesion": {"energy_density": energy_density}}))
     b = ModelBuilder(materials)
     b.add_wall(Wall.from_trimesh("plate", plate(0.2, 0.2), "steel"))
@@ -179,7 +179,7 @@ def test_cohesion_deepens_the_resting_overlap_to_the_force_balance():
 
 def test_strong_cohesion_holds_a_slow_fruit_that_would_otherwise_rebound(tmp_path):
     base = run("impact", {"impact_speed_m_s": 0.1}, None, tmp_path / "base")
-    sticky = run("impact", {"impact_speed_m_s": 0.1}, {"cohesion": {"energy_density": 2.0e5}}, tmp_path / "sticky")
+    sticky = run("impact", {"impact_speed_m_s": 0.1}, {"cohesion": {"energy_density": 1.0e5}}, tmp_path / "sticky")
     assert base["restitution_measured"] > 0.3
     assert sticky["complete"] and sticky["stuck"] and sticky["restitution_measured"] == 0.0
     weaker = run("impact", {"impact_speed_m_s": 0.1}, {"cohesion": {"energy_density": 2.0e4}}, tmp_path / "weaker")
@@ -187,7 +187,7 @@ def test_strong_cohesion_holds_a_slow_fruit_that_would_otherwise_rebound(tmp_pat
 
 
 def test_bad_extension_settings_name_the_parameter_and_its_range():
-    with pytest.raises(ParameterError, match=r"extension.cohesion.energy_density = -1.0 is outside the allowed range \[0, 1e\+06\]"):
+    with pytest.raises(ParameterError, match=r"extension.cohesion.energy_density = -1.0 is outside the allowed range \[0, 100000\]"):
         extension_settings({"cohesion": {"energy_density": -1.0}})
     with pytest.raises(ParameterError, match="unknown extension 'glue'.*registered"):
         extension_settings({"glue": {}})

@@ -6,11 +6,11 @@
 fjf:
   density: 807.87
   poisson: 0.248
-  shear_modulus: 4.65e5
+  shear_modulus: 4.65e+5
 steel:
   density: 7850.0
   poisson: 0.3
-  shear_modulus: 7.94e10
+  shear_modulus: 7.94e+10
 fjf_fjf:
   restitution: 0.25
   static_friction: 0.480

@@ -23,6 +23,7 @@ from __future__ import annotations
 import hashlib
 import json
 import math
+import re
 import sqlite3
 import time
 from collections.abc import Iterator, Mapping
@@ -57,10 +58,18 @@ CREATE TABLE IF NOT EXISTS simulations (
 """
 
 
+_DECIMAL = re.compile(r"[-+]?(\d+\.?\d*|\.\d+)([eE][-+]?\d+)?")
+
+
 def canonical(value):
     """JSON-ready canonical copy: mappings with string keys, sequences as lists, numbers as floats.
 
-    Raises ValueError for non-finite numbers and TypeError for values JSON cannot hold."""
+    A string spelling a decimal number is that number: PyYAML's ``safe_load`` (YAML 1.1) reads
+    ``4.65e5`` as the string "4.65e5" where Hydra reads a float, and the key of a simulation must not
+    depend on which loader read its config. Raises ValueError for non-finite numbers and TypeError
+    for values JSON cannot hold."""
+    if isinstance(value, str) and _DECIMAL.fullmatch(value.strip()):
+        value = float(value)
     if isinstance(value, Mapping):
         return {str(k): canonical(v) for k, v in value.items()}
     if isinstance(value, (list, tuple, np.ndarray)):

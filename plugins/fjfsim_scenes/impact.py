@@ -9,7 +9,7 @@ of radius ``radius_m`` in a flat triangle, landing flat: three contacts at once)
 Writes ``restitution_measured`` (separation over approach normal speed),
 ``contact_duration_s`` (first to last instant with overlap, interpolated between
 steps), ``max_overlap_m``, and the Hertz values of the elastic case for comparison.
-A particle held at rest in contact at the time limit (an attraction, e.g. the cohesion
+A particle still in contact at the time limit (20 Hertz contact times) (an attraction, e.g. the cohesion
 extension) gives ``restitution_measured = 0`` and ``stuck: true``.
 """
 
@@ -94,8 +94,9 @@ class ImpactScene(Scene):
             if len(overlaps) > 2 and overlaps[-1] < 0 and max(overlaps) > 0 and vn < 0:
                 separation = -vn
                 break
-        # held by an attraction (a cohesion extension): still in contact and at rest at the time limit
-        stuck = separation is None and max(overlaps) > 0 and overlaps[-1] > 0 and abs(vn) < 0.01 * speed
+        # held by an attraction (a cohesion extension): still in contact at 20 contact times, where a
+        # repulsive contact has long separated
+        stuck = separation is None and max(overlaps) > 0 and overlaps[-1] > 0
         complete = separation is not None or stuck
         t = np.asarray(times)
         d = np.asarray(overlaps)
