@@ -39,17 +39,6 @@ REQUIRED_FIELDS = ("scene", "observable", "mean", "sd", "n")
 OPTIONAL_FIELDS = ("name", "conditions", "provenance", "notes")
 CONDITION_PREFIX = "scene."
 
-SCENE_OBSERVABLES: dict[str, dict[str, str]] = {
-    "impact": {"restitution_measured": "-", "contact_duration_s": "s", "max_overlap_m": "m"},
-    "incline": {"acceleration_m_s2": "m/s^2", "drift_m": "m"},
-    "roll": {"acceleration_m_s2": "m/s^2", "distance_m": "m"},
-    "repose": {"angle_of_repose_deg": "deg", "heap_height_m": "m"},
-    "groove": {"mass_flow_rate_kg_s": "kg/s"},
-}
-"""Numeric observables (results keys) of the built-in scenes, with their units. A scene plugin may
-declare its own as a class attribute ``observables = {"key": "units", ...}``, which takes precedence."""
-
-
 class DataError(ValueError):
     """Invalid measured data (the message names the file and the row)."""
 
@@ -94,13 +83,10 @@ class Dataset:
 
 
 def scene_observables(scene: str) -> dict[str, str]:
-    """Observable name -> units of a registered scene (its ``observables`` attribute, else the built-in table)."""
+    """Observable name -> units of a registered scene (its class attribute ``Scene.observables``)."""
     from fjfsim.scenes import load_scene
 
-    declared = getattr(load_scene(scene), "observables", None)
-    if declared:
-        return dict(declared)
-    return dict(SCENE_OBSERVABLES.get(scene, {}))
+    return dict(getattr(load_scene(scene), "observables", None) or {})
 
 
 def scene_config(scene: str) -> dict:

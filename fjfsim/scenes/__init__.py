@@ -106,6 +106,8 @@ class Scene(ABC):
     """Base class of scenes.  ``params`` is the scene's config section (plain dict)."""
 
     name: str = "scene"
+    observables: dict[str, str] = {}
+    """Numeric results keys a measurement may compare with, and their units (``{"angle_of_repose_deg": "deg"}``)."""
 
     def __init__(self, params: dict, context: RunContext):
         self.params = dict(params)

@@ -107,6 +107,7 @@ class ChuteBoxRegion:
 
 class GrooveScene(Scene):
     name = "groove"
+    observables = {"mass_flow_rate_kg_s": "kg/s"}
 
     def _p(self, key):
         value = self.params.get(key)

@@ -40,6 +40,7 @@ def flat_triplet(radius: float) -> shapes.ClumpShape:
 
 class ImpactScene(Scene):
     name = "impact"
+    observables = {"restitution_measured": "-", "contact_duration_s": "s", "max_overlap_m": "m"}
 
     def validate(self):
         self.params = {**scene_defaults(self.name), **self.params}

@@ -22,6 +22,7 @@ from .impact import flat_triplet
 
 class InclineScene(Scene):
     name = "incline"
+    observables = {"acceleration_m_s2": "m/s^2", "drift_m": "m"}
 
     def validate(self):
         self.params = {**scene_defaults(self.name), **self.params}

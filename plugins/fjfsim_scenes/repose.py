@@ -90,6 +90,7 @@ DEFAULTS = {k: v for k, v in scene_defaults("repose").items() if k != "sizes"}
 
 class ReposeScene(Scene):
     name = "repose"
+    observables = {"angle_of_repose_deg": "deg", "heap_height_m": "m"}
 
     def _p(self, key):
         value = self.params.get(key)

@@ -25,6 +25,7 @@ from ._geometry import fit_acceleration, inclined_plate
 
 class RollScene(Scene):
     name = "roll"
+    observables = {"acceleration_m_s2": "m/s^2", "distance_m": "m"}
 
     def validate(self):
         self.params = {**scene_defaults(self.name), **self.params}
