@@ -5,14 +5,17 @@ Simulators:
   synthetic     (default) a noisy response surface that behaves like the paper's data
                 (fjfsim.calibration.synthetic.paper_like_angle, noise SD 0.8 deg); microseconds a run,
                 so many repetitions (independent seed streams) give a distribution.
-  repose-quick  the DEM repose scene's documented quick variant (300 fruit, fast lift; ~30 s a run on
-                2 CPU cores). Its small heap reads far below the paper's 29.85 deg, so give a --target it
-                can reach (e.g. its reading at the paper-calibrated set). Each repetition costs ~40 paper
-                runs; results are kept in --store, so a rerun or the second strategy repeats nothing.
+  repose-quick  the DEM repose scene's documented quick variant (300 fruit, fast lift): a flat heap (~10 deg)
+                that cannot reach 29.85 deg; give a --target it can reach.
+  repose-small  the README's small real heap at the paper's lift speed (400 fruit, 160 mm cylinder, 300 mm
+                disc; --scene n_particles=300 for a cheaper one). 1-2 min a run on one core, so one
+                repetition (~40 paper runs) takes about an hour; results are kept in --store, so a rerun or
+                the second strategy repeats nothing.
 
     python tools/bench_calibration.py                     # synthetic, 50 repetitions, a table
     python tools/bench_calibration.py --reps 100 --json   # one JSON object
-    python tools/bench_calibration.py --simulator repose-quick --target 10 --reps 1 --n-jobs 2
+    python tools/bench_calibration.py --simulator repose-small --scene n_particles=300 --reps 1 --n-jobs 1 \
+        --strategies paper --store outputs/calibration_dem.sqlite --report-dir docs/calibration_dem --json
 
 Counted: distinct simulations (point x seed) a strategy asked for, including failed verifications,
 with a fresh simulator per repetition. "met" is the strategy's own verification passing; the paper
