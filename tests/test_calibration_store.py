@@ -168,3 +168,22 @@ def test_two_processes_write_at_once(tmp_path):
     errors = [w.communicate(timeout=60)[1] for w in writers]
     assert [w.returncode for w in writers] == [0, 0], errors
     assert ResultStore(path).counts() == {"ok": 450, "failed": 0}
+
+
+def test_an_interrupted_batch_keeps_the_simulations_already_finished(tmp_path):
+    """n_jobs=1: each simulation of a batch is stored as soon as it is done, so Ctrl-C loses only the running one."""
+
+    class InterruptedRun(CountingRun):
+        def __call__(self, *args, **kwargs):
+            if len(self.calls) == 2:
+                raise KeyboardInterrupt
+            return super().__call__(*args, **kwargs)
+
+    store = ResultStore(tmp_path / "r.sqlite")
+    sim = Simulator(MATERIAL, ANGLE, store=store, run_fn=InterruptedRun(), n_jobs=1, output_dir=tmp_path)
+    with pytest.raises(KeyboardInterrupt):
+        sim.evaluate(FACTORS, POINTS, replicates=1)
+    again = CountingRun()
+    resumed = Simulator(MATERIAL, ANGLE, store=store, run_fn=again, n_jobs=1, output_dir=tmp_path)
+    out = resumed.evaluate(FACTORS, POINTS, replicates=1)
+    assert resumed.store_hits == 2 and len(again.calls) == 1 and np.all(np.isfinite(out["responses"]))

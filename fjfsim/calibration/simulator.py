@@ -98,16 +98,31 @@ class SceneRunner:
         load_scene(scene)
 
 
+class _DeferredFuture(Future):
+    """A future whose call runs in this process when its result is first asked for."""
+
+    def __init__(self, fn, args, kwargs):
+        super().__init__()
+        self._call = (fn, args, kwargs)
+
+    def result(self, timeout=None):
+        if self._call is not None:
+            fn, args, kwargs = self._call
+            self._call = None
+            try:
+                self.set_result(fn(*args, **kwargs))
+            except BaseException as exc:  # noqa: BLE001 - handed to the caller through the future
+                self.set_exception(exc)
+        return super().result(timeout)
+
+
 class InlineExecutor:
-    """Runs each submitted call at once in this process (``n_jobs=1``)."""
+    """Runs each submitted call in this process (``n_jobs=1``), when its result is asked for: a batch's
+    simulations then run one by one and each is stored as soon as it is done, so an interrupted batch
+    keeps the finished ones."""
 
     def submit(self, fn, *args, **kwargs) -> Future:
-        future: Future = Future()
-        try:
-            future.set_result(fn(*args, **kwargs))
-        except BaseException as exc:  # noqa: BLE001 - handed to the caller through the future
-            future.set_exception(exc)
-        return future
+        return _DeferredFuture(fn, args, kwargs)
 
     def shutdown(self, wait: bool = True) -> None:
         pass
