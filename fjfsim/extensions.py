@@ -177,3 +177,13 @@ def material_with_extensions(material: Mapping, extension_section: Mapping | Non
     if extension_section:
         out[MATERIAL_KEY] = {k: dict(v or {}) for k, v in dict(extension_section).items()}
     return out
+
+
+def material_of_config(cfg) -> dict:
+    """The run's material mapping from a composed Hydra config: ``cfg.material`` with ``cfg.extension``
+    (if any extension is switched on) under :data:`MATERIAL_KEY`."""
+    from omegaconf import OmegaConf
+
+    material = OmegaConf.to_container(cfg.material, resolve=True)
+    extension = cfg.get("extension")
+    return material_with_extensions(material, OmegaConf.to_container(extension, resolve=True) if extension else None)

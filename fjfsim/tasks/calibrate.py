@@ -23,6 +23,7 @@ from omegaconf import OmegaConf
 from ..calibration import report, strategies
 from ..calibration.simulator import Observable, Simulator, make_executor
 from ..calibration.store import ResultStore
+from ..extensions import material_of_config
 from ..materials import ParameterError
 
 
@@ -81,7 +82,7 @@ def _prepare(cfg, c: dict, out: Path):
             f"calibration.simulator must be 'scene' or 'synthetic', got {c['simulator']!r}")
     store = ResultStore(c["store"]) if c.get("store") else None
     simulator = Simulator(
-        OmegaConf.to_container(cfg.material, resolve=True), observables, store=store, run_fn=run_fn,
+        material_of_config(cfg), observables, store=store, run_fn=run_fn,
         output_dir=out / "simulations", base_seed=int(cfg.seed), rayleigh_fraction=cfg.timestep.rayleigh_fraction,
         solver=OmegaConf.to_container(cfg.solver, resolve=True), device=cfg.device, n_jobs=c["n_jobs"],
         executor=make_executor(c.get("executor", "local"), c["n_jobs"], c.get("executor_options")),

@@ -22,7 +22,7 @@ from ..calibration.store import ResultStore
 from ..diagnosis import ConditionRunner, DataError, diagnose, load_dataset, settings_from_mapping
 from ..diagnosis.report import write
 from ..diagnosis.verdict import check_inputs
-from ..extensions import material_with_extensions
+from ..extensions import material_of_config
 from ..materials import ParameterError
 
 
@@ -45,9 +45,7 @@ def run(cfg):
             path = shipped_data(str(cfg.data))
         dataset = load_dataset(path)
         settings = settings_from_mapping(c)
-        material = material_with_extensions(OmegaConf.to_container(cfg.material, resolve=True),
-                                            OmegaConf.to_container(cfg.extension, resolve=True)
-                                            if cfg.get("extension") else None)
+        material = material_of_config(cfg)
         check_inputs(dataset, material, settings)
         if isinstance(n_jobs, bool) or not isinstance(n_jobs, int) or n_jobs < 1:
             raise ValueError(f"diagnosis.n_jobs = {n_jobs!r} must be a whole number >= 1")

@@ -8,7 +8,7 @@ from pathlib import Path
 from hydra.core.hydra_config import HydraConfig
 from omegaconf import OmegaConf
 
-from ..extensions import material_with_extensions
+from ..extensions import material_of_config
 from ..runner import run_scene
 from ..scenes import available_scenes
 
@@ -27,8 +27,7 @@ def run(cfg):
         results = run_scene(
             name,
             scene_params,
-            material_with_extensions(OmegaConf.to_container(cfg.material, resolve=True),
-                                     OmegaConf.to_container(cfg.extension, resolve=True) if cfg.get("extension") else None),
+            material_of_config(cfg),
             out,
             seed=cfg.seed,
             device=cfg.device,
