@@ -9,6 +9,16 @@ Layers: :mod:`fjfsim.materials` and :mod:`fjfsim.shapes` (what things are),
 
 __version__ = "0.1.0"
 
+import os as _os  # noqa: E402
+
+import warp as _wp  # noqa: E402
+
+# Warp's start-up banner and per-module "load ... (cached)" lines, once per process and kernel, drown the
+# run's own output; FJFSIM_WARP_VERBOSE=1 brings them back.
+if _os.environ.get("FJFSIM_WARP_VERBOSE", "0") in ("", "0"):
+    _wp.config.quiet = True
+    _wp.config.log_level = _wp.LOG_WARNING
+
 from .materials import ContactPair, Material, MaterialTable, ParameterError, paper_calibrated_materials  # noqa: E402
 from .model import Model, ModelBuilder, Wall  # noqa: E402
 from .simulation import Simulation, SimulationBlowUp, time_step  # noqa: E402
