@@ -17,7 +17,6 @@ from fjfsim.solver import Solver
 from fjfsim_extensions.cohesion import cohesion_force_reference
 from fjfsim_extensions.speed_restitution import restitution_reference
 from fjfsim_scenes._geometry import plate
-from fjfsim_scenes.incline import InclineScene  # noqa: F401  (the scene plugins are importable)
 
 from pathlib import Path
 

@@ -148,6 +148,13 @@ class RayExecutor:
         pass
 
 
+def local_executor(n_jobs: int):
+    """This process for ``n_jobs = 1`` (:class:`InlineExecutor`), else a pool of ``n_jobs`` spawned processes."""
+    if n_jobs == 1:
+        return InlineExecutor()
+    return ProcessPoolExecutor(n_jobs, mp_context=multiprocessing.get_context("spawn"))
+
+
 def make_executor(kind: str, n_jobs: int = 2, options: Mapping | None = None):
     """An executor by name: "local" (None: the simulator makes a process pool of ``n_jobs``),
     "submitit" (SLURM; ``options`` go to ``AutoExecutor.update_parameters``, ``folder`` to its
@@ -300,8 +307,7 @@ class Simulator:
     @property
     def executor(self):
         if self._executor is None:
-            self._executor = (InlineExecutor() if self.n_jobs == 1 else
-                              ProcessPoolExecutor(self.n_jobs, mp_context=multiprocessing.get_context("spawn")))
+            self._executor = local_executor(self.n_jobs)
         return self._executor
 
     # -- checks --------------------------------------------------------------------------------

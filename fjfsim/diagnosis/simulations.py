@@ -15,13 +15,11 @@ from __future__ import annotations
 
 import copy
 import json
-import multiprocessing
-from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 
 import numpy as np
 
-from fjfsim.calibration.simulator import InlineExecutor, Observable, Simulator, get_path
+from fjfsim.calibration.simulator import Observable, Simulator, get_path, local_executor
 from fjfsim.calibration.store import ResultStore
 
 from .candidates import Candidate
@@ -64,8 +62,7 @@ class ConditionRunner:
     @property
     def executor(self):
         if self._executor is None:
-            self._executor = (InlineExecutor() if self.n_jobs == 1 else
-                              ProcessPoolExecutor(self.n_jobs, mp_context=multiprocessing.get_context("spawn")))
+            self._executor = local_executor(self.n_jobs)
         return self._executor
 
     def close(self) -> None:

@@ -10,8 +10,6 @@ damping ratio -beta(e(v)) of paper Eq. 7 follows. alpha = 0 is neutral.
 
 from __future__ import annotations
 
-import math
-
 import warp as wp
 
 from fjfsim.contact import SubModel
