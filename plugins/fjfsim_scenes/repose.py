@@ -10,7 +10,8 @@ are removed.  When the mean kinetic energy per fruit has dropped below
 ``settle_ke_per_fruit_j``, the heap is measured as the paper measures its photographs
 (:func:`fjfsim.measure.repose.angle_of_repose`): two orthographic side views 90 degrees apart,
 boundary extraction, a straight-line fit of both flanks without crest and toe; four angles and
-their mean.
+their mean. ``views`` (default 2) sets more camera azimuths, evenly over 180 degrees: a simulated
+heap can be photographed from more sides than a lab's, which lowers the flank-to-flank scatter.
 
 Not in the paper (ERRATA item 8), so documented config defaults, not measured data: the
 cylinder's inner diameter and height and the fruit size distribution (see
@@ -118,6 +119,7 @@ class ReposeScene(Scene):
         check_range("scene.update_interval_s", p("update_interval_s"), 0.0, 1.0, low_open=True)
         if p("pixel_size_m") is not None:
             check_range("scene.pixel_size_m", p("pixel_size_m"), 0.0, 0.1, low_open=True)
+        int_param("scene.views", p("views"), 1)
 
         longest = self.sizes.length_mean_m + self.sizes.truncate_sd * self.sizes.length_sd_m
         if cyl_d <= longest:
@@ -265,6 +267,7 @@ class ReposeScene(Scene):
             measure = angle_of_repose(
                 pos, rad, center_xy=(0.0, 0.0), floor_z=0.0, pixel_size_m=p("pixel_size_m"),
                 crest_fraction=float(p("crest_fraction")), toe_fraction=float(p("toe_fraction")),
+                views_deg=tuple(180.0 * k / int(p("views")) for k in range(int(p("views")))),
             )
         except ValueError as exc:
             return SceneResult({"n_on_disc": n_heap, "n_removed": removed}, sim, complete=False,

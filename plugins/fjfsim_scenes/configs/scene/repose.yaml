@@ -26,7 +26,8 @@ max_fill_settle_s: 3.0          # longest settling before the lift (then it lift
 max_final_settle_s: 8.0         # longest settling of the heap (then it is measured anyway; results say settled)
 removal_depth_m: 0.02           # fruit this far below the disc top fell off its edge and are removed
 update_interval_s: 0.005        # simulated time between particle generation / removal checks
-# measurement (fjfsim.measure.repose.angle_of_repose): two views 90 deg apart, both flanks
+# measurement (fjfsim.measure.repose.angle_of_repose): side views, both flanks of each
+views: 2                        # camera azimuths evenly over 180 deg: 2 is 0 and 90 deg, as the paper photographs
 crest_fraction: 0.2             # top part of the heap height left out of the flank fits
 toe_fraction: 0.2               # bottom part left out
 pixel_size_m: null              # silhouette pixel; null: smallest sphere radius / 10
