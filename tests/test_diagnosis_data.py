@@ -1,6 +1,7 @@
 """Measured-data files for the diagnosis: the shipped ones load, and every kind of bad row is refused
 with a message naming the row, before any simulation."""
 
+import json
 import subprocess
 import sys
 from pathlib import Path
@@ -116,3 +117,19 @@ def test_cli_bad_data_exits_2_before_any_simulation(tmp_path):
     proc = subprocess.run([sys.executable, "-m", "fjfsim.cli", "task=diagnose", f"hydra.run.dir={tmp_path / 'run2'}"],
                           capture_output=True, text=True, cwd=tmp_path)
     assert proc.returncode == 2 and "add data=" in proc.stderr
+
+
+def test_a_single_condition_gets_its_residual_and_significance_but_no_cause(tmp_path):
+    """One measured impact 13 % below the model: a significant discrepancy, but one condition cannot
+    cross-validate a cause, and the verdict says so instead of guessing."""
+    path = write(tmp_path, [{"scene": "impact", "conditions": {"impact_speed_m_s": 1.0}, "observable": "restitution_measured",
+                             "mean": 0.30, "sd": 0.01, "n": 5, "provenance": "hand-made"}])
+    out = tmp_path / "run"
+    proc = subprocess.run([sys.executable, "-m", "fjfsim.cli", "task=diagnose", f"data={path}", "diagnosis.store=null",
+                           "diagnosis.n_jobs=1", f"hydra.run.dir={out}"], capture_output=True, text=True, cwd=tmp_path)
+    assert proc.returncode == 0, proc.stderr
+    result = json.loads((out / "diagnosis.json").read_text())
+    assert result["cause"] is None and result["gain_pct"] == 0.0
+    (row,) = result["conditions"]
+    assert row["residual"] == pytest.approx(0.30 - row["simulated_mean"]) and row["p"] < 0.01
+    assert "needs at least 3" in result["verdict"]
