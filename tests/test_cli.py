@@ -1,20 +1,14 @@
 """The ``fjfsim`` command end to end: outputs of a run, errors for bad input, scenes from outside the repository."""
 
 import json
-import os
 import subprocess
 import sys
-import textwrap
 
 import numpy as np
 import pytest
+from plugin_package import fjfsim, plugin_package
 
 
-def fjfsim(*args, cwd, env=None, check=True):
-    proc = subprocess.run(["fjfsim", *args], cwd=cwd, env={**os.environ, **(env or {})}, capture_output=True, text=True, timeout=300)
-    if check:
-        assert proc.returncode == 0, proc.stdout + proc.stderr
-    return proc
 
 
 def test_run_writes_results_final_state_and_recording(tmp_path):
@@ -120,17 +114,8 @@ class DropScene(Scene):
 
 def test_third_party_scene_plugin_runs_through_the_cli(tmp_path):
     """A package outside the repository registers a scene with entry points only; fjfsim is not edited."""
-    site = tmp_path / "site"
-    pkg = site / "dropscene"
-    (pkg / "configs" / "scene").mkdir(parents=True)
-    (pkg / "__init__.py").write_text(textwrap.dedent(THIRD_PARTY_SCENE))
-    (pkg / "configs" / "__init__.py").write_text("")
-    (pkg / "configs" / "scene" / "drop.yaml").write_text("name: drop\nheight_m: 0.05\n")
-    dist = site / "dropscene-0.1.dist-info"
-    dist.mkdir()
-    (dist / "METADATA").write_text("Metadata-Version: 2.1\nName: dropscene\nVersion: 0.1\n")
-    (dist / "entry_points.txt").write_text("[fjfsim.scenes]\ndrop = dropscene:DropScene\n\n[fjfsim.configs]\ndropscene = dropscene.configs\n")
-    env = {"PYTHONPATH": str(site)}
+    env = plugin_package(tmp_path / "site", "dropscene", THIRD_PARTY_SCENE, "fjfsim.scenes", "drop = dropscene:DropScene",
+                         ("scene", "drop.yaml", "name: drop\nheight_m: 0.05\n"))
     out = tmp_path / "run"
     fjfsim("+scene=drop", "scene.height_m=0.04", f"hydra.run.dir={out}", cwd=tmp_path, env=env)
     results = json.loads((out / "results.json").read_text())

@@ -1,6 +1,8 @@
 """Model extensions (contact sub-model plugins) against theory, and their neutral values against the base law."""
 
+import json
 import math
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -17,8 +19,7 @@ from fjfsim.solver import Solver
 from fjfsim_extensions.cohesion import cohesion_force_reference
 from fjfsim_extensions.speed_restitution import restitution_reference
 from fjfsim_scenes._geometry import plate
-
-from pathlib import Path
+from plugin_package import fjfsim, plugin_package
 
 MATERIAL = yaml.safe_load((Path(__file__).parents[1] / "configs" / "material" / "paper_calibrated.yaml").read_text())
 G = 9.81
@@ -211,29 +212,16 @@ def test_per_pair_override_applies_to_that_pair_only():
 
 # -- command line and plugins ------------------------------------------------------------------
 
-def fjfsim_cli(*args, cwd, env=None, check=True):
-    import os
-    import subprocess
-
-    proc = subprocess.run(["fjfsim", *args], cwd=cwd, env={**os.environ, **(env or {})}, capture_output=True, text=True,
-                          timeout=300)
-    if check:
-        assert proc.returncode == 0, proc.stdout + proc.stderr
-    return proc
-
-
 def test_extensions_are_switched_on_and_set_from_the_command_line(tmp_path):
-    import json
-
     out = tmp_path / "run"
-    fjfsim_cli("+scene=impact", "scene.impact_speed_m_s=3.0", "+extension=[speed_restitution,kinetic_friction]",
-               "extension.speed_restitution.speed_exponent=0.3", "output.rerun=false", f"hydra.run.dir={out}", cwd=tmp_path)
+    fjfsim("+scene=impact", "scene.impact_speed_m_s=3.0", "+extension=[speed_restitution,kinetic_friction]",
+           "extension.speed_restitution.speed_exponent=0.3", "output.rerun=false", f"hydra.run.dir={out}", cwd=tmp_path)
     results = json.loads((out / "results.json").read_text())
     assert results["config"]["extension"]["speed_restitution"]["speed_exponent"] == 0.3
     assert results["config"]["extension"]["kinetic_friction"]["kinetic_ratio"] == 0.7  # the shipped default
     assert results["restitution_measured"] == pytest.approx(restitution_reference(0.35, 0.3, 1.0, 3.0), rel=0.025)
-    bad = fjfsim_cli("+scene=impact", "+extension=cohesion", "extension.cohesion.energy_density=-5", f"hydra.run.dir={out}2",
-                     cwd=tmp_path, check=False)
+    bad = fjfsim("+scene=impact", "+extension=cohesion", "extension.cohesion.energy_density=-5", f"hydra.run.dir={out}2",
+                 cwd=tmp_path, check=False)
     assert bad.returncode == 2 and "extension.cohesion.energy_density = -5 is outside the allowed range" in bad.stderr
 
 
@@ -258,23 +246,12 @@ class DampingScale(Extension):
 
 def test_third_party_extension_plugin_is_used_without_editing_fjfsim(tmp_path):
     """A package outside the repository adds a restitution sub-model through entry points only."""
-    import json
-    import textwrap
-
-    site = tmp_path / "site"
-    pkg = site / "dampscale"
-    (pkg / "configs" / "extension").mkdir(parents=True)
-    (pkg / "__init__.py").write_text(textwrap.dedent(THIRD_PARTY_EXTENSION))
-    (pkg / "configs" / "__init__.py").write_text("")
-    (pkg / "configs" / "extension" / "damping_scale.yaml").write_text("# @package extension.damping_scale\nfactor: 2.0\n")
-    dist = site / "dampscale-0.1.dist-info"
-    dist.mkdir()
-    (dist / "METADATA").write_text("Metadata-Version: 2.1\nName: dampscale\nVersion: 0.1\n")
-    (dist / "entry_points.txt").write_text("[fjfsim.extensions]\ndamping_scale = dampscale:DampingScale\n\n"
-                                           "[fjfsim.configs]\ndampscale = dampscale.configs\n")
+    env = plugin_package(tmp_path / "site", "dampscale", THIRD_PARTY_EXTENSION, "fjfsim.extensions",
+                         "damping_scale = dampscale:DampingScale",
+                         ("extension", "damping_scale.yaml", "# @package extension.damping_scale\nfactor: 2.0\n"))
     out = tmp_path / "run"
-    fjfsim_cli("+scene=impact", "+extension=damping_scale", "output.rerun=false", f"hydra.run.dir={out}", cwd=tmp_path,
-               env={"PYTHONPATH": str(site)})
+    fjfsim("+scene=impact", "+extension=damping_scale", "output.rerun=false", f"hydra.run.dir={out}", cwd=tmp_path,
+           env=env)
     e = json.loads((out / "results.json").read_text())["restitution_measured"]
     beta = 2.0 * math.log(0.35) / math.sqrt(math.log(0.35) ** 2 + math.pi**2)  # doubled damping ratio
     expected = math.exp(beta * math.pi / math.sqrt(1.0 - beta**2))  # e of the doubled -beta (linear-spring relation)
