@@ -256,3 +256,14 @@ def test_third_party_extension_plugin_is_used_without_editing_fjfsim(tmp_path):
     beta = 2.0 * math.log(0.35) / math.sqrt(math.log(0.35) ** 2 + math.pi**2)  # doubled damping ratio
     expected = math.exp(beta * math.pi / math.sqrt(1.0 - beta**2))  # e of the doubled -beta (linear-spring relation)
     assert e < 0.2 and e == pytest.approx(expected, abs=0.05)
+
+
+def test_shipped_extension_configs_switch_on_the_declared_defaults():
+    """configs/extension/<name>.yaml (what +extension=<name> sets) holds the same values as the class declares."""
+    from fjfsim_extensions import configs
+
+    folder = Path(configs.__file__).parent / "extension"
+    for name in ("cohesion", "kinetic_friction", "epsd_rolling", "speed_restitution"):
+        text = (folder / f"{name}.yaml").read_text()
+        assert text.startswith(f"# @package extension.{name}\n"), name
+        assert {k: float(v) for k, v in yaml.safe_load(text).items()} == load_extension(name).defaults, name

@@ -5,7 +5,9 @@ a rolling spring M_k += -k_r (omega_rel,t dt) with k_r = k_n mu_r^2 R*^2 / c, ca
 plastic limit |M_k| <= mu_r R* F_n (then the spring holds the limit), plus a viscous
 M_d = -eta_r 2 sqrt(I_r k_r) omega_rel,t while below the limit (I_r = m* R*^2).
 omega_rel,t is the relative angular velocity omega_i - omega_j in the tangent plane and c the
-rolling compliance (Ai et al.'s k_r = 2.25 k_n mu_r^2 R*^2 is c = 0.444). The torque acts on
+rolling compliance. k_n here is the Hertz tangent stiffness dF_n/d delta = 2 E* a; LIGGGHTS
+``epsd2`` writes k_r = 2.25 k_n mu_r^2 R*^2 with its secant k_n = F_n / delta = 4/3 E* a, which is
+c = 2/3, the default (Ai et al.'s 2.25 with the tangent stiffness would be c = 0.444). The torque acts on
 each body as +-M (a couple), in place of the constant torque.
 
 Compliance c = 0 is the rigid-plastic limit (an infinitely stiff spring reaches the cap at once):
@@ -49,7 +51,7 @@ class EpsdRolling(Extension):
     sub_model = SubModel("epsd", epsd_rolling, stateful=True)
     description = "elastic-plastic spring-dashpot rolling resistance (type C) in place of the constant torque"
     parameters = (
-        ExtensionParameter("compliance", "-", neutral=0.0, default=0.444, low=0.0, high=20.0,
+        ExtensionParameter("compliance", "-", neutral=0.0, default=0.6667, low=0.0, high=20.0,
                            description="c in k_r = k_n mu_r^2 R*^2 / c; 0 is the constant torque (type A)"),
         ExtensionParameter("damping_ratio", "-", neutral=0.3, default=0.3, low=0.0, high=2.0,
                            description="viscous rolling damping ratio eta_r", fitted=False),
