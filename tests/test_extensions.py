@@ -267,3 +267,41 @@ def test_shipped_extension_configs_switch_on_the_declared_defaults():
         text = (folder / f"{name}.yaml").read_text()
         assert text.startswith(f"# @package extension.{name}\n"), name
         assert {k: float(v) for k, v in yaml.safe_load(text).items()} == load_extension(name).defaults, name
+
+
+def test_epsd_rolling_spring_rocks_a_sphere_with_the_period_of_its_stiffness():
+    """Undamped EPSD (eta_r = 0) below the plastic limit: a sphere rolled slightly on a plate rocks about its
+    contact point, I_c theta'' = -k_r theta with I_c = 7/5 m R^2, so T = 2 pi sqrt(I_c / k_r), and keeps its
+    amplitude (the spring stores, does not dissipate)."""
+    compliance, radius = 2.0, 0.01
+    materials = materials_from_config(material_with_extensions(
+        MATERIAL, {"epsd_rolling": {"compliance": compliance, "damping_ratio": 0.0}}))
+    b = ModelBuilder(materials)
+    b.add_wall(Wall.from_trimesh("plate", plate(0.2, 0.2), "steel"))
+    b.add_clump(shapes.sphere(radius), "fjf", (0.0, 0.0, radius - 1e-5))
+    model = b.finalize("cpu")
+    sim = Simulation(model, Solver(model, time_step(model, 0.11)))
+    sim.run(0.3)  # settle
+    fjf, steel = materials.materials
+    E = effective_young(fjf, steel)
+    mass = float(model.bodies.mass.numpy()[0])
+    weight = mass * G
+    overlap = (weight / (4.0 / 3.0 * E * math.sqrt(radius))) ** (2.0 / 3.0)
+    k_r = 2.0 * E * math.sqrt(radius * overlap) * 0.035**2 * radius**2 / compliance
+    period = 2.0 * math.pi * math.sqrt(1.4 * mass * radius**2 / k_r)
+    w0 = 0.5 * 0.035 * radius * weight / k_r * 2.0 * math.pi / period  # amplitude: half the plastic limit
+    w, L, v = (getattr(model.bodies, k).numpy() for k in ("angular_velocity", "angular_momentum", "velocity"))
+    w[0], L[0], v[0] = (0.0, w0, 0.0), (0.0, 0.4 * mass * radius**2 * w0, 0.0), (w0 * radius, 0.0, 0.0)
+    for k, a in (("angular_velocity", w), ("angular_momentum", L), ("velocity", v)):
+        getattr(model.bodies, k).assign(a)
+    t, wy = [], []
+    for _ in range(int(2.5 * period / sim.dt)):
+        sim.step()
+        t.append(sim.time)
+        wy.append(float(model.bodies.angular_velocity.numpy()[0, 1]))
+    t, wy = np.array(t), np.array(wy)
+    i = np.flatnonzero(np.sign(wy[1:]) != np.sign(wy[:-1]))
+    crossings = t[i] - wy[i] * (t[i + 1] - t[i]) / (wy[i + 1] - wy[i])
+    assert len(crossings) >= 4
+    assert 2.0 * np.mean(np.diff(crossings)) == pytest.approx(period, rel=0.02)
+    assert np.abs(wy[len(wy) // 2:]).max() == pytest.approx(w0, rel=0.02)
