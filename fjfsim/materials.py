@@ -35,6 +35,16 @@ def check_range(name: str, value, low=None, high=None, low_open=False, high_open
     return x
 
 
+def check_count(name: str, value, minimum: int = 1, error: type[Exception] = ParameterError) -> int:
+    """Return ``int(value)`` for a whole number (Python or NumPy integer, not bool) >= ``minimum``,
+    else raise ``error`` naming ``name``."""
+    import numbers
+
+    if isinstance(value, bool) or not isinstance(value, numbers.Integral) or value < minimum:
+        raise error(f"{name} = {value!r} must be a whole number >= {minimum}")
+    return int(value)
+
+
 @dataclass(frozen=True)
 class Material:
     """An isotropic elastic solid.

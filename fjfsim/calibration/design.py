@@ -14,6 +14,8 @@ import numpy as np
 import pyDOE3
 from scipy.interpolate import interp1d
 
+from fjfsim.materials import check_count
+
 # First row of the 12-run Plackett-Burman design (Plackett & Burman 1946, N = 12); the other
 # factorial rows are its cyclic right shifts, and the last row is all -1.
 PB12_GENERATOR = (1, -1, 1, 1, 1, -1, -1, -1, 1, -1, 1)
@@ -141,9 +143,9 @@ def plackett_burman(n_factors: int, n_dummy: int = 0, n_center: int = 0) -> np.n
     right, run 12 is all -1); the paper's Table 3 holds the same 12 rows in another order. Other
     sizes come from ``pyDOE3.pbdesign``.
     """
-    _check_count("n_factors", n_factors, minimum=1)
-    _check_count("n_dummy", n_dummy, minimum=0)
-    _check_count("n_center", n_center, minimum=0)
+    check_count("n_factors", n_factors, minimum=1)
+    check_count("n_dummy", n_dummy, minimum=0)
+    check_count("n_center", n_center, minimum=0)
     n_columns = n_factors + n_dummy
     if 4 * (n_columns // 4 + 1) == 12:
         generator = np.array(PB12_GENERATOR, dtype=float)
@@ -161,8 +163,8 @@ def central_composite(n_factors: int, alpha: str | float = "rotatable", n_center
     -alpha, +alpha for each factor in turn (the order of the paper's Table 7). `alpha` is
     "rotatable" ((2^k)^(1/4), 1.682 for k = 3), "face" (1) or a positive number.
     """
-    _check_count("n_factors", n_factors, minimum=2)
-    _check_count("n_center", n_center, minimum=0)
+    check_count("n_factors", n_factors, minimum=2)
+    check_count("n_center", n_center, minimum=0)
     if alpha == "rotatable":
         alpha = (2.0**n_factors) ** 0.25
     elif alpha == "face":
@@ -176,8 +178,8 @@ def central_composite(n_factors: int, alpha: str | float = "rotatable", n_center
 
 def box_behnken(n_factors: int, n_center: int) -> np.ndarray:
     """Box-Behnken design (edge midpoints of the +/-1 cube) with `n_center` centre runs."""
-    _check_count("n_factors", n_factors, minimum=3)
-    _check_count("n_center", n_center, minimum=0)
+    check_count("n_factors", n_factors, minimum=3)
+    check_count("n_center", n_center, minimum=0)
     edges = pyDOE3.bbdesign(n_factors, center=0)
     return np.vstack([edges, np.zeros((n_center, n_factors))])
 
@@ -186,7 +188,7 @@ def steepest_ascent_path(center: Sequence[float], step: Sequence[float], n_steps
     """Path center + i * step for i = 0..n_steps in actual units, shape (n_steps + 1, factor_count)."""
     center = np.asarray(center, dtype=float)
     step = np.asarray(step, dtype=float)
-    _check_count("n_steps", n_steps, minimum=1)
+    check_count("n_steps", n_steps, minimum=1)
     if center.ndim != 1 or center.shape != step.shape:
         raise ValueError(f"center and step must be vectors of equal length, got shapes {center.shape}, {step.shape}")
     if not (np.all(np.isfinite(center)) and np.all(np.isfinite(step))):
@@ -195,7 +197,3 @@ def steepest_ascent_path(center: Sequence[float], step: Sequence[float], n_steps
         raise ValueError("step must be non-zero in at least one factor")
     return center + np.arange(n_steps + 1)[:, None] * step
 
-
-def _check_count(name: str, value: int, minimum: int) -> None:
-    if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < minimum:
-        raise ValueError(f"{name} must be an integer >= {minimum}, got {value!r}")

@@ -61,7 +61,7 @@ from pathlib import Path
 import numpy as np
 
 from fjfsim.calibration.store import ResultStore, simulation_key, simulation_spec
-from fjfsim.materials import materials_from_config
+from fjfsim.materials import check_count, materials_from_config
 
 MAX_ATTEMPTS = 2
 """A crashed simulation is run at most twice (retried once)."""
@@ -274,9 +274,7 @@ class Simulator:
         self.rayleigh_fraction = float(rayleigh_fraction)
         self.solver = dict(solver or {})
         self.device = device
-        if isinstance(n_jobs, bool) or not isinstance(n_jobs, (int, np.integer)) or n_jobs < 1:
-            raise ValueError(f"n_jobs must be an integer >= 1, got {n_jobs!r}")
-        self.n_jobs = int(n_jobs)
+        self.n_jobs = check_count("n_jobs", n_jobs)
         self._executor = executor
         self._owns_executor = executor is None
         self.retry_failed = bool(retry_failed)
@@ -348,8 +346,7 @@ class Simulator:
         self.calls += 1
         obs = self.observable(observable)
         values = self._matrix(factors, values)
-        if isinstance(replicates, bool) or not isinstance(replicates, (int, np.integer)) or replicates < 1:
-            raise ValueError(f"replicates must be an integer >= 1, got {replicates!r}")
+        check_count("replicates", replicates)
         n = len(values)
         seen: dict[bytes, int] = {}
         seeds = np.zeros((n, replicates), dtype=int)

@@ -60,7 +60,7 @@ from fjfsim.calibration.design import (
 from fjfsim.calibration.gp import GaussianProcess
 from fjfsim.io.jsonable import json_ready as plain
 from fjfsim.calibration.simulator import Observable, Simulator, material_at
-from fjfsim.materials import ParameterError, check_range, materials_from_config
+from fjfsim.materials import ParameterError, check_count, check_range, materials_from_config
 
 OBSERVABLE_DOMAINS = {
     "angle_of_repose_deg": {"low": 0.0, "high": 90.0, "low_open": True, "high_open": True},
@@ -161,9 +161,7 @@ def check_target(observable_key: str, target: float, tolerance: float) -> tuple[
 
 
 def _check_count(name: str, value, minimum: int) -> int:
-    if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < minimum:
-        raise CalibrationError(f"{name} must be an integer >= {minimum}, got {value!r}")
-    return int(value)
+    return check_count(name, value, minimum, CalibrationError)
 
 
 def _check_design_fits(design: np.ndarray, labels: Sequence[str], what: str, screening: Sequence[str] | None = None):

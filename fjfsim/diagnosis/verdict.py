@@ -37,7 +37,7 @@ from dataclasses import asdict, dataclass, fields
 import numpy as np
 from scipy import stats
 
-from fjfsim.materials import materials_from_config
+from fjfsim.materials import check_count, materials_from_config
 
 from . import statistics as st
 from .candidates import Candidate, ResponseTable, candidates_for, fit, is_neutral
@@ -76,11 +76,8 @@ def settings_from_mapping(section: dict | None) -> DiagnosisSettings:
         section["candidates"] = tuple(str(c) for c in section["candidates"])
     s = DiagnosisSettings(**section)
     for name in ("replicates", "grid_levels", "loo_up_to", "folds", "min_conditions", "separation_top"):
-        value = getattr(s, name)
-        if isinstance(value, bool) or not isinstance(value, int) or value < 1:
-            raise ValueError(f"diagnosis.{name} = {value!r} must be a whole number >= 1")
-    if isinstance(s.refine_rounds, bool) or not isinstance(s.refine_rounds, int) or s.refine_rounds < 0:
-        raise ValueError(f"diagnosis.refine_rounds = {s.refine_rounds!r} must be a whole number >= 0")
+        check_count(f"diagnosis.{name}", getattr(s, name), 1)
+    check_count("diagnosis.refine_rounds", s.refine_rounds, 0)
     if not 0 < float(s.alpha) < 1:
         raise ValueError(f"diagnosis.alpha = {s.alpha!r} must be in (0, 1)")
     if not float(s.separation_relative_se) > 0:

@@ -23,7 +23,7 @@ from ..diagnosis import ConditionRunner, DataError, diagnose, load_dataset, sett
 from ..diagnosis.report import write
 from ..diagnosis.verdict import check_inputs
 from ..extensions import material_of_config
-from ..materials import ParameterError
+from ..materials import ParameterError, check_count
 
 
 def shipped_data(name: str) -> Path | None:
@@ -47,8 +47,7 @@ def run(cfg):
         settings = settings_from_mapping(c)
         material = material_of_config(cfg)
         check_inputs(dataset, material, settings)
-        if isinstance(n_jobs, bool) or not isinstance(n_jobs, int) or n_jobs < 1:
-            raise ValueError(f"diagnosis.n_jobs = {n_jobs!r} must be a whole number >= 1")
+        check_count("diagnosis.n_jobs", n_jobs)
         store = ResultStore(store_path or out / "results.sqlite")
     except (DataError, ParameterError, ValueError, KeyError, TypeError) as exc:
         print(f"error: {exc}", file=sys.stderr)
