@@ -191,16 +191,14 @@ BASE_SUB_MODELS = {
 
 @dataclass(frozen=True)
 class ContactLaw:
-    """The sub-model chosen for each replaceable slot (the base law when built with no arguments)."""
+    """The sub-model chosen for each replaceable slot (the base law when built with no arguments).
+    Hashable: compiled code is cached per law, keyed by the sub-model functions themselves (two plugins
+    whose sub-models share a name do not collide)."""
 
     cohesion: SubModel = BASE_SUB_MODELS["cohesion"]
     friction: SubModel = BASE_SUB_MODELS["friction"]
     rolling: SubModel = BASE_SUB_MODELS["rolling"]
     restitution: SubModel = BASE_SUB_MODELS["restitution"]
-
-    @property
-    def key(self) -> tuple[str, ...]:
-        return tuple(getattr(self, slot).name for slot in SLOTS)
 
     @property
     def stateful(self) -> bool:
@@ -227,8 +225,8 @@ def assemble_contact_law(law: ContactLaw = ContactLaw()):
     ``state`` (per contact, carried only if ``law.stateful``) holds the rolling sub-model's
     state in xyz and the impact speed in w.
     """
-    if law.key in _assembled:
-        return _assembled[law.key]
+    if law in _assembled:
+        return _assembled[law]
     cohesion = law.cohesion.func
     friction = law.friction.func
     restitution = law.restitution.func
@@ -268,7 +266,7 @@ def assemble_contact_law(law: ContactLaw = ContactLaw()):
         ft, h = mindlin_tangential(h, slip, kt, ct, mu * wp.max(fn, 0.0), dt)
         return ft - (fn - attraction) * normal, h, fn, kn, new_state
 
-    _assembled[law.key] = contact
+    _assembled[law] = contact
     return contact
 
 

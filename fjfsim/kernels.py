@@ -494,8 +494,8 @@ def force_kernels(law: ContactLaw = ContactLaw()):
     kernels contain no extension code, and per-contact sub-model state is read and written
     only when some sub-model keeps it.
     """
-    if law.key in _force_kernels:
-        return _force_kernels[law.key]
+    if law in _force_kernels:
+        return _force_kernels[law]
     contact = assemble_contact_law(law)
     rolling = law.rolling.func
     stateful = law.stateful
@@ -652,7 +652,7 @@ def force_kernels(law: ContactLaw = ContactLaw()):
             if roll > 0.0:
                 wp.atomic_add(bodies.rolling_torque, b, roll)
 
-    _force_kernels[law.key] = (pair_forces, wall_forces)
+    _force_kernels[law] = (pair_forces, wall_forces)
     return pair_forces, wall_forces
 
 
