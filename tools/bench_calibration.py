@@ -98,18 +98,11 @@ def run(strategy: str, rep: int, args) -> dict:
 
 
 def scene_defaults(name: str) -> dict:
-    from omegaconf import OmegaConf
-
-    from fjfsim.scenes import available_scenes
+    from fjfsim.scenes import available_scenes, scene_config
 
     if name not in available_scenes():
         sys.exit(f"the {name} scene is not registered; use --simulator synthetic")
-    import fjfsim_scenes.configs
-
-    folder = Path(fjfsim_scenes.configs.__file__).parent / "scene"
-    params = OmegaConf.to_container(OmegaConf.load(folder / f"{name}.yaml"))
-    params.pop("name")
-    return params
+    return scene_config(name)
 
 
 def summarise(rows: list[dict]) -> dict:

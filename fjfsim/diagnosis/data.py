@@ -29,8 +29,6 @@ import io
 import math
 from collections.abc import Mapping
 from dataclasses import dataclass, field
-from importlib.metadata import entry_points
-from importlib.resources import files
 from pathlib import Path
 
 import yaml
@@ -90,18 +88,13 @@ def scene_observables(scene: str) -> dict[str, str]:
 
 
 def scene_config(scene: str) -> dict:
-    """The scene's shipped config ``scene/<name>.yaml`` from the config modules registered under
-    ``fjfsim.configs`` (the defaults a run starts from), without its ``name``."""
-    for ep in sorted(entry_points(group="fjfsim.configs"), key=lambda e: e.name):
-        try:
-            path = files(ep.value) / "scene" / f"{scene}.yaml"
-        except ModuleNotFoundError:
-            continue
-        if path.is_file():
-            values = yaml.safe_load(path.read_text()) or {}
-            values.pop("name", None)
-            return values
-    raise DataError(f"scene {scene!r} has no config scene/{scene}.yaml in any registered config module")
+    """:func:`fjfsim.scenes.scene_config`, with a :class:`DataError` for a scene without a config."""
+    from fjfsim.scenes import scene_config as shipped
+
+    try:
+        return shipped(scene)
+    except KeyError as exc:
+        raise DataError(str(exc.args[0])) from None
 
 
 def load_dataset(path: str | Path) -> Dataset:

@@ -127,6 +127,26 @@ def available_scenes() -> dict[str, object]:
     return {ep.name: ep for ep in entry_points(group=SCENE_GROUP)}
 
 
+def scene_config(name: str) -> dict:
+    """The shipped config ``scene/<name>.yaml`` of a scene (the defaults a run starts from), without its
+    ``name``, from the config modules registered under ``fjfsim.configs``; KeyError if none has it.
+    Read with OmegaConf, as Hydra reads it (``4.65e5`` is a number, not a string)."""
+    from importlib.resources import files
+
+    from omegaconf import OmegaConf
+
+    for ep in sorted(entry_points(group="fjfsim.configs"), key=lambda e: e.name):
+        try:
+            path = files(ep.value) / "scene" / f"{name}.yaml"
+        except ModuleNotFoundError:
+            continue
+        if path.is_file():
+            values = OmegaConf.to_container(OmegaConf.create(path.read_text())) or {}
+            values.pop("name", None)
+            return values
+    raise KeyError(f"scene {name!r} has no config scene/{name}.yaml in any registered config module")
+
+
 def load_scene(name: str) -> type[Scene]:
     """The Scene class registered as ``name``; unknown names list the choices."""
     eps = available_scenes()

@@ -24,6 +24,7 @@ from ..calibration import report, strategies
 from ..calibration.simulator import Observable, Simulator, make_executor
 from ..calibration.store import ResultStore
 from ..extensions import material_of_config
+from ..scenes import available_scenes, scene_config
 from ..materials import ParameterError
 
 
@@ -103,13 +104,10 @@ def _scene_defaults(cfg, scene: str) -> dict:
     if cfg.get("scene") is not None and cfg.scene.get("name") == scene:
         params = OmegaConf.to_container(cfg.scene, resolve=True)
     else:
-        from hydra import compose
-
         try:
-            params = OmegaConf.to_container(compose(config_name="config", overrides=[f"+scene={scene}"]).scene,
-                                            resolve=True)
-        except Exception as exc:  # noqa: BLE001 - Hydra's own message names the available scenes
-            raise strategies.CalibrationError(f"no config for scene {scene!r}: {exc}") from None
+            params = scene_config(scene)
+        except KeyError as exc:
+            raise strategies.CalibrationError(f"{exc.args[0]}; registered scenes: {sorted(available_scenes())}") from None
     params.pop("name", None)
     return params
 

@@ -2,18 +2,14 @@
 
 from __future__ import annotations
 
-import yaml
-
 from fjfsim.factory import JujubeSizes
 from fjfsim.materials import ParameterError
+from fjfsim.scenes import scene_config
+
 
 def scene_defaults(scene: str) -> dict:
     """The defaults of a built-in scene: its shipped ``configs/scene/<scene>.yaml`` (the one place they are set)."""
-    from importlib.resources import files
-
-    values = yaml.safe_load((files("fjfsim_scenes.configs") / "scene" / f"{scene}.yaml").read_text())
-    values.pop("name", None)
-    return values
+    return scene_config(scene)
 
 
 # The paper's measured size distribution (its Figure 1) is not in the text (ERRATA item 8): the shipped
