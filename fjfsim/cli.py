@@ -5,6 +5,7 @@ from __future__ import annotations
 import hydra
 from omegaconf import DictConfig
 
+from .config_search import register_search_path
 from .tasks import run_task
 
 
@@ -14,6 +15,7 @@ def _hydra_main(cfg: DictConfig):
 
 
 def main():
+    register_search_path()
     _hydra_main()
 
 

@@ -34,6 +34,9 @@ def config_module() -> str:
 
 
 def composed(*overrides):
+    from fjfsim.config_search import register_search_path
+
+    register_search_path()
     with initialize_config_module(config_module=config_module(), version_base="1.3"):
         return compose(config_name="config", overrides=list(overrides))
 
@@ -103,16 +106,18 @@ def test_cli_calibrate_writes_report_and_a_material_config_that_material_selects
 
 
 def test_a_calibrated_material_is_selected_by_name_without_config_dir(tmp_path, monkeypatch):
-    from hydra_plugins.fjfsim_searchpath import USER_CONFIG_ENV
+    from fjfsim.config_search import USER_CONFIG_ENV
 
-    env = {k: v for k, v in os.environ.items() if k != USER_CONFIG_ENV}
+    xdg = tmp_path / "xdg"
+    env = {k: v for k, v in os.environ.items() if k != USER_CONFIG_ENV} | {"XDG_CONFIG_HOME": str(xdg)}
     monkeypatch.delenv(USER_CONFIG_ENV, raising=False)
+    monkeypatch.setenv("XDG_CONFIG_HOME", str(xdg))
     out = tmp_path / "run"
     done = fjfsim("task=calibrate", "calibration=bayes", "+scene.name=repose", "calibration.simulator=synthetic",
                   "calibration.n_jobs=1", "calibration.store=null", "calibration.material_name=my_fjf",
                   f"hydra.run.dir={out}", cwd=tmp_path, env=env)
     assert done.returncode == 0, done.stderr
-    written = tmp_path / "fjfsim_configs" / "material" / "my_fjf.yaml"  # the default user config folder
+    written = xdg / "fjfsim" / "material" / "my_fjf.yaml"  # the default user config folder, per user
     assert written.exists() and "fjfsim material=my_fjf" in done.stdout
     optimum = json.loads((out / "calibration.json").read_text())["optimum"]["actual"]
     monkeypatch.chdir(tmp_path)

@@ -39,7 +39,7 @@ def write(result: dict, output_dir: str | Path, material_name: str, material_dir
 def write_material(result: dict, path: Path) -> Path:
     """The calibrated material as a config file that ``material=<name>`` selects from a folder on
     the config search path whose ``material/`` holds it: the user config folder (see
-    ``hydra_plugins.fjfsim_searchpath``) or ``--config-dir <dir>``."""
+    :mod:`fjfsim.config_search`) or ``--config-dir <dir>``."""
     path.parent.mkdir(parents=True, exist_ok=True)
     verification = result.get("verification") or {}
     if result["strategy"] == "multi":

@@ -6,7 +6,7 @@ on a :class:`~fjfsim.calibration.simulator.Simulator` backed by the result store
 calibration.json, calibration.md (tables and plots per phase) and the calibrated material
 ``<material_name>.yaml`` into Hydra's run dir, and the material also into ``calibration.material_dir``:
 by default ("user") the ``material/`` folder of the user config folder (``$FJFSIM_CONFIG_DIR``, else
-``./fjfsim_configs``), which fjfsim's search-path plugin puts on the config search path, so that
+``~/.config/fjfsim``), which fjfsim's search-path plugin puts on the config search path, so that
 ``fjfsim material=<material_name>`` uses it. Bad input exits with status 2 before any simulation;
 a calibration stopped on the way (e.g. an unreachable target) writes what it has and exits with 1.
 """
@@ -17,7 +17,7 @@ import sys
 from pathlib import Path
 
 from hydra.core.hydra_config import HydraConfig
-from hydra_plugins.fjfsim_searchpath import user_config_dir
+from ..config_search import user_config_dir
 from omegaconf import OmegaConf
 
 from ..calibration import report, strategies

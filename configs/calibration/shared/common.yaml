@@ -12,6 +12,6 @@ executor: local
 executor_options: {}
 simulator: scene          # scene: DEM runs via fjfsim.runner.run_scene; synthetic: a cheap response surface (demo)
 # Also write the calibrated material here. "user": the material/ folder of the user config folder
-# ($FJFSIM_CONFIG_DIR, else ./fjfsim_configs), which is on fjfsim's config search path, so that
+# ($FJFSIM_CONFIG_DIR, else $XDG_CONFIG_HOME/fjfsim or ~/.config/fjfsim), which is on fjfsim's config search path, so that
 # material=<material_name> selects it; a path: that folder (use it with --config-dir <its parent>); null: only the run dir.
 material_dir: user

@@ -1,0 +1,77 @@
+"""Where fjfsim's Hydra configs come from, besides its own ``fjfsim.configs``.
+
+* the folders that installed packages register under the entry-point group ``fjfsim.configs``: a
+  package declares ``[project.entry-points."fjfsim.configs"] name = "pkg.module"``; the module's
+  folder then holds config groups (``scene/<name>.yaml``, ``extension/<name>.yaml``, ...);
+* the user config folder (:func:`user_config_dir`), when it exists. ``task=calibrate`` writes
+  calibrated materials to its ``material/`` folder, so ``material=<name>`` selects them without
+  ``--config-dir``.
+
+Both come after fjfsim's own configs: a user file cannot shadow a shipped config of the same name.
+
+:class:`FjfsimSearchPathPlugin` adds them. Hydra finds it by scanning the ``hydra_plugins``
+namespace (``plugins/hydra_plugins/fjfsim_searchpath``), but that scan does not see the modules of
+an editable install (``pip install -e .``: setuptools' import hook is invisible to ``pkgutil``), so
+:func:`register_search_path` also registers it by hand; the ``fjfsim`` command and
+:func:`fjfsim.config_search.compose` call it, and registering twice is harmless.
+"""
+
+from __future__ import annotations
+
+import os
+from importlib.metadata import entry_points
+from pathlib import Path
+
+from hydra.core.config_search_path import ConfigSearchPath
+from hydra.plugins.search_path_plugin import SearchPathPlugin
+
+USER_CONFIG_ENV = "FJFSIM_CONFIG_DIR"
+CONFIG_GROUP = "fjfsim.configs"
+PROVIDER_PREFIX = "fjfsim-"
+
+
+def user_config_dir() -> Path:
+    """The user config folder, as an absolute path: ``$FJFSIM_CONFIG_DIR``, else
+    ``$XDG_CONFIG_HOME/fjfsim``, else ``~/.config/fjfsim`` (a per-user folder, not the working
+    directory: a config file can run code through Hydra, so it must come from a trusted place)."""
+    explicit = os.environ.get(USER_CONFIG_ENV)
+    if explicit:
+        return Path(explicit).expanduser().resolve()
+    base = os.environ.get("XDG_CONFIG_HOME") or Path.home() / ".config"
+    return (Path(base).expanduser() / "fjfsim").resolve()
+
+
+class FjfsimSearchPathPlugin(SearchPathPlugin):
+    """Appends the registered config modules and the user config folder to fjfsim's search path
+    (only an app whose search path holds ``fjfsim.configs`` is touched; idempotent)."""
+
+    def manipulate_search_path(self, search_path: ConfigSearchPath) -> None:
+        elements = search_path.get_path()
+        if not any(CONFIG_GROUP in str(e.path) for e in elements):
+            return
+        present = {e.provider for e in elements}
+        for ep in sorted(entry_points(group=CONFIG_GROUP), key=lambda e: e.name):
+            provider = f"{PROVIDER_PREFIX}{ep.name}"
+            if provider not in present:
+                search_path.append(provider=provider, path=f"pkg://{ep.value}")
+        user = user_config_dir()
+        if user.is_dir() and f"{PROVIDER_PREFIX}user" not in present:
+            search_path.append(provider=f"{PROVIDER_PREFIX}user", path=f"file://{user}")
+
+
+def register_search_path() -> None:
+    """Register :class:`FjfsimSearchPathPlugin` with Hydra (needed for editable installs)."""
+    from hydra.core.plugins import Plugins
+
+    Plugins.instance().register(FjfsimSearchPathPlugin)
+
+
+def compose(overrides=(), config_name: str = "config"):
+    """fjfsim's composed config with ``overrides``, as the ``fjfsim`` command would compose it
+    (Hydra's compose API; for tests, notebooks and tools)."""
+    from hydra import compose as hydra_compose
+    from hydra import initialize_config_module
+
+    register_search_path()
+    with initialize_config_module(config_module="fjfsim.configs", version_base="1.3"):
+        return hydra_compose(config_name=config_name, overrides=list(overrides))
