@@ -1,10 +1,10 @@
 """fjfsim: discrete element simulation and calibration of fallen jujube fruit, on NVIDIA Warp.
 
 Layers: :mod:`fjfsim.materials` and :mod:`fjfsim.shapes` (what things are),
-:mod:`fjfsim.model` (static model and state slots), :mod:`fjfsim.contact`
-(the contact law's sub-models), :mod:`fjfsim.kernels` and :mod:`fjfsim.solver`
-(one time step), :mod:`fjfsim.simulation` (the clock and its safety checks),
-:mod:`fjfsim.scenes` (plugins that build, drive and measure a test).
+:mod:`fjfsim.model` (the static model, the per-step state, the control), :mod:`fjfsim.contact`
+(the contact law's sub-models), :mod:`fjfsim.contacts` (neighbour lists with history),
+:mod:`fjfsim.kernels` and :mod:`fjfsim.solver` (one time step), :mod:`fjfsim.simulation` (the clock
+and its safety checks), :mod:`fjfsim.scenes` (plugins that build, drive and measure a test).
 """
 
 __version__ = "0.1.0"
@@ -20,11 +20,13 @@ if _os.environ.get("FJFSIM_WARP_VERBOSE", "0") in ("", "0"):
     _wp.config.log_level = _wp.LOG_WARNING
 
 from .materials import ContactPair, Material, MaterialTable, ParameterError, paper_calibrated_materials  # noqa: E402
-from .model import Model, ModelBuilder, Wall  # noqa: E402
+from .contacts import Contacts, collide  # noqa: E402
+from .model import Control, Model, ModelBuilder, State, Wall  # noqa: E402
 from .simulation import Simulation, SimulationBlowUp, time_step  # noqa: E402
 from .solver import Solver  # noqa: E402
 
 __all__ = [
     "ContactPair", "Material", "MaterialTable", "ParameterError", "paper_calibrated_materials",
-    "Model", "ModelBuilder", "Wall", "Simulation", "SimulationBlowUp", "time_step", "Solver",
+    "Model", "ModelBuilder", "State", "Control", "Wall", "Contacts", "collide", "Simulation", "SimulationBlowUp",
+    "time_step", "Solver",
 ]

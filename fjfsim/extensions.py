@@ -64,8 +64,8 @@ class Extension(ABC):
     description: str = ""
 
     @abstractmethod
-    def pack(self, values: Mapping[str, float], pair: ContactPair) -> tuple[float, float, float, float]:
-        """The sub-model's ``wp.vec4`` of parameters for one material pair."""
+    def pack(self, values: Mapping[str, float], pair: ContactPair) -> tuple[float, ...]:
+        """The sub-model's ``n_params`` parameters for one material pair (its row of the slot's table)."""
 
     def parameter(self, name: str) -> ExtensionParameter:
         for p in self.parameters:
@@ -93,10 +93,12 @@ class ExtensionSetting:
     def values_for(self, pair_name: str) -> dict[str, float]:
         return {**self.values, **self.pair_values.get(pair_name, {})}
 
-    def pack(self, pair: ContactPair) -> tuple[float, float, float, float]:
+    def pack(self, pair: ContactPair) -> tuple[float, ...]:
         packed = tuple(float(v) for v in self.extension.pack(self.values_for(pair.name), pair))
-        if len(packed) != 4:
-            raise TypeError(f"extension {self.extension.name!r}: pack() must return 4 numbers, got {packed}")
+        width = self.extension.sub_model.n_params
+        if len(packed) != width:
+            raise TypeError(f"extension {self.extension.name!r}: pack() must return the sub-model's {width} "
+                            f"parameters, got {packed}")
         return packed
 
     def as_config(self) -> dict:

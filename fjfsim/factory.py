@@ -10,6 +10,7 @@ from scipy.spatial import cKDTree
 
 from . import shapes
 from .materials import check_range
+from .rotations import rotate
 
 
 @dataclass(frozen=True)
@@ -113,12 +114,6 @@ def random_quaternions(rng, n):
     return np.column_stack([a * np.sin(2 * np.pi * u2), a * np.cos(2 * np.pi * u2), b * np.sin(2 * np.pi * u3), b * np.cos(2 * np.pi * u3)])
 
 
-def _rotate(q, v):
-    u, w = q[:3], q[3]
-    t = 2.0 * np.cross(u, v)
-    return v + w * t + np.cross(u, t)
-
-
 class ParticleFactory:
     """Inserts ``total`` clumps into ``region`` at ``rate_per_s`` with random orientations.
 
@@ -169,7 +164,6 @@ class ParticleFactory:
         want = due - self.inserted
         if want <= 0:
             return 0
-        m = sim.model
         x, r, _ = sim.active_spheres()
         placed_x, placed_r = list(x.astype(float)), list(r.astype(float))
         tree = cKDTree(np.asarray(placed_x)) if placed_x else None
@@ -181,7 +175,7 @@ class ParticleFactory:
             for _ in range(self.max_attempts):
                 c = self.region.sample(self.rng, 1, bound)[0]
                 q = random_quaternions(self.rng, 1)[0]
-                xs = _rotate(q, shape.offsets) + c
+                xs = rotate(q, shape.offsets) + c
                 if tree is not None:
                     hits = tree.query_ball_point(xs, shape.radii + r_max_existing)
                     if any(np.any(np.linalg.norm(np.asarray(placed_x)[h] - x, axis=1) < r + np.asarray(placed_r)[h])
@@ -202,8 +196,7 @@ class ParticleFactory:
                 break  # region full for now; try again at the next call
         if accepted_shapes:
             n = len(accepted_shapes)
-            m.add_bodies(accepted_shapes, self.material, positions, orientations, np.tile(self.initial_velocity, (n, 1)))
+            sim.add_bodies(accepted_shapes, self.material, positions, orientations, np.tile(self.initial_velocity, (n, 1)))
             del self._pending[:n]
             self.inserted += n
-            sim.solver.mark_dirty()
         return len(accepted_shapes)

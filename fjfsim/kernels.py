@@ -1,71 +1,66 @@
-"""Warp kernels of one DEM step.
+"""Warp kernels of one DEM step, the neighbour search and the spatial sort.
 
-Per step: sphere kinematics -> sphere-sphere contacts (half Verlet list) ->
-sphere-wall contacts (candidate triangles) -> rigid-body integration.
-Kernel arguments are grouped as ``# Model`` (static), ``# State`` (read and
-written), ``# Scratch`` (recomputed every step) and ``# Out``.
+A step is two launches over body slots: :func:`force_kernel` (every contact of the body: sphere pairs
+of its spheres' half lists and the walls they touch, forces accumulated on both bodies) and
+:func:`integrate_bodies` (leapfrog, the spheres' new centres), plus :func:`integrate_walls`.
+Signatures group arguments as ``# Model`` (static), ``# State in`` / ``# State out``, ``# Control``,
+``# Contacts`` (history read and written), ``# Scratch`` and ``# Out``; arrays read from a state end in
+``_in``, arrays written to one in ``_out``.
 
-Contacts that act in parallel between the same two bodies (a flat three-sphere
-clump landing on a wall, two clumps touching at two sphere pairs) would add up
-their dampers: n equal contacts in parallel have n times the damping of one but
-only sqrt(n) times its critical damping, which makes the bulk restitution too
-low.  Each contact's dampers are therefore scaled by sqrt(k_i / K_i), with
-K_i = sum_j k_j (n_i . n_j)^2 over the contacts of the same body pair (or body and
-wall): parallel contacts then share the damping of one contact of stiffness K,
-and a lone contact is unchanged.
+A pair of bodies is handled by the thread of the one with the lower slot: the half lists keep j > i and
+a body's spheres are contiguous, so every sphere pair of two bodies sits in that body's rows. That
+thread sees all the parallel contacts of the pair and gives each its share of the effective mass
+(:mod:`fjfsim.contact`). Forces on the other body are added atomically: on the CPU in a fixed order
+(one thread after the other); on a GPU the float additions of several threads to one body happen in
+an order that varies from run to run, so results agree to rounding, not bit for bit (Warp's
+``deterministic`` module option, :data:`DETERMINISTIC_ON_CUDA`, fixes the order at some cost).
 """
 
-from __future__ import annotations
 
 import warp as wp
 
 wp.set_module_options({"enable_backward": False})
 
-from .contact import ContactLaw, PairParameters, assemble_contact_law, contact_radius, hertz_normal, rolling_constant_torque
-from .model import BodyArrays, SphereArrays, WallArrays
+from .contact import (  # noqa: E402
+    BASE_HISTORY_SIZE,
+    COLINEAR_WALL_NORMALS,
+    HISTORY_IMPACT_SPEED,
+    MIN_CONTACT_DISTANCE,
+    WALL_HISTORY_MATCH,
+    ContactLaw,
+    PairParameters,
+    assemble_contact_law,
+)
 
+GROUP_CAPACITY = 32
+"""Touching contacts per body remembered for the parallel-contact share; beyond it a contact counts as alone."""
 
-@wp.struct
-class NeighborArrays:
-    """Half Verlet list of sphere pairs (j > i, different bodies), shape (sphere_capacity, capacity)."""
+SMALL_ROTATION = wp.constant(1.0e-3)
+"""Rotation angle per step [rad] below which the exponential map uses its series."""
 
-    index: wp.array2d(dtype=int)  # neighbour sphere j
-    count: wp.array(dtype=int)  # entries per sphere, shape (sphere_capacity,)
-    history: wp.array2d(dtype=wp.vec3)  # tangential spring displacement of i relative to j [m]
-    state: wp.array2d(dtype=wp.vec4)  # sub-model state: rolling torque on i [N m] (xyz), impact speed [m/s] (w)
-    stiffness: wp.array2d(dtype=float)  # scratch: k_n of the contact this step, 0 if apart [N/m]
-    normal: wp.array2d(dtype=wp.vec3)  # scratch: unit normal from i to j
-    group_stiffness: wp.array2d(dtype=float)  # scratch: K_i of the body pair [N/m]
+OVERLAP_REPORTED = wp.constant(0.05)
+"""Overlaps above this fraction of the smaller radius are recorded in the diagnostics (blow-up check)."""
 
+CONTACT_MARGIN_FACTOR = wp.constant(1.1)
+"""Pairs closer than this x dt x (largest point speed) are evaluated (a contact may start inside the step)."""
 
-@wp.struct
-class WallContactArrays:
-    """Sphere-wall candidates (rebuilt with the Verlet list) and contacts, per sphere."""
+DETERMINISTIC_ON_CUDA = False
+"""Compile the force kernel with Warp's deterministic atomics on CUDA devices (fixed summation order)."""
 
-    candidate: wp.array2d(dtype=int)  # global triangle index, shape (sphere_capacity, n_candidate)
-    n_candidate: wp.array(dtype=int)
-    # persistent tangential history, shape (sphere_capacity, max_contacts)
-    slot_wall: wp.array2d(dtype=int)  # -1: empty
-    slot_normal: wp.array2d(dtype=wp.vec3)
-    slot_history: wp.array2d(dtype=wp.vec3)  # [m]
-    slot_state: wp.array2d(dtype=wp.vec4)  # sub-model state (see NeighborArrays.state)
-    # contacts of this step
-    n_contact: wp.array(dtype=int)
-    wall: wp.array2d(dtype=int)
-    normal: wp.array2d(dtype=wp.vec3)  # unit, from the wall towards the sphere centre
-    overlap: wp.array2d(dtype=float)  # [m]
-    history: wp.array2d(dtype=wp.vec3)  # carried over from the matching slot [m]
-    state: wp.array2d(dtype=wp.vec4)  # carried over from the matching slot
-    stiffness: wp.array2d(dtype=float)  # k_n [N/m]
-    group_stiffness: wp.array2d(dtype=float)  # K_i [N/m]
+# diagnostics slots (float array), running maxima since the last check
+DIAG_OVERLAP = wp.constant(0)  # largest overlap / smaller radius [-]
+DIAG_NONFINITE = wp.constant(1)  # 1 if a body's state became NaN or infinite
+DIAG_SPEED = wp.constant(2)  # largest body speed or spin surface speed [m/s]
+DIAG_GROUP_OVERFLOW = wp.constant(3)  # contacts of bodies that touched more than GROUP_CAPACITY at once
+N_DIAGNOSTICS = 4
 
 
 @wp.struct
 class StepParameters:
     dt: float  # [s]
     gravity: wp.vec3  # [m/s^2]
-    multisphere: int  # 1: some body has several spheres (parallel-contact damping correction needed)
-    n_walls: int
+    max_wall_contacts: int  # contacts one sphere may have with walls at once
+    wall_speed: float  # largest speed of a wall point [m/s]
 
 
 # ---------------------------------------------------------------------------
@@ -107,604 +102,106 @@ def closest_point_on_triangle(p: wp.vec3, a: wp.vec3, b: wp.vec3, c: wp.vec3):
 
 @wp.func
 def rotation_quat(omega: wp.vec3, dt: float):
-    """Quaternion of the rotation by omega dt (exponential map)."""
-    angle = wp.length(omega) * dt
-    if angle > 1.0e-12:
-        return wp.quat_from_axis_angle(omega / wp.length(omega), angle)
-    return wp.quat_identity()
+    """Quaternion of the rotation by omega dt (exponential map; its series below SMALL_ROTATION)."""
+    speed = wp.length(omega)
+    angle = speed * dt
+    if angle < SMALL_ROTATION:
+        a2 = 0.25 * angle * angle  # (angle / 2)^2
+        v = omega * (0.5 * dt * (1.0 - a2 / 6.0))
+        return wp.quat(v[0], v[1], v[2], 1.0 - 0.5 * a2 + a2 * a2 / 24.0)
+    return wp.quat_from_axis_angle(omega / speed, angle)
 
 
 @wp.func
-def contact_velocity(bodies: BodyArrays, b: int):
-    """Velocity and angular velocity of body b at the force evaluation time t_n.
-
-    The stored velocities are those of the last kick (t_n - dt/2); adding half
-    of the last step's change extrapolates them to t_n, so the dampers see the
-    velocity that belongs with the positions (second-order accurate damping:
-    restitution within 1 % at 40 steps per contact instead of 5 %).
-    """
-    v = bodies.velocity[b] + 0.5 * bodies.velocity_change[b]
-    w = bodies.angular_velocity[b] + 0.5 * bodies.angular_velocity_change[b]
-    return v, w
-
-
-# ---------------------------------------------------------------------------
-# kinematics and neighbour lists
-
-
-@wp.kernel
-def update_sphere_positions(
-    # Model
-    bodies: BodyArrays,
-    spheres: SphereArrays,
-    # Out
-    max_displacement_sq: wp.array(dtype=float),
-):
-    """x_s = x_b + R(q_b) offset_s; tracks the largest squared displacement since the last list build."""
-    s = wp.tid()
-    b = spheres.body[s]
-    if bodies.active[b] == 0:
-        return
-    x = bodies.position[b] + wp.quat_rotate(bodies.orientation[b], spheres.offset[s])
-    spheres.position[s] = x
-    d = x - spheres.position_at_build[s]
-    wp.atomic_max(max_displacement_sq, 0, wp.dot(d, d))
-
-
-@wp.kernel
-def build_neighbor_list(
-    # Model
-    grid: wp.uint64,
-    bodies: BodyArrays,
-    spheres: SphereArrays,
-    max_radius: float,
-    skin: float,
-    # State in: the previous list, whose history carries over
-    previous: NeighborArrays,
-    # Out
-    built: NeighborArrays,
-    capacity: int,
-    required: wp.array(dtype=int),
-):
-    """Half list of sphere pairs closer than r_i + r_j + skin, tangential history copied from the old list."""
-    i = wp.tid()
-    x = spheres.position[i]
-    spheres.position_at_build[i] = x
-    b = spheres.body[i]
-    built.count[i] = 0
-    if bodies.active[b] == 0:
-        return
-    r = spheres.radius[i]
-    n = int(0)
-    query = wp.hash_grid_query(grid, x, r + max_radius + skin)
-    j = int(0)
-    while wp.hash_grid_query_next(query, j):
-        if j <= i:
-            continue
-        bj = spheres.body[j]
-        if bj == b or bodies.active[bj] == 0:
-            continue
-        reach = r + spheres.radius[j] + skin
-        d = spheres.position[j] - x
-        if wp.dot(d, d) > reach * reach:
-            continue
-        if n < capacity:
-            h = wp.vec3(0.0)
-            st = wp.vec4(0.0)
-            for k in range(previous.count[i]):
-                if previous.index[i, k] == j:
-                    h = previous.history[i, k]
-                    st = previous.state[i, k]
-            built.index[i, n] = j
-            built.history[i, n] = h
-            built.state[i, n] = st
-        n += 1
-    if n > capacity:
-        wp.atomic_max(required, 0, n)
-        n = capacity
-    built.count[i] = n
-
-
-@wp.kernel
-def build_wall_candidates(
-    # Model
-    bodies: BodyArrays,
-    spheres: SphereArrays,
-    walls: WallArrays,
-    wall_triangle_offset: wp.array(dtype=int),
-    n_walls: int,
-    skin: float,
-    # Out
-    contacts: WallContactArrays,
-    capacity: int,
-    required: wp.array(dtype=int),
-):
-    """Triangles whose bounding box comes within r + skin of each sphere (BVH query in each wall's frame)."""
-    s = wp.tid()
-    contacts.n_candidate[s] = 0
-    if bodies.active[spheres.body[s]] == 0:
-        return
-    reach = spheres.radius[s] + skin
-    n = int(0)
-    for w in range(n_walls):
-        xl = wp.quat_rotate_inv(walls.orientation[w], spheres.position[s] - walls.position[w])
-        lower = xl - wp.vec3(reach)
-        upper = xl + wp.vec3(reach)
-        query = wp.mesh_query_aabb(walls.mesh[w], lower, upper)
-        face = int(0)
-        while wp.mesh_query_aabb_next(query, face):
-            if n < capacity:
-                contacts.candidate[s, n] = wall_triangle_offset[w] + face
-            n += 1
-    if n > capacity:
-        wp.atomic_max(required, 0, n)
-        n = capacity
-    contacts.n_candidate[s] = n
-
-
-# ---------------------------------------------------------------------------
-# sphere-sphere contacts
-
-
-@wp.kernel
-def pair_geometry(
-    # Model
-    bodies: BodyArrays,
-    spheres: SphereArrays,
-    pairs: PairParameters,
-    # Scratch
-    nbr: NeighborArrays,
-):
-    """Normal stiffness k_n and unit normal of every listed pair (for the parallel-contact damping scale)."""
-    i = wp.tid()
-    bi = spheres.body[i]
-    if bodies.active[bi] == 0:
-        return
-    xi = spheres.position[i]
-    ri = spheres.radius[i]
-    mi = bodies.material[bi]
-    for k in range(nbr.count[i]):
-        j = nbr.index[i, k]
-        d = spheres.position[j] - xi
-        dist = wp.length(d)
-        rj = spheres.radius[j]
-        overlap = ri + rj - dist
-        kn = float(0.0)
-        if overlap > 0.0:
-            pair = mi * pairs.n_materials + bodies.material[spheres.body[j]]
-            fn, kn = hertz_normal(pairs.young_eff[pair], contact_radius(ri * rj / (ri + rj), overlap), overlap)
-            nbr.normal[i, k] = d / dist
-        nbr.stiffness[i, k] = kn
-
-
-@wp.struct
-class ContactGroups:
-    """Per body, the other bodies it touches and S = sum_j k_j n_j n_j^T of those contacts, shape (body_capacity, capacity)."""
-
-    other: wp.array2d(dtype=int)
-    tensor: wp.array2d(dtype=wp.mat33)  # [N/m]
-    capacity: int
+def world_inverse_inertia_times(q: wp.quat, inertia: wp.vec3, x: wp.vec3):
+    """I_w^-1 x = R diag(1/I) R^T x for principal moments I and orientation q (body -> world)."""
+    xb = wp.quat_rotate_inv(q, x)
+    return wp.quat_rotate(q, wp.vec3(xb[0] / inertia[0], xb[1] / inertia[1], xb[2] / inertia[2]))
 
 
 @wp.func
-def find_group(groups: ContactGroups, b: int, n_groups: int, other: int):
-    g = int(-1)
-    for c in range(n_groups):
-        if groups.other[b, c] == other:
-            g = c
-    return g
-
-
-@wp.kernel
-def pair_group_stiffness(
-    # Model
-    bodies: BodyArrays,
-    spheres: SphereArrays,
-    # Scratch
-    nbr: NeighborArrays,
-    groups: ContactGroups,
-):
-    """K_i = sum_j k_j (n_i . n_j)^2 = n_i^T S n_i over the contacts between body b and each other body.
-
-    Entries of a body pair are all stored at the lower body's spheres (half list,
-    contiguous sphere ranges), so one thread per body sees them all; S is
-    accumulated per other body, then read back per contact.  A body touching
-    more than ``groups.capacity`` others leaves the extra contacts uncorrected.
-    """
-    b = wp.tid()
-    if bodies.active[b] == 0:
-        return
-    s0 = bodies.sphere_start[b]
-    s1 = s0 + bodies.sphere_count[b]
-    n_groups = int(0)
-    for i in range(s0, s1):
-        for k in range(nbr.count[i]):
-            kk = nbr.stiffness[i, k]
-            if kk <= 0.0:
-                continue
-            other = spheres.body[nbr.index[i, k]]
-            g = find_group(groups, b, n_groups, other)
-            if g < 0 and n_groups < groups.capacity:
-                g = n_groups
-                groups.other[b, g] = other
-                groups.tensor[b, g] = wp.mat33(0.0)
-                n_groups += 1
-            if g >= 0:
-                n = nbr.normal[i, k]
-                groups.tensor[b, g] = groups.tensor[b, g] + kk * wp.outer(n, n)
-    for i in range(s0, s1):
-        for k in range(nbr.count[i]):
-            kk = nbr.stiffness[i, k]
-            if kk <= 0.0:
-                continue
-            g = find_group(groups, b, n_groups, spheres.body[nbr.index[i, k]])
-            total = kk
-            if g >= 0:
-                n = nbr.normal[i, k]
-                total = wp.dot(n, groups.tensor[b, g] * n)
-            nbr.group_stiffness[i, k] = total
-
-
-# ---------------------------------------------------------------------------
-# sphere-wall contacts
-
-
-@wp.kernel
-def wall_detect(
-    # Model
-    params: StepParameters,
-    bodies: BodyArrays,
-    spheres: SphereArrays,
-    walls: WallArrays,
-    pairs: PairParameters,
-    max_contacts: int,
-    # State in (history slots) / Scratch out (this step's contacts)
-    contacts: WallContactArrays,
-):
-    """One contact per touched surface of each wall.
-
-    Face contacts (closest point inside a triangle) are kept, merging those of
-    equal normal (a flat face split into triangles); edge and vertex contacts
-    count only where the sphere touches no face of that wall, again merged by
-    normal (an edge shared by two triangles).  History is taken from the slot of
-    the same wall whose normal is closest.
-    """
-    s = wp.tid()
-    contacts.n_contact[s] = 0
-    b = spheres.body[s]
-    if bodies.active[b] == 0:
-        return
-    x = spheres.position[s]
-    r = spheres.radius[s]
-    # faces fill the slots from the front, edge/vertex contacts from the back
-    n_faces = int(0)
-    n_edges = int(0)
-    w_frame = int(-1)
-    xl = wp.vec3(0.0)
-    q = wp.quat_identity()
-    for c in range(contacts.n_candidate[s]):
-        t = contacts.candidate[s, c]
-        w = walls.triangle_wall[t]
-        if w != w_frame:
-            q = walls.orientation[w]
-            xl = wp.quat_rotate_inv(q, x - walls.position[w])
-            w_frame = w
-        cp, on_face = closest_point_on_triangle(xl, walls.v0[t], walls.v1[t], walls.v2[t])
-        d = xl - cp
-        dist2 = wp.dot(d, d)
-        if dist2 >= r * r or dist2 < 1.0e-24:
-            continue
-        dist = wp.sqrt(dist2)
-        normal = wp.quat_rotate(q, d / dist)
-        overlap = r - dist
-        lo = int(0)
-        hi = n_faces
-        if on_face == 0:
-            lo = max_contacts - n_edges
-            hi = max_contacts
-        merged = int(0)
-        for m in range(lo, hi):
-            if contacts.wall[s, m] == w and wp.dot(contacts.normal[s, m], normal) > 0.9999:
-                merged = 1  # the same surface seen through another triangle
-                if overlap > contacts.overlap[s, m]:
-                    contacts.overlap[s, m] = overlap
-                    contacts.normal[s, m] = normal
-        if merged == 0 and n_faces + n_edges < max_contacts:
-            slot = n_faces
-            if on_face == 1:
-                n_faces += 1
-            else:
-                n_edges += 1
-                slot = max_contacts - n_edges
-            contacts.wall[s, slot] = w
-            contacts.normal[s, slot] = normal
-            contacts.overlap[s, slot] = overlap
-    # an edge or vertex contact counts only if no face of the same wall is touched
-    n_found = n_faces
-    for e in range(max_contacts - n_edges, max_contacts):
-        w = contacts.wall[s, e]
-        covered = int(0)
-        for m in range(n_faces):
-            if contacts.wall[s, m] == w:
-                covered = 1
-        if covered == 0:
-            contacts.wall[s, n_found] = w
-            contacts.normal[s, n_found] = contacts.normal[s, e]
-            contacts.overlap[s, n_found] = contacts.overlap[s, e]
-            n_found += 1
-    # carry tangential history over from the best-matching slot
-    for m in range(n_found):
-        w = contacts.wall[s, m]
-        h = wp.vec3(0.0)
-        st = wp.vec4(0.0)
-        best = float(0.7)
-        for k in range(max_contacts):
-            if contacts.slot_wall[s, k] == w:
-                align = wp.dot(contacts.slot_normal[s, k], contacts.normal[s, m])
-                if align > best:
-                    best = align
-                    h = contacts.slot_history[s, k]
-                    st = contacts.slot_state[s, k]
-        contacts.history[s, m] = h
-        contacts.state[s, m] = st
-        if params.multisphere != 0:
-            pair = bodies.material[b] * pairs.n_materials + walls.material[w]
-            fn, kn = hertz_normal(pairs.young_eff[pair], contact_radius(r, contacts.overlap[s, m]), contacts.overlap[s, m])
-            contacts.stiffness[s, m] = kn
-    contacts.n_contact[s] = n_found
-
-
-@wp.kernel
-def wall_group_stiffness(
-    # Model
-    bodies: BodyArrays,
-    # Scratch
-    contacts: WallContactArrays,
-):
-    """K_i = sum_j k_j (n_i . n_j)^2 over the contacts of body b with the same wall."""
-    b = wp.tid()
-    if bodies.active[b] == 0:
-        return
-    s0 = bodies.sphere_start[b]
-    s1 = s0 + bodies.sphere_count[b]
-    for s in range(s0, s1):
-        for m in range(contacts.n_contact[s]):
-            w = contacts.wall[s, m]
-            ni = contacts.normal[s, m]
-            total = float(0.0)
-            for s2 in range(s0, s1):
-                for m2 in range(contacts.n_contact[s2]):
-                    if contacts.wall[s2, m2] == w:
-                        c = wp.dot(ni, contacts.normal[s2, m2])
-                        total += contacts.stiffness[s2, m2] * c * c
-            contacts.group_stiffness[s, m] = total
-
-
-# ---------------------------------------------------------------------------
-# force kernels, generated per contact law
-
-
-_force_kernels: dict = {}
-
-
-def force_kernels(law: ContactLaw = ContactLaw()):
-    """``(pair_forces, wall_forces)`` kernels of ``law``, compiled once per sub-model choice.
-
-    The slot functions are captured at code generation (``wp.static``), so the base law's
-    kernels contain no extension code, and per-contact sub-model state is read and written
-    only when some sub-model keeps it.
-    """
-    if law in _force_kernels:
-        return _force_kernels[law]
-    contact = assemble_contact_law(law)
-    rolling = law.rolling.func
-    stateful = law.stateful
-    contact_torque = law.rolling.stateful
-
-    @wp.func
-    def rolling_slot(pairs: PairParameters, pair: int, fn: float, kn: float, radius_eff: float, mass_eff: float,
-                     rolling_rate: wp.vec3, n: wp.vec3, state: wp.vec4, dt: float):
-        """The rolling sub-model's contact torque on i, the share of the constant torque left, and the state."""
-        m_roll = wp.vec3(0.0)
-        share = float(1.0)
-        if wp.static(contact_torque):
-            rs = wp.vec3(state[0], state[1], state[2])
-            m_roll, share, rs = rolling(pairs.rolling_parameters[pair], pairs.rolling_friction[pair], fn, kn, radius_eff,
-                                        mass_eff, rolling_rate, n, rs, dt)
-            state = wp.vec4(rs[0], rs[1], rs[2], state[3])
-        return m_roll, share, state
-
-    @wp.kernel(module="unique")
-    def pair_forces(
-        # Model
-        params: StepParameters,
-        pairs: PairParameters,
-        spheres: SphereArrays,
-        # State (bodies: read kinematics, accumulate force/torque)
-        bodies: BodyArrays,
-        nbr: NeighborArrays,
-    ):
-        """Contact forces of the sphere pairs in sphere i's half list, added to both bodies."""
-        i = wp.tid()
-        bi = spheres.body[i]
-        if bodies.active[bi] == 0:
-            return
-        xi = spheres.position[i]
-        ri = spheres.radius[i]
-        xbi = bodies.position[bi]
-        vbi, wbi = contact_velocity(bodies, bi)
-        mass_i = bodies.mass[bi]
-        mat_i = bodies.material[bi]
-        f_i = wp.vec3(0.0)
-        t_i = wp.vec3(0.0)
-        roll_i = float(0.0)
-        for k in range(nbr.count[i]):
-            j = nbr.index[i, k]
-            d = spheres.position[j] - xi
-            dist = wp.length(d)
-            rj = spheres.radius[j]
-            overlap = ri + rj - dist
-            if overlap <= 0.0:
-                nbr.history[i, k] = wp.vec3(0.0)
-                if wp.static(stateful):
-                    nbr.state[i, k] = wp.vec4(0.0)
-                continue
-            bj = spheres.body[j]
-            n = d / dist
-            pair = mat_i * pairs.n_materials + bodies.material[bj]
-            mass_j = bodies.mass[bj]
-            p = xi + n * (ri - 0.5 * overlap)
-            arm_i = p - xbi
-            arm_j = p - bodies.position[bj]
-            vbj, wbj = contact_velocity(bodies, bj)
-            v_rel = (vbi + wp.cross(wbi, arm_i)) - (vbj + wp.cross(wbj, arm_j))
-            group = float(0.0)
-            if params.multisphere != 0:
-                group = nbr.group_stiffness[i, k]
-            radius_eff = ri * rj / (ri + rj)
-            mass_eff = mass_i * mass_j / (mass_i + mass_j)
-            state = wp.vec4(0.0)
-            if wp.static(stateful):
-                state = nbr.state[i, k]
-            f, h, fn, kn, state = contact(pairs, pair, radius_eff, mass_eff, overlap, n, v_rel, nbr.history[i, k],
-                                          state, group, params.dt)
-            nbr.history[i, k] = h
-            f_i += f
-            t_i += wp.cross(arm_i, f)
-            wp.atomic_add(bodies.force, bj, -f)
-            wp.atomic_add(bodies.torque, bj, wp.cross(arm_j, -f))
-            mu_r = pairs.rolling_friction[pair]
-            m_roll, share, state = rolling_slot(pairs, pair, fn, kn, radius_eff, mass_eff, wbi - wbj, n, state, params.dt)
-            if wp.static(contact_torque):
-                t_i += m_roll
-                wp.atomic_add(bodies.torque, bj, -m_roll)
-            if wp.static(stateful):
-                nbr.state[i, k] = state
-            if mu_r > 0.0 and share > 0.0:
-                roll_i += share * rolling_constant_torque(mu_r, fn, wp.length(arm_i))
-                wp.atomic_add(bodies.rolling_torque, bj, share * rolling_constant_torque(mu_r, fn, wp.length(arm_j)))
-        wp.atomic_add(bodies.force, bi, f_i)
-        wp.atomic_add(bodies.torque, bi, t_i)
-        if roll_i > 0.0:
-            wp.atomic_add(bodies.rolling_torque, bi, roll_i)
-
-    @wp.kernel(module="unique")
-    def wall_forces(
-        # Model
-        params: StepParameters,
-        pairs: PairParameters,
-        spheres: SphereArrays,
-        walls: WallArrays,
-        max_contacts: int,
-        # State
-        bodies: BodyArrays,
-        contacts: WallContactArrays,
-    ):
-        """Contact forces between sphere s and the walls it touches (walls are infinitely massive)."""
-        s = wp.tid()
-        b = spheres.body[s]
-        n_found = contacts.n_contact[s]
-        if bodies.active[b] == 0:
-            return
-        x = spheres.position[s]
-        r = spheres.radius[s]
-        xb = bodies.position[b]
-        vb, wb = contact_velocity(bodies, b)
-        mass = bodies.mass[b]
-        f_b = wp.vec3(0.0)
-        t_b = wp.vec3(0.0)
-        roll = float(0.0)
-        for m in range(n_found):
-            w = contacts.wall[s, m]
-            n = -contacts.normal[s, m]  # from the sphere towards the wall
-            overlap = contacts.overlap[s, m]
-            pair = bodies.material[b] * pairs.n_materials + walls.material[w]
-            p = x + n * (r - 0.5 * overlap)
-            arm = p - xb
-            v_wall = walls.velocity[w] + wp.cross(walls.angular_velocity[w], p - walls.position[w])
-            v_rel = vb + wp.cross(wb, arm) - v_wall
-            group = float(0.0)
-            if params.multisphere != 0:
-                group = contacts.group_stiffness[s, m]
-            state = wp.vec4(0.0)
-            if wp.static(stateful):
-                state = contacts.state[s, m]
-            f, h, fn, kn, state = contact(pairs, pair, r, mass, overlap, n, v_rel, contacts.history[s, m], state,
-                                          group, params.dt)
-            contacts.slot_wall[s, m] = w
-            contacts.slot_normal[s, m] = -n
-            contacts.slot_history[s, m] = h
-            f_b += f
-            t_b += wp.cross(arm, f)
-            mu_r = pairs.rolling_friction[pair]
-            m_roll, share, state = rolling_slot(pairs, pair, fn, kn, r, mass, wb - walls.angular_velocity[w], n, state,
-                                                params.dt)
-            t_b += m_roll
-            if wp.static(stateful):
-                contacts.slot_state[s, m] = state
-            if mu_r > 0.0 and share > 0.0:
-                roll += share * rolling_constant_torque(mu_r, fn, wp.length(arm))
-        for m in range(n_found, max_contacts):
-            contacts.slot_wall[s, m] = -1
-        if n_found > 0:
-            wp.atomic_add(bodies.force, b, f_b)
-            wp.atomic_add(bodies.torque, b, t_b)
-            if roll > 0.0:
-                wp.atomic_add(bodies.rolling_torque, b, roll)
-
-    _force_kernels[law] = (pair_forces, wall_forces)
-    return pair_forces, wall_forces
+def morton3(x: int, y: int, z: int):
+    """Interleave the low 10 bits of x, y, z (a Z-order key, 30 bits)."""
+    key = int(0)
+    for bit in range(10):
+        key = key | (((x >> bit) & 1) << (3 * bit)) | (((y >> bit) & 1) << (3 * bit + 1)) | (((z >> bit) & 1) << (3 * bit + 2))
+    return key
 
 
 # ---------------------------------------------------------------------------
 # integration
 
 
-@wp.func
-def inverse_inertia_world(R: wp.mat33, inertia: wp.vec3):
-    """I_w^-1 = R diag(1/I) R^T for principal moments I and rotation matrix R (body -> world)."""
-    D = wp.diag(wp.vec3(1.0 / inertia[0], 1.0 / inertia[1], 1.0 / inertia[2]))
-    return R * D * wp.transpose(R)
-
-
 @wp.kernel
-def integrate_bodies(params: StepParameters, bodies: BodyArrays):
-    """Symplectic Euler for translation; rotation through the world angular momentum L.
+def integrate_bodies(
+    params: StepParameters,
+    # Model
+    body_mass: wp.array(dtype=float),
+    body_inertia: wp.array(dtype=wp.vec3),
+    body_active: wp.array(dtype=int),
+    body_sphere_start: wp.array(dtype=int),
+    body_sphere_count: wp.array(dtype=int),
+    body_reach: wp.array(dtype=float),
+    sphere_offset: wp.array(dtype=wp.vec3),
+    # State in
+    body_position_in: wp.array(dtype=wp.vec3),
+    body_orientation_in: wp.array(dtype=wp.quat),
+    body_velocity_in: wp.array(dtype=wp.vec3),
+    body_angular_velocity_in: wp.array(dtype=wp.vec3),
+    body_angular_momentum_in: wp.array(dtype=wp.vec3),
+    # Contacts
+    position_at_build: wp.array(dtype=wp.vec3),
+    max_displacement_sq: wp.array(dtype=float),
+    # Scratch (read, then cleared)
+    body_force: wp.array(dtype=wp.vec3),
+    body_torque: wp.array(dtype=wp.vec3),
+    body_resistance: wp.array(dtype=float),
+    # State out
+    body_position_out: wp.array(dtype=wp.vec3),
+    body_orientation_out: wp.array(dtype=wp.quat),
+    body_velocity_out: wp.array(dtype=wp.vec3),
+    body_angular_velocity_out: wp.array(dtype=wp.vec3),
+    body_angular_momentum_out: wp.array(dtype=wp.vec3),
+    body_velocity_change_out: wp.array(dtype=wp.vec3),
+    body_angular_velocity_change_out: wp.array(dtype=wp.vec3),
+    sphere_position_out: wp.array(dtype=wp.vec3),
+    max_point_speed_out: wp.array(dtype=float),
+    # Out
+    diagnostics: wp.array(dtype=float),
+):
+    """Leapfrog for translation; rotation through the world angular momentum L.
 
-    v += dt (F/m + g);  x += dt v.
-    L += dt tau (exact for torque-free motion: L is conserved, gyroscopic
-    precession follows from omega = I_w(q)^-1 L);  q advanced with the midpoint
-    angular velocity omega(q_half), q_new = exp(omega_half dt) q.  The rolling
-    torque -T omega_hat is applied last and limited so that it can stop, but
-    never reverse, the spin along omega_hat.  Spheres (isotropic inertia) take
-    the exact shortcut omega = L / I.  Clears the force accumulators.
+    v += dt (F/m + g);  x += dt v.  L += dt tau (torque-free L is conserved exactly; gyroscopic motion
+    follows from omega = I_w(q)^-1 L), q advanced with the midpoint angular velocity omega(q_half),
+    q_new = exp(omega_half dt) q (spheres, with isotropic inertia, take omega = L / I). The rolling
+    resistance T acts along -omega_hat and may stop, but never reverse, the spin along omega_hat.
+    Then the spheres' world centres x_s = x + R(q) offset_s, and the running maximum of their
+    displacement since the last neighbour-list build.
     """
     b = wp.tid()
-    if bodies.active[b] == 0:
+    if body_active[b] == 0:
         return
     dt = params.dt
-    m = bodies.mass[b]
-    dv = dt * (bodies.force[b] / m + params.gravity)
-    v = bodies.velocity[b] + dv
-    bodies.velocity[b] = v
-    bodies.velocity_change[b] = dv
-    bodies.position[b] = bodies.position[b] + dt * v
+    m = body_mass[b]
+    v0 = body_velocity_in[b]
+    v = v0 + dt * (body_force[b] / m + params.gravity)
+    x = body_position_in[b] + dt * v
 
-    q = bodies.orientation[b]
-    inertia = bodies.inertia[b]
-    omega = bodies.angular_velocity[b]
-    L = bodies.angular_momentum[b] + dt * bodies.torque[b]
+    q = body_orientation_in[b]
+    inertia = body_inertia[b]
+    omega0 = body_angular_velocity_in[b]
+    L = body_angular_momentum_in[b] + dt * body_torque[b]
     isotropic = inertia[0] == inertia[1] and inertia[1] == inertia[2]
-    R = wp.quat_to_matrix(q)
-    inv_inertia = wp.diag(wp.vec3(1.0 / inertia[0]))
+    omega1 = L / inertia[0]
     if not isotropic:
-        inv_inertia = inverse_inertia_world(R, inertia)
-    omega1 = inv_inertia * L
-    T = bodies.rolling_torque[b]
-    spin = wp.length(omega)
+        omega1 = world_inverse_inertia_times(q, inertia, L)
+    T = body_resistance[b]
+    spin = wp.length(omega0)
     if T > 0.0 and spin > 1.0e-12:
-        u = omega / spin
-        d_omega = inv_inertia * u * (T * dt)
+        u = omega0 / spin
+        d_omega = u * (T * dt / inertia[0])
+        if not isotropic:
+            d_omega = world_inverse_inertia_times(q, inertia, u * (T * dt))
         along = wp.dot(u, d_omega)
         current = wp.dot(u, omega1)
         fraction = float(0.0)
@@ -712,28 +209,689 @@ def integrate_bodies(params: StepParameters, bodies: BodyArrays):
             fraction = wp.min(1.0, current / along)
         omega1 = omega1 - fraction * d_omega
         L = L - fraction * (T * dt) * u
-    omega_new = omega1
+    omega = omega1
     if isotropic:
-        bodies.orientation[b] = wp.normalize(rotation_quat(omega1, dt) * q)
+        q = wp.normalize(rotation_quat(omega1, dt) * q)
     else:
         # midpoint: q_half to first order, then the exact exponential map with omega(q_half)
         q_half = wp.normalize(q + wp.quat(0.25 * dt * omega1, 0.0) * q)
-        omega_half = inverse_inertia_world(wp.quat_to_matrix(q_half), inertia) * L
-        q_new = wp.normalize(rotation_quat(omega_half, dt) * q)
-        bodies.orientation[b] = q_new
-        omega_new = inverse_inertia_world(wp.quat_to_matrix(q_new), inertia) * L
-    bodies.angular_momentum[b] = L
-    bodies.angular_velocity[b] = omega_new
-    bodies.angular_velocity_change[b] = omega_new - omega
+        omega_half = world_inverse_inertia_times(q_half, inertia, L)
+        q = wp.normalize(rotation_quat(omega_half, dt) * q)
+        omega = world_inverse_inertia_times(q, inertia, L)
 
-    bodies.force[b] = wp.vec3(0.0)
-    bodies.torque[b] = wp.vec3(0.0)
-    bodies.rolling_torque[b] = 0.0
+    body_position_out[b] = x
+    body_orientation_out[b] = q
+    body_velocity_out[b] = v
+    body_angular_velocity_out[b] = omega
+    body_angular_momentum_out[b] = L
+    body_velocity_change_out[b] = v - v0
+    body_angular_velocity_change_out[b] = omega - omega0
+    body_force[b] = wp.vec3(0.0)
+    body_torque[b] = wp.vec3(0.0)
+    body_resistance[b] = 0.0
+
+    s0 = body_sphere_start[b]
+    moved = float(0.0)
+    for s in range(s0, s0 + body_sphere_count[b]):
+        xs = x + wp.quat_rotate(q, sphere_offset[s])
+        sphere_position_out[s] = xs
+        d = xs - position_at_build[s]
+        moved = wp.max(moved, wp.dot(d, d))
+    wp.atomic_max(max_displacement_sq, 0, moved)
+    speed = wp.length(v)
+    surface = wp.length(omega) * body_reach[b]
+    wp.atomic_max(max_point_speed_out, 0, speed + surface)
+    finite = wp.isfinite(x) and wp.isfinite(v) and wp.isfinite(omega)
+    if not finite:
+        wp.atomic_max(diagnostics, DIAG_NONFINITE, 1.0)
+        wp.atomic_max(max_point_speed_out, 0, 1.0e30)
+    wp.atomic_max(diagnostics, DIAG_SPEED, wp.max(speed, surface))
 
 
 @wp.kernel
-def integrate_walls(params: StepParameters, walls: WallArrays):
+def integrate_walls(
+    params: StepParameters,
+    # State in
+    wall_position_in: wp.array(dtype=wp.vec3),
+    wall_orientation_in: wp.array(dtype=wp.quat),
+    # Control
+    wall_velocity: wp.array(dtype=wp.vec3),
+    wall_angular_velocity: wp.array(dtype=wp.vec3),
+    # State out
+    wall_position_out: wp.array(dtype=wp.vec3),
+    wall_orientation_out: wp.array(dtype=wp.quat),
+):
     """Prescribed kinematics: x_w += v_w dt; q_w <- exp(omega_w dt) q_w."""
     w = wp.tid()
-    walls.position[w] = walls.position[w] + params.dt * walls.velocity[w]
-    walls.orientation[w] = wp.normalize(rotation_quat(walls.angular_velocity[w], params.dt) * walls.orientation[w])
+    wall_position_out[w] = wall_position_in[w] + params.dt * wall_velocity[w]
+    wall_orientation_out[w] = wp.normalize(rotation_quat(wall_angular_velocity[w], params.dt) * wall_orientation_in[w])
+
+
+
+@wp.func
+def pair_point(x: wp.vec3, r: float, d: wp.vec3, dist: float, rj: float, xb: wp.vec3, xbj: wp.vec3):
+    """Normal (i to j), overlap [m] and the contact point's lever arms from both centres of mass [m] of spheres i
+    (centre x, radius r) and j (at x + d, distance dist, radius rj)."""
+    overlap = r + rj - dist
+    n = d * (1.0 / dist)
+    p = x + n * (r - 0.5 * overlap)
+    return n, overlap, p - xb, p - xbj
+
+
+@wp.func
+def point_velocity(v: wp.vec3, w: wp.vec3, dv: wp.vec3, dw: wp.vec3, arm: wp.vec3):
+    """Velocity at t - dt/2 of a body point at lever ``arm``, and its change over the last step."""
+    return v + wp.cross(w, arm), dv + wp.cross(dw, arm)
+
+
+@wp.func
+def deepest_overlap(overlap: float, approach: float, approach_change: float, dt: float):
+    """Largest overlap the kick t -+ dt/2 sees: max(delta_-, delta, delta_+) (sizes the parallel-contact share)."""
+    return wp.max(overlap + 0.5 * dt * wp.max(approach + approach_change, -approach), overlap)
+
+
+# ---------------------------------------------------------------------------
+# forces, generated per contact law
+
+
+_force_kernels: dict = {}
+
+
+def force_kernel(law: ContactLaw, parallel: bool, device=None):
+    """The per-body contact-force kernel of ``law``; ``parallel`` compiles the parallel-contact share in (models
+    with clumps). The slot functions are captured at code generation (``wp.static``), so the base law's kernel
+    contains no extension code. Cached per (law, parallel)."""
+    key = (law, bool(parallel))
+    if key in _force_kernels:
+        return _force_kernels[key]
+    contact = assemble_contact_law(law)
+    hist_t = law.history_type
+    H = law.history_size
+    o_roll = law.state_offsets()["rolling"]
+    n_roll = law.rolling.state_size
+
+    @wp.func
+    def group_share(group_other: wp.array2d(dtype=int), group_stiffness: wp.array2d(dtype=float),
+                    group_normal: wp.array2d(dtype=wp.vec3), b: int, n_group: int, other: int, kn: float,
+                    normal: wp.vec3):
+        """k_i / K_i with K_i = sum_j k_j (n_i . n_j)^2 over the recorded contacts of body b with ``other``."""
+        total = float(0.0)
+        for g in range(n_group):
+            if group_other[b, g] == other:
+                c = wp.dot(normal, group_normal[b, g])
+                total += group_stiffness[b, g] * c * c
+        if total > kn:
+            return kn / total
+        return 1.0
+
+    @wp.func
+    def record(group_other: wp.array2d(dtype=int), group_stiffness: wp.array2d(dtype=float),
+               group_normal: wp.array2d(dtype=wp.vec3), diagnostics: wp.array(dtype=float), b: int, n_group: int,
+               other: int, kn: float, normal: wp.vec3):
+        if n_group < wp.static(GROUP_CAPACITY):
+            group_other[b, n_group] = other
+            group_stiffness[b, n_group] = kn
+            group_normal[b, n_group] = normal
+            return n_group + 1
+        wp.atomic_add(diagnostics, DIAG_GROUP_OVERFLOW, 1.0)
+        return n_group
+
+    @wp.kernel(module="unique")
+    def body_forces(
+        params: StepParameters,
+        # Model
+        pairs: PairParameters,
+        body_mass: wp.array(dtype=float),
+        body_material: wp.array(dtype=int),
+        body_sphere_start: wp.array(dtype=int),
+        body_sphere_count: wp.array(dtype=int),
+        body_active: wp.array(dtype=int),
+        sphere_body: wp.array(dtype=int),
+        sphere_radius: wp.array(dtype=float),
+        triangle_v0: wp.array(dtype=wp.vec3),
+        triangle_v1: wp.array(dtype=wp.vec3),
+        triangle_v2: wp.array(dtype=wp.vec3),
+        triangle_wall: wp.array(dtype=int),
+        wall_material: wp.array(dtype=int),
+        # State in
+        body_position_in: wp.array(dtype=wp.vec3),
+        body_velocity_in: wp.array(dtype=wp.vec3),
+        body_angular_velocity_in: wp.array(dtype=wp.vec3),
+        body_velocity_change_in: wp.array(dtype=wp.vec3),
+        body_angular_velocity_change_in: wp.array(dtype=wp.vec3),
+        sphere_position_in: wp.array(dtype=wp.vec3),
+        wall_position_in: wp.array(dtype=wp.vec3),
+        wall_orientation_in: wp.array(dtype=wp.quat),
+        max_point_speed_in: wp.array(dtype=float),
+        # Control
+        wall_velocity: wp.array(dtype=wp.vec3),
+        wall_angular_velocity: wp.array(dtype=wp.vec3),
+        # Contacts (history read and written)
+        pair_index: wp.array2d(dtype=int),
+        pair_count: wp.array(dtype=int),
+        pair_history: wp.array2d(dtype=hist_t),
+        wall_candidate: wp.array2d(dtype=int),
+        wall_candidate_count: wp.array(dtype=int),
+        wall_slot_wall: wp.array2d(dtype=int),
+        wall_slot_normal: wp.array2d(dtype=wp.vec3),
+        wall_slot_history: wp.array2d(dtype=hist_t),
+        wall_slot_count: wp.array(dtype=int),
+        # Scratch
+        hit_wall: wp.array2d(dtype=int),
+        hit_normal: wp.array2d(dtype=wp.vec3),
+        hit_overlap: wp.array2d(dtype=float),
+        hit_history: wp.array2d(dtype=hist_t),
+        hit_count: wp.array(dtype=int),
+        group_other: wp.array2d(dtype=int),
+        group_stiffness: wp.array2d(dtype=float),
+        group_normal: wp.array2d(dtype=wp.vec3),
+        # Out
+        body_force: wp.array(dtype=wp.vec3),
+        body_torque: wp.array(dtype=wp.vec3),
+        body_resistance: wp.array(dtype=float),
+        max_point_speed_out: wp.array(dtype=float),
+        diagnostics: wp.array(dtype=float),
+    ):
+        """Every contact of body b's spheres: the pairs of their half lists and their wall contacts."""
+        b = wp.tid()
+        if b == 0:
+            max_point_speed_out[0] = 0.0  # integrate_bodies of this step accumulates into it
+        if body_active[b] == 0:
+            return
+        dt = params.dt
+        margin = CONTACT_MARGIN_FACTOR * dt * max_point_speed_in[0]
+        xb = body_position_in[b]
+        vb = body_velocity_in[b]
+        wb = body_angular_velocity_in[b]
+        dvb = body_velocity_change_in[b]
+        dwb = body_angular_velocity_change_in[b]
+        mb = body_mass[b]
+        row = body_material[b] * pairs.n_materials
+        s0 = body_sphere_start[b]
+        s1 = s0 + body_sphere_count[b]
+        max_walls = params.max_wall_contacts
+
+        # pass 1: the wall contacts of each sphere (one per touched surface), and the stiffness and normal of
+        # every touching contact for the parallel-contact share
+        n_group = int(0)
+        for s in range(s0, s1):
+            x = sphere_position_in[s]
+            r = sphere_radius[s]
+            if wp.static(parallel):
+                for k in range(pair_count[s]):
+                    j = pair_index[s, k]
+                    xj = sphere_position_in[j]
+                    rj = sphere_radius[j]
+                    d = xj - x
+                    dist = wp.length(d)
+                    if dist - r - rj > margin or dist < MIN_CONTACT_DISTANCE:
+                        continue
+                    bj = sphere_body[j]
+                    n, overlap, arm_i, arm_j = pair_point(x, r, d, dist, rj, xb, body_position_in[bj])
+                    vi, dvi = point_velocity(vb, wb, dvb, dwb, arm_i)
+                    vj, dvj = point_velocity(body_velocity_in[bj], body_angular_velocity_in[bj],
+                                             body_velocity_change_in[bj], body_angular_velocity_change_in[bj], arm_j)
+                    deepest = deepest_overlap(overlap, wp.dot(vi - vj, n), wp.dot(dvi - dvj, n), dt)
+                    if deepest > 0.0:
+                        young = pairs.young_eff[row + body_material[bj]]
+                        kn = 2.0 * young * wp.sqrt(r * rj / (r + rj) * deepest)
+                        n_group = record(group_other, group_stiffness, group_normal, diagnostics, b, n_group, bj, kn, n)
+            # faces fill the hit slots from the front, edge/vertex contacts from the back
+            n_faces = int(0)
+            n_edges = int(0)
+            w_frame = int(-1)
+            xl = wp.vec3(0.0)
+            q = wp.quat_identity()
+            reach = r + margin + CONTACT_MARGIN_FACTOR * dt * params.wall_speed
+            for c in range(wall_candidate_count[s]):
+                t = wall_candidate[s, c]
+                w = triangle_wall[t]
+                if w != w_frame:
+                    q = wall_orientation_in[w]
+                    xl = wp.quat_rotate_inv(q, x - wall_position_in[w])
+                    w_frame = w
+                cp, on_face = closest_point_on_triangle(xl, triangle_v0[t], triangle_v1[t], triangle_v2[t])
+                dl = xl - cp
+                dist2 = wp.dot(dl, dl)
+                if dist2 >= reach * reach or dist2 < MIN_CONTACT_DISTANCE * MIN_CONTACT_DISTANCE:
+                    continue
+                dist = wp.sqrt(dist2)
+                normal = wp.quat_rotate(q, dl / dist)  # from the wall towards the sphere centre
+                overlap = r - dist
+                lo = int(0)
+                hi = n_faces
+                if on_face == 0:
+                    lo = max_walls - n_edges
+                    hi = max_walls
+                merged = int(0)
+                for m in range(lo, hi):
+                    if hit_wall[s, m] == w and wp.dot(hit_normal[s, m], normal) > COLINEAR_WALL_NORMALS:
+                        merged = 1  # the same surface seen through another triangle
+                        if overlap > hit_overlap[s, m]:
+                            hit_overlap[s, m] = overlap
+                            hit_normal[s, m] = normal
+                if merged == 0 and n_faces + n_edges < max_walls:
+                    slot = n_faces
+                    if on_face == 1:
+                        n_faces += 1
+                    else:
+                        n_edges += 1
+                        slot = max_walls - n_edges
+                    hit_wall[s, slot] = w
+                    hit_normal[s, slot] = normal
+                    hit_overlap[s, slot] = overlap
+            # an edge or vertex contact counts only if no face of the same wall is touched
+            n_hits = n_faces
+            for e in range(max_walls - n_edges, max_walls):
+                w = hit_wall[s, e]
+                covered = int(0)
+                for m in range(n_faces):
+                    if hit_wall[s, m] == w:
+                        covered = 1
+                if covered == 0:
+                    hit_wall[s, n_hits] = w
+                    hit_normal[s, n_hits] = hit_normal[s, e]
+                    hit_overlap[s, n_hits] = hit_overlap[s, e]
+                    n_hits += 1
+            # history from the stored slot of the same wall whose normal is closest
+            for m in range(n_hits):
+                w = hit_wall[s, m]
+                h = hist_t()
+                best = float(WALL_HISTORY_MATCH)
+                for k in range(wall_slot_count[s]):
+                    if wall_slot_wall[s, k] == w:
+                        align = wp.dot(wall_slot_normal[s, k], hit_normal[s, m])
+                        if align > best:
+                            best = align
+                            h = wall_slot_history[s, k]
+                hit_history[s, m] = h
+                if wp.static(parallel):
+                    overlap = hit_overlap[s, m]
+                    n = -hit_normal[s, m]
+                    arm = x + n * (r - 0.5 * overlap) - xb
+                    vi, dvi = point_velocity(vb, wb, dvb, dwb, arm)
+                    v_wall = wall_velocity[w] + wp.cross(wall_angular_velocity[w], xb + arm - wall_position_in[w])
+                    deepest = deepest_overlap(overlap, wp.dot(vi - v_wall, n), wp.dot(dvi, n), dt)
+                    if deepest > 0.0:
+                        young = pairs.young_eff[row + wall_material[w]]
+                        n_group = record(group_other, group_stiffness, group_normal, diagnostics, b, n_group, -1 - w,
+                                         2.0 * young * wp.sqrt(r * deepest), hit_normal[s, m])
+            if n_hits != hit_count[s]:
+                hit_count[s] = n_hits
+
+        # pass 2: forces
+        f_b = wp.vec3(0.0)
+        t_b = wp.vec3(0.0)
+        resist_b = float(0.0)
+        largest = float(0.0)
+        n_active = int(0)
+        for s in range(s0, s1):
+            x = sphere_position_in[s]
+            r = sphere_radius[s]
+            for k in range(pair_count[s]):
+                j = pair_index[s, k]
+                xj = sphere_position_in[j]
+                rj = sphere_radius[j]
+                d = xj - x
+                dist = wp.length(d)
+                if dist - r - rj > margin or dist < MIN_CONTACT_DISTANCE:
+                    old = pair_history[s, k]
+                    if old[HISTORY_IMPACT_SPEED] != 0.0:
+                        pair_history[s, k] = hist_t()
+                    continue
+                bj = sphere_body[j]
+                n, overlap, arm_i, arm_j = pair_point(x, r, d, dist, rj, xb, body_position_in[bj])
+                wj = body_angular_velocity_in[bj]
+                dwj = body_angular_velocity_change_in[bj]
+                vi, dvi = point_velocity(vb, wb, dvb, dwb, arm_i)
+                vj, dvj = point_velocity(body_velocity_in[bj], wj, body_velocity_change_in[bj], dwj, arm_j)
+                w_half = vi - vj
+                w_change = dvi - dvj
+                approach = wp.dot(w_half, n)
+                approach_change = wp.dot(w_change, n)
+                mj = body_mass[bj]
+                radius_eff = r * rj / (r + rj)
+                share = float(1.0)
+                if wp.static(parallel):
+                    deepest = deepest_overlap(overlap, approach, approach_change, dt)
+                    if deepest > 0.0:
+                        kn = 2.0 * pairs.young_eff[row + body_material[bj]] * wp.sqrt(radius_eff * deepest)
+                        share = group_share(group_other, group_stiffness, group_normal, b, n_group, bj, kn, n)
+                f, tq, res_i, res_j, h, active = contact(
+                    pairs, row + body_material[bj], radius_eff, mb * mj / (mb + mj), share, overlap, n,
+                    w_half + 0.5 * w_change, approach, approach_change,
+                    (wb + 0.5 * dwb) - (wj + 0.5 * dwj), arm_i, arm_j, pair_history[s, k], dt)
+                pair_history[s, k] = h
+                if active == 0:
+                    continue
+                f_b += f
+                t_b += wp.cross(arm_i, f) + tq
+                resist_b += res_i
+                n_active += 1
+                wp.atomic_add(body_force, bj, -f)
+                wp.atomic_add(body_torque, bj, wp.cross(arm_j, -f) - tq)
+                if res_j > 0.0:
+                    wp.atomic_add(body_resistance, bj, res_j)
+                if overlap > OVERLAP_REPORTED * wp.min(r, rj):
+                    largest = wp.max(largest, overlap / wp.min(r, rj))
+            n_hits = hit_count[s]
+            for m in range(n_hits):
+                w = hit_wall[s, m]
+                n = -hit_normal[s, m]  # from the sphere towards the wall
+                overlap = hit_overlap[s, m]
+                arm = x + n * (r - 0.5 * overlap) - xb
+                vi, dvi = point_velocity(vb, wb, dvb, dwb, arm)
+                w_half = vi - (wall_velocity[w] + wp.cross(wall_angular_velocity[w], xb + arm - wall_position_in[w]))
+                approach = wp.dot(w_half, n)
+                approach_change = wp.dot(dvi, n)
+                share = float(1.0)
+                if wp.static(parallel):
+                    deepest = deepest_overlap(overlap, approach, approach_change, dt)
+                    if deepest > 0.0:
+                        kn = 2.0 * pairs.young_eff[row + wall_material[w]] * wp.sqrt(r * deepest)
+                        share = group_share(group_other, group_stiffness, group_normal, b, n_group, -1 - w, kn, -n)
+                f, tq, res_i, res_j, h, active = contact(
+                    pairs, row + wall_material[w], r, mb, share, overlap, n, w_half + 0.5 * dvi, approach,
+                    approach_change, wb + 0.5 * dwb - wall_angular_velocity[w], arm, wp.vec3(0.0), hit_history[s, m],
+                    dt)
+                wall_slot_wall[s, m] = w
+                wall_slot_normal[s, m] = -n
+                wall_slot_history[s, m] = h
+                if active == 0:
+                    wall_slot_wall[s, m] = -1
+                    continue
+                n_active += 1
+                f_b += f
+                t_b += wp.cross(arm, f) + tq
+                resist_b += res_i
+                if overlap > OVERLAP_REPORTED * r:
+                    largest = wp.max(largest, overlap / r)
+            n_slots = wall_slot_count[s]
+            if n_slots != n_hits:
+                for m in range(n_hits, n_slots):
+                    wall_slot_wall[s, m] = -1
+                wall_slot_count[s] = n_hits
+        if largest > 0.0:
+            wp.atomic_max(diagnostics, DIAG_OVERLAP, largest)
+        if n_active > 0:
+            wp.atomic_add(body_force, b, f_b)
+            wp.atomic_add(body_torque, b, t_b)
+            if resist_b > 0.0:
+                wp.atomic_add(body_resistance, b, resist_b)
+
+    _force_kernels[key] = body_forces
+    return body_forces
+
+
+# ---------------------------------------------------------------------------
+# neighbour lists
+
+
+_pair_list_kernels: dict = {}
+
+
+def pair_list_kernel(law: ContactLaw):
+    """The half-list build kernel for ``law``'s history type; history is carried over from the previous list, which
+    may be in the slot order before a sort (``previous_of``) and may hold a pair the other way round (then its
+    antisymmetric parts -- the tangential spring and the slot states -- change sign)."""
+    if law in _pair_list_kernels:
+        return _pair_list_kernels[law]
+    hist_t = law.history_type
+    o_state = law.state_offsets()["cohesion"]
+    H = law.history_size
+
+    @wp.func
+    def swapped(h: hist_t):
+        out = h
+        out[0] = -h[0]
+        out[1] = -h[1]
+        out[2] = -h[2]
+        for c in range(wp.static(o_state), wp.static(H)):
+            out[c] = -h[c]
+        return out
+
+    @wp.kernel(module="unique")
+    def build_pair_list(
+        grid: wp.uint64,
+        max_radius: float,
+        skin: float,
+        # Model
+        body_active: wp.array(dtype=int),
+        sphere_body: wp.array(dtype=int),
+        sphere_radius: wp.array(dtype=float),
+        # State in
+        sphere_position_in: wp.array(dtype=wp.vec3),
+        # Contacts in: the previous list (in the slots before the sort) and the map to it
+        previous_of: wp.array(dtype=int),
+        previous_index: wp.array2d(dtype=int),
+        previous_count: wp.array(dtype=int),
+        previous_history: wp.array2d(dtype=hist_t),
+        # Contacts out
+        index: wp.array2d(dtype=int),
+        count: wp.array(dtype=int),
+        history: wp.array2d(dtype=hist_t),
+        position_at_build: wp.array(dtype=wp.vec3),
+        capacity: int,
+        required: wp.array(dtype=int),
+    ):
+        """Half list of sphere pairs (j > i, other body) closer than r_i + r_j + skin."""
+        i = wp.tid()
+        x = sphere_position_in[i]
+        position_at_build[i] = x
+        count[i] = 0
+        b = sphere_body[i]
+        if body_active[b] == 0:
+            return
+        r = sphere_radius[i]
+        oi = previous_of[i]
+        n = int(0)
+        query = wp.hash_grid_query(grid, x, r + max_radius + skin)
+        j = int(0)
+        while wp.hash_grid_query_next(query, j):
+            if j <= i:
+                continue
+            bj = sphere_body[j]
+            if bj == b or body_active[bj] == 0:
+                continue
+            reach = r + sphere_radius[j] + skin
+            d = sphere_position_in[j] - x
+            if wp.dot(d, d) > reach * reach:
+                continue
+            if n < capacity:
+                h = hist_t()
+                oj = previous_of[j]
+                if oi >= 0 and oj >= 0:
+                    found = int(0)
+                    for k in range(previous_count[oi]):
+                        if previous_index[oi, k] == oj:
+                            h = previous_history[oi, k]
+                            found = 1
+                    if found == 0:
+                        for k in range(previous_count[oj]):
+                            if previous_index[oj, k] == oi:
+                                h = swapped(previous_history[oj, k])
+                index[i, n] = j
+                history[i, n] = h
+            n += 1
+        if n > capacity:
+            wp.atomic_max(required, 0, n)
+            n = capacity
+        count[i] = n
+
+    _pair_list_kernels[law] = build_pair_list
+    return build_pair_list
+
+
+@wp.kernel
+def build_wall_candidates(
+    skin: float,
+    n_walls: int,
+    # Model
+    body_active: wp.array(dtype=int),
+    sphere_body: wp.array(dtype=int),
+    sphere_radius: wp.array(dtype=float),
+    wall_mesh: wp.array(dtype=wp.uint64),
+    wall_first_triangle: wp.array(dtype=int),
+    # State in
+    sphere_position_in: wp.array(dtype=wp.vec3),
+    wall_position_in: wp.array(dtype=wp.vec3),
+    wall_orientation_in: wp.array(dtype=wp.quat),
+    # Contacts out
+    candidate: wp.array2d(dtype=int),
+    candidate_count: wp.array(dtype=int),
+    capacity: int,
+    required: wp.array(dtype=int),
+):
+    """Triangles whose bounding box comes within r + skin of each sphere (BVH query in each wall's frame)."""
+    s = wp.tid()
+    candidate_count[s] = 0
+    if body_active[sphere_body[s]] == 0:
+        return
+    reach = sphere_radius[s] + skin
+    n = int(0)
+    for w in range(n_walls):
+        xl = wp.quat_rotate_inv(wall_orientation_in[w], sphere_position_in[s] - wall_position_in[w])
+        query = wp.mesh_query_aabb(wall_mesh[w], xl - wp.vec3(reach), xl + wp.vec3(reach))
+        face = int(0)
+        while wp.mesh_query_aabb_next(query, face):
+            if n < capacity:
+                candidate[s, n] = wall_first_triangle[w] + face
+            n += 1
+    if n > capacity:
+        wp.atomic_max(required, 0, n)
+        n = capacity
+    candidate_count[s] = n
+
+
+# ---------------------------------------------------------------------------
+# spatial sort of the body slots
+
+
+@wp.kernel
+def body_sort_keys(
+    cell: float,
+    origin: wp.vec3,
+    # Model
+    body_active: wp.array(dtype=int),
+    # State in
+    body_position_in: wp.array(dtype=wp.vec3),
+    # Out
+    keys: wp.array(dtype=int),
+    values: wp.array(dtype=int),
+):
+    """Z-order key of each body's grid cell; removed bodies sort last."""
+    b = wp.tid()
+    values[b] = b
+    if body_active[b] == 0:
+        keys[b] = 2147483647
+        return
+    g = (body_position_in[b] - origin) / cell
+    keys[b] = morton3(wp.clamp(int(g[0]), 0, 1023), wp.clamp(int(g[1]), 0, 1023), wp.clamp(int(g[2]), 0, 1023))
+
+
+@wp.kernel
+def sorted_sphere_counts(order: wp.array(dtype=int), body_sphere_count: wp.array(dtype=int), counts: wp.array(dtype=int)):
+    b = wp.tid()
+    counts[b] = body_sphere_count[order[b]]
+
+
+_permute_kernels: dict = {}
+
+
+def permute_kernel(hist_t):
+    """Gather body and sphere slots into the sorted order (into scratch copies); per history type."""
+    if hist_t in _permute_kernels:
+        return _permute_kernels[hist_t]
+
+    @wp.kernel(module="unique")
+    def permute_slots(
+        order: wp.array(dtype=int),
+        new_start: wp.array(dtype=int),
+        # Model in
+        body_mass: wp.array(dtype=float),
+        body_inertia: wp.array(dtype=wp.vec3),
+        body_material: wp.array(dtype=int),
+        body_sphere_start: wp.array(dtype=int),
+        body_sphere_count: wp.array(dtype=int),
+        body_active: wp.array(dtype=int),
+        body_id: wp.array(dtype=int),
+        body_reach: wp.array(dtype=float),
+        sphere_offset: wp.array(dtype=wp.vec3),
+        sphere_radius: wp.array(dtype=float),
+        # State in
+        body_position: wp.array(dtype=wp.vec3),
+        body_orientation: wp.array(dtype=wp.quat),
+        body_velocity: wp.array(dtype=wp.vec3),
+        body_angular_velocity: wp.array(dtype=wp.vec3),
+        body_angular_momentum: wp.array(dtype=wp.vec3),
+        body_velocity_change: wp.array(dtype=wp.vec3),
+        body_angular_velocity_change: wp.array(dtype=wp.vec3),
+        sphere_position: wp.array(dtype=wp.vec3),
+        # Contacts in
+        wall_slot_wall: wp.array2d(dtype=int),
+        wall_slot_normal: wp.array2d(dtype=wp.vec3),
+        wall_slot_history: wp.array2d(dtype=hist_t),
+        wall_slot_count: wp.array(dtype=int),
+        max_wall_contacts: int,
+        # Out (scratch copies in the new order, and the old slot of each new sphere)
+        o_body_mass: wp.array(dtype=float),
+        o_body_inertia: wp.array(dtype=wp.vec3),
+        o_body_material: wp.array(dtype=int),
+        o_body_sphere_start: wp.array(dtype=int),
+        o_body_sphere_count: wp.array(dtype=int),
+        o_body_active: wp.array(dtype=int),
+        o_body_id: wp.array(dtype=int),
+        o_body_reach: wp.array(dtype=float),
+        o_sphere_body: wp.array(dtype=int),
+        o_sphere_offset: wp.array(dtype=wp.vec3),
+        o_sphere_radius: wp.array(dtype=float),
+        o_body_position: wp.array(dtype=wp.vec3),
+        o_body_orientation: wp.array(dtype=wp.quat),
+        o_body_velocity: wp.array(dtype=wp.vec3),
+        o_body_angular_velocity: wp.array(dtype=wp.vec3),
+        o_body_angular_momentum: wp.array(dtype=wp.vec3),
+        o_body_velocity_change: wp.array(dtype=wp.vec3),
+        o_body_angular_velocity_change: wp.array(dtype=wp.vec3),
+        o_sphere_position: wp.array(dtype=wp.vec3),
+        o_wall_slot_wall: wp.array2d(dtype=int),
+        o_wall_slot_normal: wp.array2d(dtype=wp.vec3),
+        o_wall_slot_history: wp.array2d(dtype=hist_t),
+        o_wall_slot_count: wp.array(dtype=int),
+        previous_of: wp.array(dtype=int),
+    ):
+        b = wp.tid()
+        ob = order[b]
+        o_body_mass[b] = body_mass[ob]
+        o_body_inertia[b] = body_inertia[ob]
+        o_body_material[b] = body_material[ob]
+        o_body_active[b] = body_active[ob]
+        o_body_id[b] = body_id[ob]
+        o_body_reach[b] = body_reach[ob]
+        o_body_position[b] = body_position[ob]
+        o_body_orientation[b] = body_orientation[ob]
+        o_body_velocity[b] = body_velocity[ob]
+        o_body_angular_velocity[b] = body_angular_velocity[ob]
+        o_body_angular_momentum[b] = body_angular_momentum[ob]
+        o_body_velocity_change[b] = body_velocity_change[ob]
+        o_body_angular_velocity_change[b] = body_angular_velocity_change[ob]
+        count = body_sphere_count[ob]
+        start = new_start[b]
+        o_body_sphere_start[b] = start
+        o_body_sphere_count[b] = count
+        old = body_sphere_start[ob]
+        for c in range(count):
+            s = start + c
+            os = old + c
+            previous_of[s] = os
+            o_sphere_body[s] = b
+            o_sphere_offset[s] = sphere_offset[os]
+            o_sphere_radius[s] = sphere_radius[os]
+            o_sphere_position[s] = sphere_position[os]
+            o_wall_slot_count[s] = wall_slot_count[os]
+            for m in range(max_wall_contacts):
+                o_wall_slot_wall[s, m] = wall_slot_wall[os, m]
+                o_wall_slot_normal[s, m] = wall_slot_normal[os, m]
+                o_wall_slot_history[s, m] = wall_slot_history[os, m]
+
+    _permute_kernels[hist_t] = permute_slots
+    return permute_slots

@@ -1,4 +1,18 @@
-"""A running simulation: model + solver + clock, with blow-up checks and energy bookkeeping."""
+"""A running simulation: model, two states, control, contacts and solver, a clock, and its safety checks.
+
+:class:`Simulation` steps ``state_0 -> state_1`` and swaps them (Newton's loop)::
+
+    collide(model, state_0, contacts, control, dt)
+    solver.step(state_0, state_1, control, contacts, dt)
+    state_0, state_1 = state_1, state_0
+
+and offers what scenes need: per-body arrays by id (:meth:`Simulation.body`), adding and removing bodies,
+prescribing wall motion, energies. After every call of :meth:`Simulation.step` the solver's running
+diagnostics are read (a few numbers): a non-finite state, a particle faster than ``max_speed`` or an
+overlap deeper than ``max_overlap_fraction`` of a sphere radius (a particle passing through a wall or
+another, as a modulus given in the wrong unit does) stops the run with :class:`SimulationBlowUp`, after
+restoring the last snapshot that passed -- state *and* contacts, so the restore is exact.
+"""
 
 from __future__ import annotations
 
@@ -7,17 +21,23 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .contacts import Contacts, collide
 from .materials import check_range, rayleigh_time_step
 from .model import Model
+from .rotations import rotate, rotate_inverse
 from .solver import Solver
 
 MAX_STABLE_RAYLEIGH_FRACTION = 0.5
-# Default fraction of the Rayleigh step, chosen from evidence (tools/timestep_study.py; README "Time step").
 DEFAULT_RAYLEIGH_FRACTION = 0.11
+"""Default fraction of the Rayleigh time step (docs/physics.md, "Time step"; tools/timestep_study.py)."""
+
+DEFAULT_MAX_OVERLAP_FRACTION = 0.5
+"""A contact overlap deeper than this fraction of the smaller sphere radius is a blow-up."""
 
 
 class SimulationBlowUp(RuntimeError):
-    """The state became non-finite or a particle ran away; the last valid state was restored."""
+    """The state became non-finite, a particle ran away or passed through another body or a wall;
+    the last valid state was restored."""
 
     def __init__(self, message, step, time, body):
         super().__init__(message)
@@ -32,26 +52,22 @@ def validate_rayleigh_fraction(rayleigh_fraction) -> float:
 def time_step(model: Model, rayleigh_fraction: float, materials=None, min_radius: float | None = None) -> float:
     """dt = fraction x min over particle materials of the Rayleigh time step of the smallest sphere element [s].
 
-    ``min_radius`` overrides the smallest radius (a factory knows its smallest
-    possible sphere before inserting any).  The fraction must lie in (0, 0.5].
+    ``min_radius`` overrides the smallest radius (a factory knows its smallest possible sphere before
+    inserting any). The fraction must lie in (0, 0.5].
     """
     f = validate_rayleigh_fraction(rayleigh_fraction)
     r = min_radius if min_radius is not None else model.min_radius
     if not (r > 0 and math.isfinite(r)):
         raise ValueError("cannot size the time step: the model has no sphere yet and no min_radius was given")
-    names = materials or sorted({model.materials.materials[i].name for i in _particle_materials(model)})
+    names = materials or sorted(set(model.body_material_names)) or [m.name for m in model.materials.materials]
     return f * min(rayleigh_time_step(model.materials.materials[model.materials.index(n)], r) for n in names)
-
-
-def _particle_materials(model: Model):
-    if model.n_bodies == 0:
-        return range(len(model.materials))
-    return np.unique(model.bodies.material.numpy()[: model.n_bodies])
 
 
 @dataclass
 class Snapshot:
-    arrays: dict
+    state: dict
+    contacts: dict
+    slots: dict
     time: float
     steps: int
 
@@ -59,48 +75,85 @@ class Snapshot:
 class Simulation:
     """Steps a model in time and guards against blow-ups.
 
-    ``domain`` = (lower, upper) corners [m]: bodies whose centre leaves it are
-    removed at each check (a fruit falling off the disc edge).
-
-    Every ``check_interval`` steps the state is checked: a non-finite value or
-    a particle faster than ``max_speed`` [m/s] stops the run with
-    :class:`SimulationBlowUp` (naming step, time and particle) after restoring
-    the last state that passed the check, so nothing invalid is ever reported.
+    ``domain`` = (lower, upper) corners [m]: bodies whose centre leaves it are removed at each check
+    (a fruit falling off the disc edge). Every ``check_interval`` steps a passing state is kept as the
+    snapshot a blow-up restores. ``contacts`` options: see :class:`fjfsim.contacts.Contacts`.
     """
 
-    STATE_FIELDS = ("position", "orientation", "velocity", "angular_velocity", "angular_momentum", "velocity_change", "angular_velocity_change", "active")
-
-    def __init__(self, model: Model, solver: Solver, max_speed: float = 50.0, check_interval: int = 200,
-                 domain=None):
+    def __init__(self, model: Model, dt: float, *, gravity=(0.0, 0.0, -9.81), max_speed: float = 50.0,
+                 max_overlap_fraction: float = DEFAULT_MAX_OVERLAP_FRACTION, check_interval: int = 200,
+                 domain=None, solver: Solver | None = None, **contact_options):
+        if not (dt > 0.0 and math.isfinite(dt)):
+            raise ValueError(f"time step dt = {dt!r} s must be positive")
         self.model = model
+        self.dt = float(dt)
+        self.solver = solver or Solver(model, gravity=gravity, max_wall_contacts=contact_options.get("max_wall_contacts", 4))
+        self.contacts: Contacts = self.solver.contacts(**{k: v for k, v in contact_options.items() if k != "max_wall_contacts"})
+        self.control = model.control()
+        self.state_0 = model.state()
+        self.state_1 = model.state()
         self.domain = None if domain is None else (np.asarray(domain[0], float), np.asarray(domain[1], float))
         self.removed = 0  # bodies that left the domain
-        self.solver = solver
-        self.max_speed = check_range("max_speed_m_s", max_speed, 0.0, low_open=True)
+        self.max_speed = check_range("solver.max_speed_m_s", max_speed, 0.0, low_open=True)
+        self.max_overlap_fraction = check_range("solver.max_overlap_fraction", max_overlap_fraction, 0.0, 1.0,
+                                                low_open=True)
         self.check_interval = int(check_interval)
         self.time = 0.0
         self.steps = 0
-        self.sphere_steps = 0  # sum over steps of the sphere elements in use (throughput accounting)
+        self.sphere_steps = 0  # sum over steps of the sphere elements simulated (throughput accounting)
         self._last_good = self.snapshot()
 
     @property
-    def dt(self) -> float:
-        return self.solver.dt
+    def state(self):
+        """The current state."""
+        return self.state_0
+
+    # -- bodies and walls ------------------------------------------------------
+    def add_bodies(self, shapes, material: str, positions, orientations=None, velocities=None, angular_velocities=None):
+        """Add clumps now (ids returned); see :meth:`fjfsim.model.Model.add_bodies`."""
+        return self.model.add_bodies([self.state_0, self.state_1], shapes, material, positions, orientations,
+                                     velocities, angular_velocities)
+
+    def remove_bodies(self, ids) -> None:
+        """Remove bodies (by id) from the simulation."""
+        self.model.remove_bodies(ids)
+
+    def set_wall_motion(self, name: str, velocity=None, angular_velocity=None) -> None:
+        """Prescribe a wall's velocity [m/s] and angular velocity [rad/s] from now on."""
+        self.control.set_wall_motion(name, velocity, angular_velocity)
+
+    def wall_pose(self, name: str):
+        """(position [m], orientation quaternion x, y, z, w) of a wall now."""
+        k = self.model.wall_index(name)
+        return self.state_0.wall_position.numpy()[k].astype(float), self.state_0.wall_orientation.numpy()[k].astype(float)
+
+    def mark_dirty(self) -> None:
+        """Rebuild the contact lists before the next step (after moving bodies by hand)."""
+        self.contacts.mark_dirty()
 
     # -- state access ----------------------------------------------------------
-    def body(self, name: str) -> np.ndarray:
-        """A body field for the slots in use, e.g. ``body("velocity")`` (n_bodies, 3)."""
-        return getattr(self.model.bodies, name).numpy()[: self.model.n_bodies]
+    BODY_FIELDS = {"position": "body_position", "orientation": "body_orientation", "velocity": "body_velocity",
+                   "angular_velocity": "body_angular_velocity", "angular_momentum": "body_angular_momentum"}
 
-    def sphere_positions(self) -> np.ndarray:
-        return self.model.spheres.position.numpy()[: self.model.n_spheres]
+    def body(self, name: str) -> np.ndarray:
+        """A body field by id, e.g. ``body("velocity")`` (n_bodies, 3); rows of removed bodies are stale."""
+        m = self.model
+        if name in self.BODY_FIELDS:
+            return getattr(self.state_0, self.BODY_FIELDS[name]).numpy()[m.slot_of_id]
+        return getattr(m, f"body_{name}").numpy()[m.slot_of_id]
 
     def active_spheres(self):
-        """Positions [m] (M, 3), radii [m] (M,) and body indices (M,) of the sphere elements of active bodies."""
+        """Positions [m] (M, 3), radii [m] (M,) and body ids (M,) of the sphere elements of active bodies."""
         m = self.model
-        body = m.spheres.body.numpy()[: m.n_spheres]
-        keep = m.active_mask()[body] if m.n_spheres else np.zeros(0, bool)
-        return self.sphere_positions()[keep], m.spheres.radius.numpy()[: m.n_spheres][keep], body[keep]
+        n = m.n_sphere_slots
+        slot = m.sphere_body.numpy()[:n]
+        keep = m.body_active.numpy()[slot] == 1
+        ids = m.body_id.numpy()[slot]
+        return (self.state_0.sphere_position.numpy()[:n][keep], m.sphere_radius.numpy()[:n][keep], ids[keep])
+
+    def sphere_positions(self) -> np.ndarray:
+        """Centres of the spheres of active bodies [m] (M, 3)."""
+        return self.active_spheres()[0]
 
     def kinetic_energy(self) -> float:
         """Translational plus rotational kinetic energy of the active bodies [J]."""
@@ -110,8 +163,8 @@ class Simulation:
         v = self.body("velocity")[active].astype(float)
         w = self.body("angular_velocity")[active].astype(float)
         q = self.body("orientation")[active].astype(float)
-        inertia = m.bodies.inertia.numpy()[: m.n_bodies][active].astype(float)
-        wb = _rotate_inv(q, w)
+        inertia = m.body_inertias()[active].astype(float)
+        wb = rotate_inverse(q, w) if len(q) else w
         return float(0.5 * (mass * (v * v).sum(1)).sum() + 0.5 * (inertia * wb * wb).sum())
 
     def angular_momentum(self) -> np.ndarray:
@@ -120,53 +173,60 @@ class Simulation:
         active = m.active_mask()
         q = self.body("orientation")[active].astype(float)
         w = self.body("angular_velocity")[active].astype(float)
-        inertia = m.bodies.inertia.numpy()[: m.n_bodies][active].astype(float)
-        spin = _rotate(q, inertia * _rotate_inv(q, w))
+        inertia = m.body_inertias()[active].astype(float)
+        spin = rotate(q, inertia * rotate_inverse(q, w))
         x, v = self.body("position")[active].astype(float), self.body("velocity")[active].astype(float)
         orbital = m.body_masses()[active, None] * np.cross(x, v)
         return (spin + orbital).sum(0)
 
-    # -- time stepping ----------------------------------------------------------
+    # -- snapshots and checks --------------------------------------------------
     def snapshot(self) -> Snapshot:
-        b = self.model.bodies
-        return Snapshot({k: getattr(b, k).numpy().copy() for k in self.STATE_FIELDS}, self.time, self.steps)
+        """The current state, contacts and clock (restored exactly by :meth:`restore`)."""
+        return Snapshot(self.state_0.clone(), self.contacts.clone(), self.model.clone_slots(), self.time, self.steps)
 
-    def restore(self, snap: Snapshot):
-        b = self.model.bodies
-        for k, v in snap.arrays.items():
-            getattr(b, k).assign(v)
+    def restore(self, snap: Snapshot) -> None:
+        self.state_0.restore(snap.state)
+        self.contacts.restore(snap.contacts)
+        self.model.restore_slots(snap.slots)
         self.time, self.steps = snap.time, snap.steps
-        self.solver.mark_dirty()
+        self.solver.read_diagnostics(reset=True)
 
-    def check(self):
-        """Raise :class:`SimulationBlowUp` if the state is non-finite or a particle outruns ``max_speed``."""
-        m = self.model
-        n = m.n_bodies
-        if n == 0:
-            return
-        active = m.active_mask()
-        x = self.body("position")
-        v = self.body("velocity")
-        w = self.body("angular_velocity")
-        bad = active & ~(np.isfinite(x).all(1) & np.isfinite(v).all(1) & np.isfinite(w).all(1))
-        speed = np.where(active, np.linalg.norm(np.nan_to_num(v, nan=np.inf), axis=1), 0.0)
-        spin_speed = np.where(active, np.linalg.norm(np.nan_to_num(w, nan=np.inf), axis=1) * m.max_radius, 0.0)
-        fast = active & ((speed > self.max_speed) | (spin_speed > self.max_speed))
-        if bad.any() or fast.any():
-            body = int(np.flatnonzero(bad | fast)[0])
-            what = "non-finite state" if bad[body] else f"speed {max(speed[body], spin_speed[body]):.3g} m/s > max_speed_m_s = {self.max_speed:g}"
+    def check(self, snapshot: bool = True) -> None:
+        """Raise :class:`SimulationBlowUp` if the state became non-finite, a particle outran ``max_speed`` or an
+        overlap exceeded ``max_overlap_fraction`` of a radius since the last check; else keep the state as the
+        last valid one (if ``snapshot``) and remove bodies outside the domain."""
+        diag = self.solver.read_diagnostics(reset=True)
+        problem = None
+        if diag["nonfinite"]:
+            problem = "a non-finite state (NaN or infinity)"
+        elif diag["max_speed_m_s"] > self.max_speed:
+            problem = f"a speed of {diag['max_speed_m_s']:.3g} m/s > solver.max_speed_m_s = {self.max_speed:g}"
+        elif diag["max_overlap_fraction"] > self.max_overlap_fraction:
+            problem = (f"an overlap of {diag['max_overlap_fraction']:.3g} sphere radii > solver.max_overlap_fraction = "
+                       f"{self.max_overlap_fraction:g} (a particle passing through a wall or another particle: is a "
+                       f"modulus or a density in the wrong unit?)")
+        if problem is not None:
+            body = self._worst_body()
             step, time = self.steps, self.time
             self.restore(self._last_good)
             raise SimulationBlowUp(
-                f"simulation blew up at step {step} (t = {time:.6g} s): particle {body} has {what}; "
-                f"restored the last valid state (t = {self.time:.6g} s). Reduce timestep.rayleigh_fraction.",
-                step,
-                time,
-                body,
-            )
-        self._last_good = self.snapshot()
-        if self.domain is not None:
-            self.remove_outside(*self.domain)
+                f"simulation blew up by step {step} (t = {time:.6g} s): {problem}"
+                + (f", particle {body}" if body is not None else "")
+                + f"; restored the last valid state (t = {self.time:.6g} s). Reduce timestep.rayleigh_fraction "
+                  "or check the material parameters.", step, time, body)
+        if snapshot:
+            self._last_good = self.snapshot()
+            if self.domain is not None:
+                self.remove_outside(*self.domain)
+
+    def _worst_body(self):
+        """The id of a non-finite or the fastest active body (for the message), or None."""
+        if self.model.n_bodies == 0:
+            return None
+        active = self.model.active_mask()
+        v = np.nan_to_num(self.body("velocity").astype(float), nan=np.inf)
+        speed = np.where(active, np.linalg.norm(v, axis=1), -1.0)
+        return int(np.argmax(speed))
 
     def remove_outside(self, lower, upper) -> int:
         """Remove the active bodies whose centre of mass lies outside the box [lower, upper]; returns how many."""
@@ -175,35 +235,32 @@ class Simulation:
         idx = np.flatnonzero(outside)
         if idx.size:
             self.model.remove_bodies(idx)
-            self.solver.mark_dirty()
             self.removed += int(idx.size)
         return int(idx.size)
 
-    def step(self, n: int = 1):
+    # -- time stepping ----------------------------------------------------------
+    def step(self, n: int = 1) -> None:
+        """Advance ``n`` steps, then check the diagnostics (a snapshot every ``check_interval`` steps)."""
+        m = self.model
         for _ in range(int(n)):
-            self.solver.step()
+            collide(m, self.state_0, self.contacts, self.control, self.dt)
+            self.solver.step(self.state_0, self.state_1, self.control, self.contacts, self.dt)
+            self.state_0, self.state_1 = self.state_1, self.state_0
             self.steps += 1
-            self.sphere_steps += self.model.n_spheres
-            self.time += self.solver.dt
+            self.sphere_steps += m.n_live_spheres
+            self.time += self.dt
             if self.steps % self.check_interval == 0:
-                self.check()
+                self.check(snapshot=True)
+        self.check(snapshot=False)
 
-    def run(self, duration: float, callback=None, every: int | None = None):
+    def run(self, duration: float, callback=None, every: int | None = None) -> None:
         """Advance by ``duration`` [s]; ``callback(sim)`` is called every ``every`` steps."""
-        n = int(round(duration / self.solver.dt))
-        for k in range(n):
-            self.step()
-            if callback is not None and every and (k + 1) % every == 0:
+        n = int(round(duration / self.dt))
+        chunk = every if (callback is not None and every) else n
+        done = 0
+        while done < n:
+            k = min(chunk, n - done)
+            self.step(k)
+            done += k
+            if callback is not None and every and done % every == 0:
                 callback(self)
-
-
-def _rotate(q, v):
-    u, w = q[:, :3], q[:, 3:4]
-    t = 2.0 * np.cross(u, v)
-    return v + w * t + np.cross(u, t)
-
-
-def _rotate_inv(q, v):
-    qc = q.copy()
-    qc[:, :3] *= -1.0
-    return _rotate(qc, v)

@@ -1,4 +1,12 @@
-"""Explicit DEM solver: neighbour lists, contact kernels and integration, one step at a time."""
+"""The explicit DEM solver: ``solver.step(state_in, state_out, control, contacts, dt)``.
+
+One step is three launches (:mod:`fjfsim.kernels`): the contact forces of every body (reading
+``state_in`` and the contacts' histories, writing the histories), the leapfrog integration into
+``state_out`` (with the spheres' new centres), and the walls' prescribed motion. The solver owns only
+scratch: force accumulators, the per-step wall hits and parallel-contact groups, and the diagnostics
+(running maxima of the overlap and the speed, a non-finite flag) that :class:`fjfsim.simulation.Simulation`
+checks. Launches are recorded once per combination of arrays (``wp.Launch``), or captured as a CUDA graph.
+"""
 
 from __future__ import annotations
 
@@ -8,297 +16,116 @@ import numpy as np
 import warp as wp
 
 from . import kernels as K
-from .model import Model
-
-
-def _wall_reach(model: Model) -> np.ndarray:
-    """Largest distance of each wall's vertices from its frame origin [m] (bounds rotation sweeps)."""
-    return np.array([np.linalg.norm(w.vertices, axis=1).max() if len(w.vertices) else 0.0 for w in model.walls])
+from .contacts import Contacts
+from .model import Control, Model, State
 
 
 class Solver:
-    """Advances a :class:`Model` in place by a fixed time step ``dt`` [s].
+    """Steps a :class:`Model`'s states with gravity [m/s^2]; ``max_wall_contacts`` per sphere at once."""
 
-    Sphere-sphere contacts come from a half Verlet list built with Warp's hash
-    grid and kept until some sphere has moved, or some wall has swept, half the
-    ``skin`` [m] (default 0.25 x the largest sphere radius).  Lists grow
-    automatically when a sphere has more neighbours than they hold.  With
-    ``adaptive_skin`` the skin widens (up to one largest radius) while lists
-    last fewer than ~10 steps (pouring) and narrows again (down to 0.1 radius)
-    once they last over ~80 (settled), trading list length against rebuilds.
-    ``parallel_contact_damping=False`` turns off the damping scale of
-    contacts acting in parallel (see :mod:`fjfsim.kernels`), as in codes that
-    do not correct it.
-    """
-
-    def __init__(
-        self,
-        model: Model,
-        dt: float,
-        gravity=(0.0, 0.0, -9.81),
-        skin: float | None = None,
-        neighbor_capacity: int = 16,
-        wall_candidate_capacity: int = 16,
-        max_wall_contacts: int = 4,
-        parallel_contact_damping: bool = True,
-        adaptive_skin: bool = True,
-    ):
-        if not (dt > 0.0 and math.isfinite(dt)):
-            raise ValueError(f"time step dt = {dt!r} s must be positive")
+    def __init__(self, model: Model, gravity=(0.0, 0.0, -9.81), max_wall_contacts: int = 4,
+                 parallel_contact_damping: bool = True):
         self.model = model
-        self.device = model.device
-        self.dt = float(dt)
-        self.gravity = np.asarray(gravity, dtype=float)
-        self._skin = skin
-        self.neighbor_capacity = int(neighbor_capacity)
-        self.wall_candidate_capacity = int(wall_candidate_capacity)
-        self.max_wall_contacts = int(max_wall_contacts)
         self.parallel_contact_damping = bool(parallel_contact_damping)
-        self.adaptive_skin = bool(adaptive_skin)
-        self._skin_scale = 1.0
-        self._steps_since_build = 0
-        self.n_builds = 0
-        self._grid = None
-        self._wall_reach = _wall_reach(model)
-        self._wall_sweep = 0.0
-        self._needs_build = True
-        d = self.device
-        self._max_disp_sq = wp.zeros(1, dtype=float, device=d)
-        self._required = wp.zeros(1, dtype=int, device=d)
-        self._wall_offsets = wp.array(model.wall_triangle_offset or [0], dtype=int, device=d)
-        self._allocate()
-        self._wall_sweep_step = self._wall_sweep_per_step()
+        self.device = model.device
+        self.gravity = np.asarray(gravity, dtype=float)
+        if self.gravity.shape != (3,) or not np.isfinite(self.gravity).all():
+            raise ValueError(f"gravity must be three finite numbers [m/s^2], got {gravity!r}")
+        self.max_wall_contacts = int(max_wall_contacts)
+        d, nb, ns = self.device, model._nb, model._ns
+        mw = self.max_wall_contacts
+        hist_t = model.contact_law.history_type
+        self.body_force = wp.zeros(nb, dtype=wp.vec3, device=d)  # accumulated contact force [N]
+        self.body_torque = wp.zeros(nb, dtype=wp.vec3, device=d)  # accumulated contact torque [N m]
+        self.body_resistance = wp.zeros(nb, dtype=float, device=d)  # rolling resistance against the spin [N m]
+        self.hit_wall = wp.zeros((ns, mw), dtype=int, device=d)
+        self.hit_normal = wp.zeros((ns, mw), dtype=wp.vec3, device=d)
+        self.hit_overlap = wp.zeros((ns, mw), dtype=float, device=d)
+        self.hit_history = wp.zeros((ns, mw), dtype=hist_t, device=d)
+        self.hit_count = wp.zeros(ns, dtype=int, device=d)
+        cap = K.GROUP_CAPACITY if model.multisphere else 1
+        self.group_other = wp.zeros((nb, cap), dtype=int, device=d)
+        self.group_stiffness = wp.zeros((nb, cap), dtype=float, device=d)
+        self.group_normal = wp.zeros((nb, cap), dtype=wp.vec3, device=d)
+        self.diagnostics = wp.zeros(K.N_DIAGNOSTICS, dtype=float, device=d)
+        self._launches: dict = {}
 
-    # -- set-up --------------------------------------------------------------
-    @property
-    def skin(self) -> float:
-        """Current Verlet skin [m]."""
-        return self._base_skin * self._skin_scale
+    def contacts(self, **options) -> Contacts:
+        """Contacts for this solver's model (``options``: see :class:`Contacts`)."""
+        return Contacts(self.model, max_wall_contacts=self.max_wall_contacts, **options)
 
-    @property
-    def _base_skin(self) -> float:
-        return self._skin if self._skin is not None else 0.25 * self.model.max_radius
-
-    def _adapt_skin(self):
-        if not self.adaptive_skin or self.n_builds == 0 or self.model.max_radius <= 0:
-            return
-        base = self._base_skin
-        lo, hi = 0.1 * self.model.max_radius / base, 1.0 * self.model.max_radius / base
-        if self._steps_since_build < 10:
-            self._skin_scale = min(self._skin_scale * 1.5, hi)
-        elif self._steps_since_build > 80:
-            self._skin_scale = max(self._skin_scale / 1.25, lo)
-
-    def params(self) -> K.StepParameters:
+    def _params(self, dt: float, wall_speed: float = 0.0) -> K.StepParameters:
         p = K.StepParameters()
-        p.dt = self.dt
+        p.dt = float(dt)
         p.gravity = wp.vec3(*self.gravity)
-        p.multisphere = int(self.model.multisphere and self.parallel_contact_damping)
-        p.n_walls = len(self.model.walls)
+        p.max_wall_contacts = self.max_wall_contacts
+        p.wall_speed = float(wall_speed)
         return p
 
-    def _neighbor_arrays(self, capacity: int) -> K.NeighborArrays:
-        ns, d = max(self.model.sphere_capacity, 1), self.device
-        a = K.NeighborArrays()
-        a.index = wp.zeros((ns, capacity), dtype=int, device=d)
-        a.count = wp.zeros(ns, dtype=int, device=d)
-        a.history = wp.zeros((ns, capacity), dtype=wp.vec3, device=d)
-        a.state = wp.zeros((ns, capacity), dtype=wp.vec4, device=d)
-        a.stiffness = wp.zeros((ns, capacity), dtype=float, device=d)
-        a.normal = wp.zeros((ns, capacity), dtype=wp.vec3, device=d)
-        a.group_stiffness = wp.zeros((ns, capacity), dtype=float, device=d)
-        return a
-
-    def _wall_contact_arrays(self) -> K.WallContactArrays:
-        ns, d = max(self.model.sphere_capacity, 1), self.device
-        mc = self.max_wall_contacts
-        c = K.WallContactArrays()
-        c.candidate = wp.zeros((ns, self.wall_candidate_capacity), dtype=int, device=d)
-        c.n_candidate = wp.zeros(ns, dtype=int, device=d)
-        c.slot_wall = wp.full((ns, mc), -1, dtype=int, device=d)
-        c.slot_normal = wp.zeros((ns, mc), dtype=wp.vec3, device=d)
-        c.slot_history = wp.zeros((ns, mc), dtype=wp.vec3, device=d)
-        c.slot_state = wp.zeros((ns, mc), dtype=wp.vec4, device=d)
-        c.n_contact = wp.zeros(ns, dtype=int, device=d)
-        c.wall = wp.zeros((ns, mc), dtype=int, device=d)
-        c.normal = wp.zeros((ns, mc), dtype=wp.vec3, device=d)
-        c.overlap = wp.zeros((ns, mc), dtype=float, device=d)
-        c.history = wp.zeros((ns, mc), dtype=wp.vec3, device=d)
-        c.state = wp.zeros((ns, mc), dtype=wp.vec4, device=d)
-        c.stiffness = wp.zeros((ns, mc), dtype=float, device=d)
-        c.group_stiffness = wp.zeros((ns, mc), dtype=float, device=d)
-        return c
-
-    def _allocate(self):
-        g = K.ContactGroups()
-        nb = max(self.model.body_capacity, 1)
-        g.capacity = 16
-        g.other = wp.zeros((nb, g.capacity), dtype=int, device=self.device)
-        g.tensor = wp.zeros((nb, g.capacity), dtype=wp.mat33, device=self.device)
-        self.contact_groups = g
-        self.neighbors = self._neighbor_arrays(self.neighbor_capacity)
-        self._spare = self._neighbor_arrays(self.neighbor_capacity)
-        self.wall_contacts = self._wall_contact_arrays()
-
-    def mark_dirty(self):
-        """Force a neighbour-list rebuild before the next step (after inserting or moving bodies by hand)."""
-        self._needs_build = True
-
-    # -- neighbour lists -------------------------------------------------------
-    def _grid_for(self, n: int, cell: float):
-        dim = int(np.clip(round((4.0 * max(n, 1)) ** (1.0 / 3.0)), 8, 128))
-        if self._grid is None or self._grid_dim != dim:
-            self._grid = wp.HashGrid(dim, dim, dim, device=self.device)
-            self._grid_dim = dim
-        return self._grid
-
-    def rebuild(self):
-        """Rebuild the sphere-pair list and the wall candidate list at the current positions."""
-        m = self.model
-        n = m.n_spheres
-        if n == 0:
-            self._needs_build = False
-            return
-        if not self._needs_build:
-            self._adapt_skin()
-        self._steps_since_build = 0
-        skin = self.skin
-        cell = 2.0 * m.max_radius + skin
-        while True:
-            grid = self._grid_for(n, cell)
-            grid.build(m.spheres.position[:n], cell)
-            self._required.zero_()
-            wp.launch(
-                K.build_neighbor_list,
-                dim=n,
-                inputs=[grid.id, m.bodies, m.spheres, m.max_radius, skin, self.neighbors],
-                outputs=[self._spare, self.neighbor_capacity, self._required],
-                device=self.device,
-            )
-            need = int(self._required.numpy()[0])
-            if need == 0:
-                break
-            # grow and redo from the unchanged old list
-            self.neighbor_capacity = int(need * 1.25) + 2
-            old = self.neighbors
-            grown = self._neighbor_arrays(self.neighbor_capacity)
-            _copy_columns(old, grown)
-            self.neighbors = grown
-            self._spare = self._neighbor_arrays(self.neighbor_capacity)
-        self.neighbors, self._spare = self._spare, self.neighbors
+    def _record(self, state_in: State, state_out: State, control: Control, contacts: Contacts, dt: float):
+        m, d = self.model, self.device
+        multisphere = m.multisphere and self.parallel_contact_damping
+        if multisphere and self.group_other.shape[1] < K.GROUP_CAPACITY:
+            nb = m._nb
+            self.group_other = wp.zeros((nb, K.GROUP_CAPACITY), dtype=int, device=d)
+            self.group_stiffness = wp.zeros((nb, K.GROUP_CAPACITY), dtype=float, device=d)
+            self.group_normal = wp.zeros((nb, K.GROUP_CAPACITY), dtype=wp.vec3, device=d)
+        p = self._params(dt, control.wall_speed())
+        nb, si, so, c = m.n_live, state_in, state_out, contacts
+        rec = lambda kernel, dim, inputs: wp.launch(kernel, dim=dim, inputs=inputs, device=d, record_cmd=True)
+        forces = rec(K.force_kernel(m.contact_law, multisphere), nb, [
+            p, m.pairs, m.body_mass, m.body_material, m.body_sphere_start, m.body_sphere_count, m.body_active,
+            m.sphere_body, m.sphere_radius, m.triangle_v0, m.triangle_v1, m.triangle_v2, m.triangle_wall,
+            m.wall_material,
+            si.body_position, si.body_velocity, si.body_angular_velocity, si.body_velocity_change,
+            si.body_angular_velocity_change, si.sphere_position, si.wall_position, si.wall_orientation,
+            si.max_point_speed,
+            control.wall_velocity, control.wall_angular_velocity,
+            c.pair_index, c.pair_count, c.pair_history, c.wall_candidate, c.wall_candidate_count, c.wall_slot_wall,
+            c.wall_slot_normal, c.wall_slot_history, c.wall_slot_count,
+            self.hit_wall, self.hit_normal, self.hit_overlap, self.hit_history, self.hit_count, self.group_other,
+            self.group_stiffness, self.group_normal,
+            self.body_force, self.body_torque, self.body_resistance, so.max_point_speed, self.diagnostics])
+        integrate = rec(K.integrate_bodies, nb, [
+            p, m.body_mass, m.body_inertia, m.body_active, m.body_sphere_start, m.body_sphere_count, m.body_reach,
+            m.sphere_offset,
+            si.body_position, si.body_orientation, si.body_velocity, si.body_angular_velocity,
+            si.body_angular_momentum,
+            c.position_at_build, c.max_displacement_sq,
+            self.body_force, self.body_torque, self.body_resistance,
+            so.body_position, so.body_orientation, so.body_velocity, so.body_angular_velocity,
+            so.body_angular_momentum, so.body_velocity_change, so.body_angular_velocity_change, so.sphere_position,
+            so.max_point_speed, self.diagnostics])
+        launches = [forces, integrate]
         if m.walls:
-            while True:
-                self._required.zero_()
-                wp.launch(
-                    K.build_wall_candidates,
-                    dim=n,
-                    inputs=[m.bodies, m.spheres, m.wall_arrays, self._wall_offsets, len(m.walls), skin],
-                    outputs=[self.wall_contacts, self.wall_candidate_capacity, self._required],
-                    device=self.device,
-                )
-                need = int(self._required.numpy()[0])
-                if need == 0:
-                    break
-                self.wall_candidate_capacity = int(need * 1.25) + 2
-                old = self.wall_contacts
-                self.wall_contacts = self._wall_contact_arrays()
-                for name in ("slot_wall", "slot_normal", "slot_history"):
-                    getattr(self.wall_contacts, name).assign(getattr(old, name))
-        self._wall_sweep = 0.0
-        self._needs_build = False
-        self.n_builds += 1
+            launches.append(rec(K.integrate_walls, len(m.walls), [
+                p, si.wall_position, si.wall_orientation, control.wall_velocity, control.wall_angular_velocity,
+                so.wall_position, so.wall_orientation]))
+        return launches
 
-    # -- stepping --------------------------------------------------------------
-    def set_wall_motion(self, name: str, velocity=None, angular_velocity=None):
-        """Prescribe a wall's velocity [m/s] and angular velocity [rad/s] from now on (kinematic wall)."""
+    def step(self, state_in: State, state_out: State, control: Control, contacts: Contacts, dt: float) -> None:
+        """Advance ``state_in`` by ``dt`` [s] into ``state_out`` (the contacts must be valid: see
+        :func:`fjfsim.contacts.collide`)."""
+        if not (dt > 0.0 and math.isfinite(dt)):
+            raise ValueError(f"time step dt = {dt!r} s must be positive")
         m = self.model
-        k = m.wall_index(name)
-        self.pull_wall_state()
-        if velocity is not None:
-            m.walls[k].velocity = np.asarray(velocity, dtype=float)
-        if angular_velocity is not None:
-            m.walls[k].angular_velocity = np.asarray(angular_velocity, dtype=float)
-        m.push_wall_state()
-        self._wall_sweep_step = self._wall_sweep_per_step()
-
-    def pull_wall_state(self):
-        """Copy the device wall poses back into the host-side :class:`Wall` objects."""
-        m = self.model
-        if not m.walls:
+        if m.n_live == 0:
+            state_out.assign(state_in)
             return
-        pos = m.wall_arrays.position.numpy()
-        rot = m.wall_arrays.orientation.numpy()
-        for k, w in enumerate(m.walls):
-            w.position = pos[k].astype(float)
-            w.orientation = rot[k].astype(float)
-
-    def _wall_sweep_per_step(self) -> float:
-        m = self.model
-        if not m.walls:
-            return 0.0
-        return max(
-            (np.linalg.norm(w.velocity) + np.linalg.norm(w.angular_velocity) * r) * self.dt
-            for w, r in zip(m.walls, self._wall_reach)
-        )
-
-    def _record_step_launches(self):
-        """Pre-packed kernel launches of one step (``wp.Launch``), re-recorded when sizes or lists change."""
-        m = self.model
-        n_s, n_b, d = m.n_spheres, m.n_bodies, self.device
-        p = self.params()
-        nbr = self.neighbors
-        rec = lambda kernel, dim, inputs, outputs=(): wp.launch(kernel, dim=dim, inputs=inputs, outputs=list(outputs), device=d, record_cmd=True)
-        self._kinematics = rec(K.update_sphere_positions, n_s, [m.bodies, m.spheres], [self._max_disp_sq])
-        pair_forces, wall_forces = K.force_kernels(m.contact_law)
-        forces = []
-        if p.multisphere:
-            forces.append(rec(K.pair_geometry, n_s, [m.bodies, m.spheres, m.pairs, nbr]))
-            forces.append(rec(K.pair_group_stiffness, n_b, [m.bodies, m.spheres, nbr, self.contact_groups]))
-        forces.append(rec(pair_forces, n_s, [p, m.pairs, m.spheres, m.bodies, nbr]))
-        if m.walls:
-            wc = self.wall_contacts
-            forces.append(rec(K.wall_detect, n_s, [p, m.bodies, m.spheres, m.wall_arrays, m.pairs, self.max_wall_contacts, wc]))
-            if p.multisphere:
-                forces.append(rec(K.wall_group_stiffness, n_b, [m.bodies, wc]))
-            forces.append(rec(wall_forces, n_s, [p, m.pairs, m.spheres, m.wall_arrays, self.max_wall_contacts, m.bodies, wc]))
-            forces.append(rec(K.integrate_walls, len(m.walls), [p, m.wall_arrays]))
-        forces.append(rec(K.integrate_bodies, n_b, [p, m.bodies]))
-        self._force_launches = forces
-        self._recorded_for = self._launch_key()
-
-    def _launch_key(self):
-        """What the recorded launches depend on: sizes in use and the list arrays they point to."""
-        m = self.model
-        return (m.n_spheres, m.n_bodies, id(self.neighbors), id(self.wall_contacts), m.multisphere)
-
-    def _ensure_launches(self):
-        if getattr(self, "_recorded_for", None) != self._launch_key():
-            self._record_step_launches()
-
-    def step(self):
-        """Advance the model by one time step dt."""
-        m = self.model
-        if m.n_spheres == 0:
-            return
-        self._ensure_launches()
-        self._max_disp_sq.zero_()
-        self._kinematics.launch()
-        moved = math.sqrt(float(self._max_disp_sq.numpy()[0]))
-        if self._needs_build or moved + self._wall_sweep > 0.5 * self.skin:
-            self.rebuild()
-            self._ensure_launches()
-        for launch in self._force_launches:
+        key = (id(state_in), id(state_out), id(control), id(contacts.pair_index), id(contacts.wall_candidate),
+               m.n_live, m.multisphere, control.version, float(dt))
+        launches = self._launches.get(key)
+        if launches is None:
+            if len(self._launches) > 16:
+                self._launches.clear()
+            launches = self._launches[key] = self._record(state_in, state_out, control, contacts, dt)
+        for launch in launches:
             launch.launch()
-        self._steps_since_build += 1
-        if m.walls:
-            self._wall_sweep += self._wall_sweep_step
 
-
-def _copy_columns(src: K.NeighborArrays, dst: K.NeighborArrays):
-    """Copy a neighbour list into one of larger capacity (same rows, first columns)."""
-    k = src.index.shape[1]
-    for name in ("index", "history", "state"):
-        host = getattr(dst, name).numpy()
-        host[:, :k] = getattr(src, name).numpy()
-        getattr(dst, name).assign(host)
-    dst.count.assign(src.count)
+    def read_diagnostics(self, reset: bool = True) -> dict:
+        """Running maxima since the last reset: overlap / radius, speed [m/s], non-finite state, group overflows."""
+        v = self.diagnostics.numpy().astype(float)
+        if reset:
+            self.diagnostics.zero_()
+        return {"max_overlap_fraction": v[K.DIAG_OVERLAP], "nonfinite": bool(v[K.DIAG_NONFINITE] > 0),
+                "max_speed_m_s": v[K.DIAG_SPEED], "group_overflows": int(v[K.DIAG_GROUP_OVERFLOW])}

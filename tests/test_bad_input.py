@@ -7,7 +7,6 @@ from fjfsim import shapes
 from fjfsim.materials import ParameterError, materials_from_config, paper_calibrated_materials
 from fjfsim.model import ModelBuilder
 from fjfsim.simulation import Simulation, SimulationBlowUp, time_step
-from fjfsim.solver import Solver
 
 PAPER = {
     "fjf": {"density": 807.87, "poisson": 0.248, "shear_modulus": 4.65e5},
@@ -78,11 +77,11 @@ def test_blown_up_simulation_stops_with_step_time_particle_and_keeps_last_valid_
     for k in range(8):
         b.add_clump(shapes.sphere(0.01), "fjf", (0.0005 * k, 0, 0.0098 + 0.0196 * k))
     model = b.finalize("cpu")
-    sim = Simulation(model, Solver(model, 10 * time_step(model, 0.5)), max_speed=20.0, check_interval=10)
+    sim = Simulation(model, 10 * time_step(model, 0.5), max_speed=20.0, check_interval=10)
     with pytest.raises(SimulationBlowUp) as err:
         sim.step(5000)
     msg = str(err.value)
-    assert "blew up at step" in msg and "particle" in msg and "timestep.rayleigh_fraction" in msg
+    assert "blew up by step" in msg and "particle" in msg and "timestep.rayleigh_fraction" in msg
     assert 0 <= err.value.body < 8
     assert np.isfinite(sim.body("position")).all() and np.isfinite(sim.body("velocity")).all()
     assert np.linalg.norm(sim.body("velocity"), axis=1).max() <= 20.0

@@ -8,7 +8,6 @@ from fjfsim.contact import hertz_energy_reference
 from fjfsim.materials import ContactPair, effective_young, paper_calibrated_materials
 from fjfsim.model import ModelBuilder, Wall
 from fjfsim.simulation import Simulation, time_step
-from fjfsim.solver import Solver
 
 
 def elastic_frictionless_materials():
@@ -23,9 +22,8 @@ def total_energy(sim: Simulation, half_box: float) -> float:
     mats = sim.model.materials
     fjf, steel = mats.materials[mats.index("fjf")], mats.materials[mats.index("steel")]
     e_ff, e_fs = effective_young(fjf, fjf), effective_young(fjf, steel)
-    x = sim.sphere_positions().astype(float)
-    r = sim.model.spheres.radius.numpy()[: sim.model.n_spheres].astype(float)
-    body = sim.model.spheres.body.numpy()[: sim.model.n_spheres]
+    x, r, body = sim.active_spheres()
+    x, r = x.astype(float), r.astype(float)
     u = 0.0
     d = np.linalg.norm(x[:, None] - x[None], axis=-1)
     overlap = r[:, None] + r[None] - d
@@ -51,7 +49,7 @@ def test_elastic_frictionless_clump_gas_conserves_energy():
         b.add_clump(shape, "fjf", c, orientation=q / np.linalg.norm(q), velocity=rng.normal(0, 0.5, 3),
                     angular_velocity=rng.normal(0, 20, 3))
     model = b.finalize("cpu")
-    sim = Simulation(model, Solver(model, time_step(model, 0.05), gravity=(0, 0, 0)), check_interval=1000)
+    sim = Simulation(model, time_step(model, 0.05), gravity=(0, 0, 0), check_interval=1000)
     e0 = total_energy(sim, half)
     energies = []
     for _ in range(20):
@@ -74,7 +72,7 @@ def test_free_asymmetric_clump_keeps_angular_momentum():
     b = ModelBuilder(mats)
     b.add_clump(shape, "fjf", (0, 0, 0), angular_velocity=(30.0, 5.0, -12.0))
     model = b.finalize("cpu")
-    sim = Simulation(model, Solver(model, time_step(model, 0.22), gravity=(0, 0, 0)))
+    sim = Simulation(model, time_step(model, 0.22), gravity=(0, 0, 0))
     L0, E0 = sim.angular_momentum(), sim.kinetic_energy()
     w0 = sim.body("angular_velocity")[0].copy()
     sim.step(10_000)

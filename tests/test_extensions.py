@@ -15,7 +15,6 @@ from fjfsim.materials import ParameterError, effective_young, materials_from_con
 from fjfsim.model import ModelBuilder, Wall
 from fjfsim.runner import run_scene
 from fjfsim.simulation import Simulation, time_step
-from fjfsim.solver import Solver
 from fjfsim_extensions.cohesion import cohesion_force_reference
 from fjfsim_extensions.speed_restitution import restitution_reference
 from fjfsim_scenes._geometry import plate
@@ -62,7 +61,7 @@ def small_pile(extensions, n=40, seed=3):
         b.add_clump(shapes.jujube(0.03, 0.022), "fjf", c, orientation=q / np.linalg.norm(q), velocity=rng.normal(0, 0.3, 3),
                     angular_velocity=rng.normal(0, 5, 3))
     model = b.finalize("cpu")
-    sim = Simulation(model, Solver(model, time_step(model, 0.11)))
+    sim = Simulation(model, time_step(model, 0.11))
     sim.run(0.12)
     return sim.body("position"), sim.body("angular_velocity")
 
@@ -120,25 +119,25 @@ def test_epsd_rolling_spring_holds_a_sphere_against_a_small_torque_elastically()
     radius = 0.01
     b.add_clump(shapes.sphere(radius), "fjf", (0.0, 0.0, radius - 1e-5))
     model = b.finalize("cpu")
-    sim = Simulation(model, Solver(model, time_step(model, 0.11)))
+    sim = Simulation(model, time_step(model, 0.11))
     sim.run(0.3)  # settle
     fjf, steel = materials.materials
     E = effective_young(fjf, steel)
-    weight = model.bodies.mass.numpy()[0] * G
+    weight = model.body_masses()[0] * G
     overlap = (weight / (4.0 / 3.0 * E * math.sqrt(radius))) ** (2.0 / 3.0)
     k_n = 2.0 * E * math.sqrt(radius * overlap)
     k_r = k_n * 0.035**2 * radius**2 / 2.0
     torque = 0.5 * 0.035 * radius * weight  # half the plastic limit
     # apply the torque about +y through the step's external torque: torque = k_r theta at rest
     omega = []
-    q0 = model.bodies.orientation.numpy()[0].copy()
+    q0 = sim.body("orientation")[0].copy()
     for _ in range(int(0.4 / sim.dt)):
-        t = model.bodies.torque.numpy()
+        t = sim.solver.body_torque.numpy()  # the accumulator the next step's contact torques add to
         t[0] = (0.0, torque, 0.0)
-        model.bodies.torque.assign(t)
+        sim.solver.body_torque.assign(t)
         sim.step()
-        omega.append(model.bodies.angular_velocity.numpy()[0, 1])
-    q1 = model.bodies.orientation.numpy()[0]
+        omega.append(sim.body("angular_velocity")[0, 1])
+    q1 = sim.body("orientation")[0]
     angle = 2.0 * math.asin(min(1.0, np.linalg.norm(_quat_mul(q1, _quat_conj(q0))[:3])))
     assert abs(omega[-1]) < 0.01  # held (a damped rocking that has died down), not rolling away
     assert angle == pytest.approx(torque / k_r, rel=0.05)
@@ -164,15 +163,15 @@ def test_cohesion_deepens_the_resting_overlap_to_the_force_balance():
     radius = 0.01
     b.add_clump(shapes.sphere(radius), "fjf", (0.0, 0.0, radius))
     model = b.finalize("cpu")
-    sim = Simulation(model, Solver(model, time_step(model, 0.11)))
+    sim = Simulation(model, time_step(model, 0.11))
     sim.run(0.4)
     fjf, steel = materials.materials
     E = effective_young(fjf, steel)
-    weight = model.bodies.mass.numpy()[0] * G
+    weight = model.body_masses()[0] * G
     expected = brentq(lambda d: 4 / 3 * E * math.sqrt(radius) * d**1.5 - weight - cohesion_force_reference(energy_density, radius, d),
                       1e-9, 1e-2)
     plain = (weight / (4 / 3 * E * math.sqrt(radius))) ** (2 / 3)
-    overlap = radius - float(model.bodies.position.numpy()[0, 2])
+    overlap = radius - float(sim.body("position")[0, 2])
     assert overlap == pytest.approx(expected, rel=0.01)
     assert expected > 1.2 * plain  # the attraction is a real part of the balance
 
@@ -280,25 +279,25 @@ def test_epsd_rolling_spring_rocks_a_sphere_with_the_period_of_its_stiffness():
     b.add_wall(Wall.from_trimesh("plate", plate(0.2, 0.2), "steel"))
     b.add_clump(shapes.sphere(radius), "fjf", (0.0, 0.0, radius - 1e-5))
     model = b.finalize("cpu")
-    sim = Simulation(model, Solver(model, time_step(model, 0.11)))
+    sim = Simulation(model, time_step(model, 0.11))
     sim.run(0.3)  # settle
     fjf, steel = materials.materials
     E = effective_young(fjf, steel)
-    mass = float(model.bodies.mass.numpy()[0])
+    mass = float(model.body_masses()[0])
     weight = mass * G
     overlap = (weight / (4.0 / 3.0 * E * math.sqrt(radius))) ** (2.0 / 3.0)
     k_r = 2.0 * E * math.sqrt(radius * overlap) * 0.035**2 * radius**2 / compliance
     period = 2.0 * math.pi * math.sqrt(1.4 * mass * radius**2 / k_r)
     w0 = 0.5 * 0.035 * radius * weight / k_r * 2.0 * math.pi / period  # amplitude: half the plastic limit
-    w, L, v = (getattr(model.bodies, k).numpy() for k in ("angular_velocity", "angular_momentum", "velocity"))
+    w, L, v = (getattr(sim.state, f"body_{k}").numpy() for k in ("angular_velocity", "angular_momentum", "velocity"))
     w[0], L[0], v[0] = (0.0, w0, 0.0), (0.0, 0.4 * mass * radius**2 * w0, 0.0), (w0 * radius, 0.0, 0.0)
     for k, a in (("angular_velocity", w), ("angular_momentum", L), ("velocity", v)):
-        getattr(model.bodies, k).assign(a)
+        getattr(sim.state, f"body_{k}").assign(a)
     t, wy = [], []
     for _ in range(int(2.5 * period / sim.dt)):
         sim.step()
         t.append(sim.time)
-        wy.append(float(model.bodies.angular_velocity.numpy()[0, 1]))
+        wy.append(float(sim.body("angular_velocity")[0, 1]))
     t, wy = np.array(t), np.array(wy)
     i = np.flatnonzero(np.sign(wy[1:]) != np.sign(wy[:-1]))
     crossings = t[i] - wy[i] * (t[i + 1] - t[i]) / (wy[i + 1] - wy[i])

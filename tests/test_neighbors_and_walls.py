@@ -8,7 +8,6 @@ from fjfsim import shapes
 from fjfsim.materials import effective_young, paper_calibrated_materials
 from fjfsim.model import ModelBuilder, Wall
 from fjfsim.simulation import Simulation, time_step
-from fjfsim.solver import Solver
 
 
 def random_pile(seed=1, n=150, neighbor_capacity=16):
@@ -27,25 +26,31 @@ def random_pile(seed=1, n=150, neighbor_capacity=16):
         q = rng.normal(size=4)
         b.add_clump(shape, "fjf", c, orientation=q / np.linalg.norm(q), velocity=rng.normal(0, 0.2, 3))
     model = b.finalize("cpu")
-    return Simulation(model, Solver(model, time_step(model, 0.22), neighbor_capacity=neighbor_capacity))
+    return Simulation(model, time_step(model, 0.22), neighbor_capacity=neighbor_capacity)
+
+
+def sphere_slots(sim):
+    """Centres [m], radii [m] and body slots of the sphere slots in use (the lists index these)."""
+    m, n = sim.model, sim.model.n_sphere_slots
+    return (sim.state.sphere_position.numpy()[:n].astype(float), m.sphere_radius.numpy()[:n].astype(float),
+            m.sphere_body.numpy()[:n])
 
 
 def touching_pairs_brute_force(sim):
-    x = sim.sphere_positions().astype(float)
-    r = sim.model.spheres.radius.numpy()[: sim.model.n_spheres].astype(float)
-    body = sim.model.spheres.body.numpy()[: sim.model.n_spheres]
+    x, r, body = sphere_slots(sim)
+    active = sim.model.body_active.numpy()[body] == 1
     d = np.linalg.norm(x[:, None] - x[None], axis=-1)
-    i, j = np.nonzero(np.triu(d < r[:, None] + r[None], 1) & (body[:, None] != body[None]))
+    both = active[:, None] & active[None]
+    i, j = np.nonzero(np.triu(d < r[:, None] + r[None], 1) & (body[:, None] != body[None]) & both)
     return set(zip(i.tolist(), j.tolist()))
 
 
 def touching_pairs_from_list(sim):
-    nbr = sim.solver.neighbors
-    idx, cnt = nbr.index.numpy(), nbr.count.numpy()
-    x = sim.sphere_positions().astype(float)
-    r = sim.model.spheres.radius.numpy()[: sim.model.n_spheres].astype(float)
+    c = sim.contacts
+    idx, cnt = c.pair_index.numpy(), c.pair_count.numpy()
+    x, r, _ = sphere_slots(sim)
     pairs = set()
-    for i in range(sim.model.n_spheres):
+    for i in range(len(r)):
         for j in idx[i, : cnt[i]]:
             if np.linalg.norm(x[i] - x[j]) < r[i] + r[j]:
                 pairs.add((min(i, j), max(i, j)))
@@ -63,14 +68,14 @@ def test_verlet_list_finds_every_touching_pair_between_rebuilds():
         assert touching_pairs_from_list(sim) == brute
         checked += len(brute)
     assert checked > 100
-    assert sim.solver.n_builds > 3
+    assert sim.contacts.n_builds > 3
 
 
 def test_neighbor_lists_grow_when_full_and_keep_results():
     small, large = random_pile(neighbor_capacity=2), random_pile(neighbor_capacity=32)
     small.step(200)
     large.step(200)
-    assert small.solver.neighbor_capacity > 2
+    assert small.contacts.neighbor_capacity > 2
     np.testing.assert_allclose(small.body("position"), large.body("position"), atol=1e-6)
 
 
@@ -80,7 +85,7 @@ def resting_overlap(wall_mesh, centre_xy, radius=0.01, steps=4000, fraction=0.22
     b.add_wall(Wall.from_trimesh("floor", wall_mesh, "steel"))
     b.add_clump(shapes.sphere(radius), "fjf", (centre_xy[0], centre_xy[1], radius))
     model = b.finalize("cpu")
-    sim = Simulation(model, Solver(model, time_step(model, fraction)))
+    sim = Simulation(model, time_step(model, fraction))
     sim.step(steps)
     fjf, steel = mats.materials[0], mats.materials[1]
     m = shapes.sphere(radius).mass(fjf.density)
@@ -123,9 +128,9 @@ def test_sphere_in_concave_corner_touches_both_faces():
     b.add_clump(shapes.sphere(r), "fjf", (r + 0.001, 0.0, r + 0.001))
     model = b.finalize("cpu")
     gravity = 9.81 * np.array([-np.sin(np.radians(30)), 0.0, -np.cos(np.radians(30))])  # towards the corner
-    sim = Simulation(model, Solver(model, time_step(model, 0.22), gravity=gravity))
+    sim = Simulation(model, time_step(model, 0.22), gravity=gravity)
     sim.run(0.5)
-    assert int(sim.solver.wall_contacts.n_contact.numpy()[0]) == 2
+    assert (sim.contacts.wall_slot_wall.numpy()[0] >= 0).sum() == 2
     x = sim.body("position")[0]
     assert 0.95 * r < x[0] < r and 0.95 * r < x[2] < r  # overlapping both faces a little, at rest
     assert np.linalg.norm(sim.body("velocity")[0]) < 1e-3
@@ -138,12 +143,12 @@ def test_lifting_plate_carries_a_resting_sphere():
     b.add_wall(Wall.from_trimesh("plate", two_triangle_floor(), "steel"))
     b.add_clump(shapes.sphere(0.01), "fjf", (0, 0, 0.0099))
     model = b.finalize("cpu")
-    sim = Simulation(model, Solver(model, time_step(model, 0.22)))
+    sim = Simulation(model, time_step(model, 0.22))
     sim.step(2000)
-    sim.solver.set_wall_motion("plate", velocity=(0, 0, 0.05))
+    sim.set_wall_motion("plate", velocity=(0, 0, 0.05))
     sim.run(0.5)
     assert sim.body("velocity")[0, 2] == pytest.approx(0.05, rel=0.02)
-    assert model.wall_arrays.position.numpy()[0, 2] == pytest.approx(0.05 * 0.5, rel=0.01)
+    assert sim.wall_pose("plate")[0][2] == pytest.approx(0.05 * 0.5, rel=0.01)
 
 
 def test_turntable_carries_a_resting_clump_around():
@@ -159,16 +164,16 @@ def test_turntable_carries_a_resting_clump_around():
     r_orbit = 0.05
     b.add_clump(flat_triplet(0.008), "fjf", (r_orbit, 0, 0.0079))
     model = b.finalize("cpu")
-    sim = Simulation(model, Solver(model, time_step(model, 0.11)))
+    sim = Simulation(model, time_step(model, 0.11))
     sim.run(0.05)
     omega = 2.0
-    sim.solver.set_wall_motion("turntable", angular_velocity=(0, 0, omega))
+    sim.set_wall_motion("turntable", angular_velocity=(0, 0, omega))
     sim.run(0.3)
     x, v = sim.body("position")[0], sim.body("velocity")[0]
     assert np.linalg.norm(x[:2]) == pytest.approx(r_orbit, rel=0.02)
     np.testing.assert_allclose(v[:2], np.cross([0, 0, omega], x)[:2], atol=0.02 * omega * r_orbit)
     assert sim.body("angular_velocity")[0, 2] == pytest.approx(omega, rel=0.02)
-    q = model.wall_arrays.orientation.numpy()[0]
+    q = sim.wall_pose("turntable")[1]
     assert 2 * np.arctan2(q[2], q[3]) == pytest.approx(omega * 0.3, rel=0.01)  # the wall turned by omega t
 
 

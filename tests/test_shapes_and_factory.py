@@ -11,7 +11,6 @@ from fjfsim.factory import BoxRegion, JujubeSizes, ParticleFactory
 from fjfsim.materials import paper_calibrated_materials
 from fjfsim.model import ModelBuilder, Wall
 from fjfsim.simulation import Simulation, time_step
-from fjfsim.solver import Solver
 
 
 def test_jujube_spheres_fill_the_spheroid_tip_to_tip():
@@ -100,7 +99,7 @@ def make_factory_sim(seed, rate=1000.0, total=60):
                               np.random.default_rng(seed))
     nb, ns = factory.capacity()
     model = b.finalize("cpu", body_capacity=nb, sphere_capacity=ns)
-    sim = Simulation(model, Solver(model, time_step(model, 0.22, min_radius=sizes.extreme_radii()[0])))
+    sim = Simulation(model, time_step(model, 0.22, min_radius=sizes.extreme_radii()[0]))
     return sim, factory
 
 
@@ -114,9 +113,8 @@ def test_factory_inserts_at_rate_without_overlap_and_reproducibly():
     # rate 1000/s: about 30 by t = 0.03 s (one due at t = 0)
     assert abs(sim.model.n_bodies - 31) <= 2
     # no two inserted clumps overlap at insertion: the first steps see no contact force spike
-    x = sim.sphere_positions().astype(float)
-    r = sim.model.spheres.radius.numpy()[: sim.model.n_spheres]
-    body = sim.model.spheres.body.numpy()[: sim.model.n_spheres]
+    x, r, body = sim.active_spheres()
+    x = x.astype(float)
     d = np.linalg.norm(x[:, None] - x[None], axis=-1)
     other = body[:, None] != body[None]
     assert np.all(d[other] >= (r[:, None] + r[None])[other] - 1e-3)  # at most tiny contact from falling
@@ -132,8 +130,7 @@ def test_removed_particles_leave_the_simulation():
     factory.update(sim)
     sim.step(5)
     n = sim.model.n_bodies
-    sim.model.remove_bodies([0])
-    sim.solver.mark_dirty()
+    sim.remove_bodies([0])
     sim.step(5)
     assert sim.model.active_mask().sum() == n - 1
     assert sim.kinetic_energy() >= 0
@@ -145,7 +142,7 @@ def test_particles_leaving_the_domain_are_removed():
     b.add_clump(shapes.sphere(0.01), "fjf", (0, 0, 0.05))
     b.add_clump(shapes.sphere(0.01), "fjf", (0.2, 0, 0.05), velocity=(2.0, 0, 0))
     model = b.finalize("cpu")
-    sim = Simulation(model, Solver(model, time_step(model, 0.11)), check_interval=50, domain=((-0.5, -0.5, -1.0), (0.5, 0.5, 1.0)))
+    sim = Simulation(model, time_step(model, 0.11), check_interval=50, domain=((-0.5, -0.5, -1.0), (0.5, 0.5, 1.0)))
     sim.run(0.3)
     assert sim.removed == 1 and sim.model.active_mask().tolist() == [True, False]
 

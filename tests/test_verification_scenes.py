@@ -49,11 +49,19 @@ def test_restitution_matches_input(target, e):
     assert m["restitution_measured"] == pytest.approx(e, rel=0.02)
 
 
-def test_restitution_at_the_papers_time_step_is_too_low():
-    """Why the default is not the paper's 22 %: an impact is then resolved by ~10 steps and e = 0.25 comes out >5 % low."""
-    m = run("impact", {"target": "wall", "impact_speed_m_s": 1.0}, with_pairs(restitution=0.25), rayleigh_fraction=0.22)
-    assert m["steps_in_contact"] <= 12
-    assert m["restitution_measured"] < 0.95 * 0.25
+@pytest.mark.parametrize("target, particle", [("wall", "sphere"), ("sphere", "sphere"), ("wall", "triplet"),
+                                               ("sphere", "triplet")])
+@pytest.mark.parametrize("e", [0.05, 0.25, 0.5, 0.95])
+def test_restitution_is_exact_at_the_papers_time_step_for_every_contact_phase(target, particle, e):
+    """At 0.22 x Rayleigh an impact is resolved by ~10 steps; the step-consistent damping (fjfsim.contact) returns the
+    input e within 1 % wherever in a step the bodies meet (the initial gap sets that phase), for sphere-wall and
+    sphere-sphere impacts and for a flat clump landing on three contacts at once (the parallel-contact share). The
+    plain scheme gave -17 % (e = 0.1) here and scattered +-5 % with the phase."""
+    for gap in (0.013, 0.047, 0.081):
+        m = run("impact", {"target": target, "particle": particle, "impact_speed_m_s": 1.0, "gap_fraction": gap},
+                with_pairs(restitution=e), rayleigh_fraction=0.22)
+        assert m["steps_in_contact"] <= 19
+        assert m["restitution_measured"] == pytest.approx(e, rel=0.01), gap
 
 
 @pytest.mark.parametrize("speed", [0.3, 3.0])

@@ -74,7 +74,7 @@ def column_row(args) -> dict:
         b.add_clump(sizes.shape(lengths[k], widths[k]), "fjf", c, orientation=quats[k])
     model = b.finalize("cpu")
     dt = time_step(model, fraction, min_radius=sizes.extreme_radii()[0])
-    sim = Simulation(model, Solver(model, dt, parallel_contact_damping=correction), check_interval=100)
+    sim = Simulation(model, dt, solver=Solver(model, parallel_contact_damping=correction), check_interval=100)
     t0 = time.perf_counter()
     row = {"rayleigh_fraction": fraction, "parallel_contact_damping": correction, "n_fruit": n, "dt_s": sim.dt}
     try:

@@ -63,8 +63,8 @@ class RunContext:
         skin_fraction = options.pop("skin_fraction", None)
         if skin_fraction is not None and model.max_radius > 0:
             options["skin"] = float(skin_fraction) * model.max_radius
-        solver = Solver(model, dt, gravity=gravity, **options)
-        self.simulation = Simulation(model, solver, max_speed=self.max_speed_m_s)
+        solver = Solver(model, gravity=gravity, parallel_contact_damping=options.pop("parallel_contact_damping", True))
+        self.simulation = Simulation(model, dt, solver=solver, max_speed=self.max_speed_m_s, **options)
         self._last_frame, self._meshes_logged = -math.inf, False
         return self.simulation
 
@@ -82,7 +82,7 @@ class RunContext:
                 rec.log_static_mesh(w.name, w.vertices, w.faces)
             self._meshes_logged = True
         if m.walls:
-            pos, rot = m.wall_arrays.position.numpy(), m.wall_arrays.orientation.numpy()
+            pos, rot = sim.state.wall_position.numpy(), sim.state.wall_orientation.numpy()
             for k, w in enumerate(m.walls):
                 rec.log_mesh_pose(w.name, sim.time, pos[k], rot[k])
         x, r, sphere_body = sim.active_spheres()

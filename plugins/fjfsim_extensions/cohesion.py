@@ -21,14 +21,15 @@ from fjfsim.extensions import Extension, ExtensionParameter
 
 
 @wp.func
-def sjkr_cohesion(params: wp.vec4, radius_eff: float, overlap: float, contact_radius: float) -> float:
-    """F_c = k_c pi a^2 [N] with k_c = params[0] [J/m^3]."""
-    return params[0] * wp.pi * contact_radius * contact_radius
+def sjkr_cohesion(params: wp.array2d(dtype=float), pair: int, radius_eff: float, overlap: float,
+                  contact_radius: float) -> float:
+    """F_c = k_c pi a^2 [N] with k_c = params[pair, 0] [J/m^3]."""
+    return params[pair, 0] * wp.pi * contact_radius * contact_radius
 
 
 class Cohesion(Extension):
     slot = "cohesion"
-    sub_model = SubModel("sjkr", sjkr_cohesion)
+    sub_model = SubModel("sjkr", sjkr_cohesion, n_params=1)
     description = "moisture cohesion between fruit and between fruit and steel (SJKR: F = k_c pi a^2)"
     parameters = (
         ExtensionParameter("energy_density", "J/m^3", neutral=0.0, default=2.0e4, low=0.0, high=1.0e5,
@@ -37,7 +38,7 @@ class Cohesion(Extension):
     )
 
     def pack(self, values, pair):
-        return (values["energy_density"], 0.0, 0.0, 0.0)
+        return (values["energy_density"],)
 
 
 def cohesion_force_reference(energy_density: float, radius_eff: float, overlap: float) -> float:

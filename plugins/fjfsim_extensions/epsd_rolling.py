@@ -23,13 +23,14 @@ from fjfsim.extensions import Extension, ExtensionParameter
 
 
 @wp.func
-def epsd_rolling(params: wp.vec4, rolling_friction: float, normal_force: float, normal_stiffness: float,
-                 radius_eff: float, mass_eff: float, rolling_rate: wp.vec3, normal: wp.vec3,
-                 rolling_state: wp.vec3, dt: float):
-    """EPSD torque on i [N m], share of the constant torque (0, or 1 at c = 0) and the spring torque."""
-    compliance = params[0]
+def epsd_rolling(params: wp.array2d(dtype=float), pair: int, rolling_friction: float, normal_force: float,
+                 normal_stiffness: float, radius_eff: float, mass_eff: float, rolling_rate: wp.vec3, normal: wp.vec3,
+                 arm_i: wp.vec3, arm_j: wp.vec3, rolling_state: wp.vec3, dt: float):
+    """EPSD torque on i [N m], no resistance (or the constant torque's at c = 0), and the new spring torque."""
+    compliance = params[pair, 0]
     if compliance <= 0.0 or rolling_friction <= 0.0:
-        return wp.vec3(0.0), 1.0, wp.vec3(0.0)
+        load = rolling_friction * wp.max(normal_force, 0.0)
+        return wp.vec3(0.0), load * wp.length(arm_i), load * wp.length(arm_j), wp.vec3(0.0)
     w = rolling_rate - wp.dot(rolling_rate, normal) * normal
     r2 = radius_eff * radius_eff
     k_r = normal_stiffness * rolling_friction * rolling_friction * r2 / compliance
@@ -42,13 +43,13 @@ def epsd_rolling(params: wp.vec4, rolling_friction: float, normal_force: float, 
             spring = spring * (limit / magnitude)
         torque = spring
     else:
-        torque = spring - params[1] * 2.0 * wp.sqrt(mass_eff * r2 * k_r) * w
-    return torque, 0.0, spring
+        torque = spring - params[pair, 1] * 2.0 * wp.sqrt(mass_eff * r2 * k_r) * w
+    return torque, 0.0, 0.0, spring
 
 
 class EpsdRolling(Extension):
     slot = "rolling"
-    sub_model = SubModel("epsd", epsd_rolling, stateful=True)
+    sub_model = SubModel("epsd", epsd_rolling, n_params=2, state_size=3)
     description = "elastic-plastic spring-dashpot rolling resistance (type C) in place of the constant torque"
     parameters = (
         ExtensionParameter("compliance", "-", neutral=0.0, default=0.6667, low=0.0, high=20.0,
@@ -58,4 +59,4 @@ class EpsdRolling(Extension):
     )
 
     def pack(self, values, pair):
-        return (values["compliance"], values["damping_ratio"], 0.0, 0.0)
+        return (values["compliance"], values["damping_ratio"])

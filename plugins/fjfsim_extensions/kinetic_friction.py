@@ -16,15 +16,16 @@ from fjfsim.extensions import Extension, ExtensionParameter
 
 
 @wp.func
-def speed_weakening_friction(params: wp.vec4, static_friction: float, slip_speed: float) -> float:
-    """mu_s (r + (1 - r) exp(-v / v_c)) with r = params[0], v_c = params[1] [m/s]."""
-    ratio = params[0]
-    return static_friction * (ratio + (1.0 - ratio) * wp.exp(-slip_speed / params[1]))
+def speed_weakening_friction(params: wp.array2d(dtype=float), pair: int, static_friction: float,
+                             slip_speed: float) -> float:
+    """mu_s (r + (1 - r) exp(-v / v_c)) with r = params[pair, 0], v_c = params[pair, 1] [m/s]."""
+    ratio = params[pair, 0]
+    return static_friction * (ratio + (1.0 - ratio) * wp.exp(-slip_speed / params[pair, 1]))
 
 
 class KineticFriction(Extension):
     slot = "friction"
-    sub_model = SubModel("speed_weakening", speed_weakening_friction)
+    sub_model = SubModel("speed_weakening", speed_weakening_friction, n_params=2)
     description = "kinetic friction below static friction (Coulomb coefficient weakening with slip speed)"
     parameters = (
         ExtensionParameter("kinetic_ratio", "-", neutral=1.0, default=0.7, low=0.05, high=1.0,
@@ -35,7 +36,7 @@ class KineticFriction(Extension):
     )
 
     def pack(self, values, pair):
-        return (values["kinetic_ratio"], values["decay_speed_m_s"], 0.0, 0.0)
+        return (values["kinetic_ratio"], values["decay_speed_m_s"])
 
 
 def friction_coefficient_reference(static_friction: float, kinetic_ratio: float, decay_speed: float, slip_speed: float) -> float:

@@ -17,19 +17,21 @@ from fjfsim.extensions import Extension, ExtensionParameter
 
 
 @wp.func
-def speed_dependent_restitution(params: wp.vec4, damping_ratio: float, impact_speed: float) -> float:
-    """-beta of e(v) = e_0 (max(v, v_ref) / v_ref)^(-alpha), with e_0 = params[0], alpha = params[1], v_ref = params[2]."""
-    alpha = params[1]
-    if alpha == 0.0 or impact_speed <= params[2]:
+def speed_dependent_restitution(params: wp.array2d(dtype=float), pair: int, damping_ratio: float,
+                                impact_speed: float) -> float:
+    """-beta of e(v) = e_0 (max(v, v_ref) / v_ref)^(-alpha), with e_0, alpha, v_ref = params[pair, 0:3]."""
+    alpha = params[pair, 1]
+    v_ref = params[pair, 2]
+    if alpha == 0.0 or impact_speed <= v_ref:
         return damping_ratio
-    e = params[0] * wp.pow(impact_speed / params[2], -alpha)
+    e = params[pair, 0] * wp.pow(impact_speed / v_ref, -alpha)
     ln_e = wp.log(e)
     return -ln_e / wp.sqrt(ln_e * ln_e + wp.pi * wp.pi)
 
 
 class SpeedDependentRestitution(Extension):
     slot = "restitution"
-    sub_model = SubModel("speed_power_law", speed_dependent_restitution, stateful=True)
+    sub_model = SubModel("speed_power_law", speed_dependent_restitution, n_params=3)
     description = "restitution falling with impact speed above v_ref, e = e_0 (v / v_ref)^-alpha"
     parameters = (
         ExtensionParameter("speed_exponent", "-", neutral=0.0, default=0.25, low=0.0, high=1.0,
@@ -39,7 +41,7 @@ class SpeedDependentRestitution(Extension):
     )
 
     def pack(self, values, pair):
-        return (pair.restitution, values["speed_exponent"], values["reference_speed_m_s"], 0.0)
+        return (pair.restitution, values["speed_exponent"], values["reference_speed_m_s"])
 
 
 def restitution_reference(restitution: float, speed_exponent: float, reference_speed: float, impact_speed: float) -> float:

@@ -196,8 +196,7 @@ class GrooveScene(Scene):
             below = active & ~past & low
             gone = np.flatnonzero(past | below)
             if gone.size:
-                m.remove_bodies(gone)
-                sim.solver.mark_dirty()
+                sim.remove_bodies(gone)
                 spilled += int(below.sum())
 
         def ke_per_fruit():
@@ -230,7 +229,7 @@ class GrooveScene(Scene):
         t_open = sim.time
         gate_speed = float(p("gate_speed_m_s"))
         gate_open_s = res_h / gate_speed
-        sim.solver.set_wall_motion("gate", velocity=gate_speed * normal)
+        sim.set_wall_motion("gate", velocity=gate_speed * normal)
         gate_moving = True
         detector.update(sim.time, sim.body("position"))
         last_event, n_events, stalled, timed_out = sim.time, 0, False, False
@@ -238,7 +237,7 @@ class GrooveScene(Scene):
         while True:
             sim.step(every)
             if gate_moving and sim.time - t_open >= gate_open_s:
-                sim.solver.set_wall_motion("gate", velocity=(0.0, 0.0, 0.0))
+                sim.set_wall_motion("gate", velocity=(0.0, 0.0, 0.0))
                 gate_moving = False
             detector.update(sim.time, sim.body("position"))
             events = detector.crossings()

@@ -6,7 +6,8 @@ head-on with relative speed ``impact_speed_m_s``.  Gravity is off.
 ``particle=sphere`` (radius ``radius_m``) or ``particle=triplet`` (three spheres
 of radius ``radius_m`` in a flat triangle, landing flat: three contacts at once).
 
-Writes ``restitution_measured`` (separation over approach normal speed),
+Writes ``restitution_measured`` (separation over approach normal speed, once the contact's last impulse,
+which may fall in the step after the surfaces part, is applied),
 ``contact_duration_s`` (first to last instant with overlap, interpolated between
 steps), ``max_overlap_m``, and the Hertz values of the elastic case for comparison.
 A particle still in contact at the time limit (20 Hertz contact times) (an attraction, e.g. the cohesion
@@ -51,6 +52,7 @@ class ImpactScene(Scene):
             raise ValueError(f"scene.particle = {p.get('particle')!r}: choose 'sphere' or 'triplet'")
         check_range("scene.impact_speed_m_s", p["impact_speed_m_s"], 0.0, 100.0, low_open=True)
         check_range("scene.radius_m", p["radius_m"], 0.0, 1.0, low_open=True)
+        check_range("scene.gap_fraction", p["gap_fraction"], 0.0, 1.0, low_open=True)
 
     def run(self) -> SceneResult:
         p, ctx = self.params, self.context
@@ -58,7 +60,7 @@ class ImpactScene(Scene):
         speed = float(p["impact_speed_m_s"])
         r = float(p["radius_m"])
         shape = shapes.sphere(r) if p["particle"] == "sphere" else flat_triplet(r)
-        gap = 0.05 * r
+        gap = float(p["gap_fraction"]) * r
         b = ModelBuilder(ctx.materials)
         if target == "wall":
             b.add_wall(Wall.from_trimesh("plate", plate(20 * r, 20 * r), "steel"))
@@ -92,7 +94,8 @@ class ImpactScene(Scene):
             g, vn = gap_and_speed()
             times.append(sim.time)
             overlaps.append(-g)
-            if len(overlaps) > 2 and overlaps[-1] < 0 and max(overlaps) > 0 and vn < 0:
+            # apart at two positions in a row: the kick between them held the contact's last partial impulse
+            if len(overlaps) > 2 and overlaps[-1] < 0 and overlaps[-2] < 0 and max(overlaps) > 0 and vn < 0:
                 separation = -vn
                 break
         # held by an attraction (a cohesion extension): still in contact at 20 contact times, where a

@@ -156,8 +156,7 @@ class ReposeScene(Scene):
         x = sim.body("position")
         fallen = np.flatnonzero(m.active_mask() & (x[:, 2] < -depth))
         if fallen.size:
-            m.remove_bodies(fallen)
-            sim.solver.mark_dirty()
+            sim.remove_bodies(fallen)
         return int(fallen.size)
 
     def _ke_per_fruit(self, sim):
@@ -196,7 +195,7 @@ class ReposeScene(Scene):
         total_s = fill_s + lift_s + settle_s
 
         def rim_height():
-            return float(sim.model.wall_arrays.position.numpy()[cyl][2])
+            return float(sim.wall_pose("cylinder")[0][2])
 
         def heap_height():
             x, r, _ = self._spheres(sim)
@@ -236,14 +235,14 @@ class ReposeScene(Scene):
         t_lift = sim.time
 
         # 2. lift until the rim clears the heap
-        sim.solver.set_wall_motion("cylinder", velocity=(0.0, 0.0, lift_speed))
+        sim.set_wall_motion("cylinder", velocity=(0.0, 0.0, lift_speed))
         clearance = float(p("lift_clearance_m"))
         max_lift_s = (cyl_h + fill_height) / lift_speed + 1.0
         while rim_height() < heap_height() + clearance:
             advance((fill_s + min(sim.time - t_lift, lift_s)) / total_s)
             if sim.time - t_lift > max_lift_s:
                 return SceneResult({}, sim, complete=False, error="the cylinder did not clear the heap")
-        sim.solver.set_wall_motion("cylinder", velocity=(0.0, 0.0, 0.0))
+        sim.set_wall_motion("cylinder", velocity=(0.0, 0.0, 0.0))
         lift_s_done = sim.time - t_lift
 
         # 3. settle the heap
@@ -254,8 +253,7 @@ class ReposeScene(Scene):
         x = sim.body("position")
         off = np.flatnonzero(sim.model.active_mask() & (np.hypot(x[:, 0], x[:, 1]) > disc_r))
         if off.size:
-            sim.model.remove_bodies(off)
-            sim.solver.mark_dirty()
+            sim.remove_bodies(off)
             removed += int(off.size)
 
         # 4. measure

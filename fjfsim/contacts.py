@@ -1,0 +1,289 @@
+"""Contacts: neighbour lists with per-contact history, the spheres' wall contacts, and their upkeep.
+
+:class:`Contacts` is owned outside the solver (as Newton's ``Contacts``): the half Verlet list of
+sphere pairs (j > i, other body) with each pair's history (:attr:`fjfsim.contact.ContactLaw.history_type`),
+the wall-triangle candidates of each sphere, and each sphere's wall-contact slots with their history.
+A snapshot of a run holds a :class:`State` and a copy of the contacts, so a restore is exact.
+
+:meth:`Contacts.collide` keeps the lists valid: it rebuilds them when some sphere has moved, or some
+wall has swept, half the skin since the last build (or bodies were added or removed). A rebuild first
+sorts the body slots along a Z-order curve of their cells (spheres that touch sit close in memory;
+removed bodies go behind the active ones, so kernels skip them), then builds the lists with Warp's hash
+grid, carrying each pair's history over from the previous list. Lists grow when a sphere has more
+neighbours than they hold. With ``adaptive_skin`` the skin widens (up to one largest radius) while lists
+last fewer than ~10 steps (pouring) and narrows (down to 0.1 radius) once they last over ~80 (settled).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import warp as wp
+
+from . import kernels as K
+from .materials import check_count, check_range
+from .model import Control, Model, State
+
+SKIN_FRACTION = 0.25
+"""Default Verlet skin as a fraction of the largest sphere radius."""
+
+SKIN_LIMITS = (0.1, 1.0)
+"""The adaptive skin stays within these fractions of the largest sphere radius."""
+
+LIST_GROWTH = 1.25
+"""A full list grows to this factor times the entries needed (plus two)."""
+
+
+class Contacts:
+    """Neighbour lists and wall contacts of a :class:`Model` (see the module docstring).
+
+    Per sphere slot, shape (sphere_capacity, capacity): ``pair_index`` (neighbour sphere slot j > i),
+    ``pair_history``; ``pair_count`` (sphere_capacity,). ``wall_candidate`` (triangle indices) and
+    ``wall_candidate_count``; ``wall_slot_wall`` (-1 empty), ``wall_slot_normal`` (unit, wall to sphere),
+    ``wall_slot_history``, ``wall_slot_count``. ``position_at_build`` [m] and ``max_displacement_sq`` [m^2]
+    (running maximum since the build, written by the integrator).
+    """
+
+    def __init__(self, model: Model, skin: float | None = None, neighbor_capacity: int = 16,
+                 wall_candidate_capacity: int = 16, max_wall_contacts: int = 4, adaptive_skin: bool = True,
+                 sort: bool = True):
+        self.model = model
+        self.device = model.device
+        if skin is not None:
+            check_range("solver.skin", skin, 0.0, low_open=True)
+        self._skin = skin
+        self.neighbor_capacity = check_count("solver.neighbor_capacity", neighbor_capacity, 1)
+        self.wall_candidate_capacity = check_count("solver.wall_candidate_capacity", wall_candidate_capacity, 1)
+        self.max_wall_contacts = check_count("solver.max_wall_contacts", max_wall_contacts, 1)
+        self.adaptive_skin = bool(adaptive_skin)
+        self.sort = bool(sort)
+        self.history_type = model.contact_law.history_type
+        self._skin_scale = 1.0
+        self.steps_since_build = 0
+        self.n_builds = 0
+        self.wall_sweep = 0.0
+        self._built_version = -1
+        self.needs_build = True
+        self._grid = None
+        self._grid_dim = None
+        d, ns, mw = self.device, model._ns, self.max_wall_contacts
+        self.max_displacement_sq = wp.zeros(1, dtype=float, device=d)
+        self._required = wp.zeros(1, dtype=int, device=d)
+        self.position_at_build = wp.zeros(ns, dtype=wp.vec3, device=d)
+        self._lists = [self._pair_arrays(self.neighbor_capacity), self._pair_arrays(self.neighbor_capacity)]
+        self._current = 0
+        self.wall_candidate = wp.zeros((ns, self.wall_candidate_capacity), dtype=int, device=d)
+        self.wall_candidate_count = wp.zeros(ns, dtype=int, device=d)
+        self.wall_slot_wall = wp.full((ns, mw), -1, dtype=int, device=d)
+        self.wall_slot_normal = wp.zeros((ns, mw), dtype=wp.vec3, device=d)
+        self.wall_slot_history = wp.zeros((ns, mw), dtype=self.history_type, device=d)
+        self.wall_slot_count = wp.zeros(ns, dtype=int, device=d)
+        self.previous_of = wp.array(np.arange(ns, dtype=np.int32), dtype=int, device=d)
+        self._sort_scratch = None
+
+    # -- arrays --------------------------------------------------------------
+    def _pair_arrays(self, capacity: int) -> dict:
+        ns, d = self.model._ns, self.device
+        return {"index": wp.zeros((ns, capacity), dtype=int, device=d), "count": wp.zeros(ns, dtype=int, device=d),
+                "history": wp.zeros((ns, capacity), dtype=self.history_type, device=d)}
+
+    @property
+    def pair_index(self):
+        return self._lists[self._current]["index"]
+
+    @property
+    def pair_count(self):
+        return self._lists[self._current]["count"]
+
+    @property
+    def pair_history(self):
+        return self._lists[self._current]["history"]
+
+    SNAPSHOT_FIELDS = ("wall_candidate", "wall_candidate_count", "wall_slot_wall", "wall_slot_normal",
+                       "wall_slot_history", "wall_slot_count", "position_at_build", "max_displacement_sq")
+    SNAPSHOT_SCALARS = ("neighbor_capacity", "wall_candidate_capacity", "_skin_scale", "steps_since_build",
+                        "n_builds", "wall_sweep", "_built_version", "needs_build")
+
+    def clone(self) -> dict:
+        """A copy of the lists, histories and upkeep bookkeeping (for snapshots)."""
+        out = {name: wp.clone(getattr(self, name)) for name in self.SNAPSHOT_FIELDS}
+        out.update({f"pair_{k}": wp.clone(v) for k, v in self._lists[self._current].items()})
+        out["_scalars"] = {k: getattr(self, k) for k in self.SNAPSHOT_SCALARS}
+        return out
+
+    def restore(self, saved: dict) -> None:
+        """Put back a :meth:`clone`: the lists are used as they were, so the run replays exactly."""
+        for k, v in saved["_scalars"].items():
+            setattr(self, k, v)
+        current = {k[5:]: wp.clone(v) for k, v in saved.items() if k.startswith("pair_")}
+        self._lists = [current, self._pair_arrays(self.neighbor_capacity)]
+        self._current = 0
+        for name in self.SNAPSHOT_FIELDS:
+            setattr(self, name, wp.clone(saved[name]))
+
+    # -- skin ----------------------------------------------------------------
+    @property
+    def skin(self) -> float:
+        """Current Verlet skin [m]."""
+        return self._base_skin * self._skin_scale
+
+    @property
+    def _base_skin(self) -> float:
+        return self._skin if self._skin is not None else SKIN_FRACTION * self.model.max_radius
+
+    def _adapt_skin(self) -> None:
+        if not self.adaptive_skin or self.n_builds == 0 or self.model.max_radius <= 0:
+            return
+        base = self._base_skin
+        lo, hi = (f * self.model.max_radius / base for f in SKIN_LIMITS)
+        if self.steps_since_build < 10:
+            self._skin_scale = min(self._skin_scale * 1.5, hi)
+        elif self.steps_since_build > 80:
+            self._skin_scale = max(self._skin_scale / 1.25, lo)
+
+    # -- upkeep ----------------------------------------------------------------
+    def mark_dirty(self) -> None:
+        """Rebuild before the next step (after moving bodies by hand)."""
+        self.needs_build = True
+
+    def collide(self, model: Model, state: State, control: Control, dt: float) -> bool:
+        """Rebuild the lists if they may miss a contact in the next step; returns whether it rebuilt."""
+        rebuild = self.needs_build or model.version != self._built_version
+        if not rebuild:
+            moved = math.sqrt(float(self.max_displacement_sq.numpy()[0]))
+            rebuild = moved + self.wall_sweep > 0.5 * self.skin
+        if rebuild:
+            self.rebuild(model, state)
+        self.steps_since_build += 1
+        self.wall_sweep += control.wall_sweep(dt)
+        return rebuild
+
+    def rebuild(self, model: Model, state: State) -> None:
+        """Sort the slots (if ``sort``), then rebuild the pair list and the wall candidates at ``state``."""
+        if not self.needs_build and model.version == self._built_version:
+            self._adapt_skin()
+        self.steps_since_build = 0
+        if self.sort and model.n_slots > 1:
+            self._sort(model, state)
+        else:
+            self.previous_of.assign(np.arange(model._ns, dtype=np.int32))
+        n = model.n_sphere_slots
+        skin = self.skin
+        if n > 0:
+            self._build_pairs(model, state, n, skin)
+            if model.walls:
+                self._build_wall_candidates(model, state, n, skin)
+        self.max_displacement_sq.zero_()
+        self.wall_sweep = 0.0
+        self.needs_build = False
+        self._built_version = model.version
+        self.n_builds += 1
+
+    def _grid_for(self, n: int):
+        dim = int(np.clip(round((4.0 * max(n, 1)) ** (1.0 / 3.0)), 8, 128))
+        if self._grid is None or self._grid_dim != dim:
+            self._grid = wp.HashGrid(dim, dim, dim, device=self.device)
+            self._grid_dim = dim
+        return self._grid
+
+    def _build_pairs(self, model: Model, state: State, n: int, skin: float) -> None:
+        m = model
+        kernel = K.pair_list_kernel(m.contact_law)
+        previous = self._lists[self._current]
+        grid = self._grid_for(n)
+        grid.build(state.sphere_position[:n], 2.0 * m.max_radius + skin)
+        while True:
+            built = self._lists[1 - self._current]
+            self._required.zero_()
+            wp.launch(kernel, dim=n, device=self.device, inputs=[
+                grid.id, m.max_radius, skin, m.body_active, m.sphere_body, m.sphere_radius, state.sphere_position,
+                self.previous_of, previous["index"], previous["count"], previous["history"],
+                built["index"], built["count"], built["history"], self.position_at_build, self.neighbor_capacity,
+                self._required])
+            need = int(self._required.numpy()[0])
+            if need == 0:
+                break
+            self.neighbor_capacity = int(need * LIST_GROWTH) + 2
+            self._lists[1 - self._current] = self._pair_arrays(self.neighbor_capacity)
+        self._current = 1 - self._current
+        if self._lists[1 - self._current]["index"].shape[1] != self.neighbor_capacity:
+            self._lists[1 - self._current] = self._pair_arrays(self.neighbor_capacity)
+
+    def _build_wall_candidates(self, model: Model, state: State, n: int, skin: float) -> None:
+        m = model
+        while True:
+            self._required.zero_()
+            wp.launch(K.build_wall_candidates, dim=n, device=self.device, inputs=[
+                skin, len(m.walls), m.body_active, m.sphere_body, m.sphere_radius, m.wall_mesh, m.wall_first_triangle,
+                state.sphere_position, state.wall_position, state.wall_orientation,
+                self.wall_candidate, self.wall_candidate_count, self.wall_candidate_capacity, self._required])
+            need = int(self._required.numpy()[0])
+            if need == 0:
+                break
+            self.wall_candidate_capacity = int(need * LIST_GROWTH) + 2
+            self.wall_candidate = wp.zeros((m._ns, self.wall_candidate_capacity), dtype=int, device=self.device)
+
+    # -- spatial sort ----------------------------------------------------------
+    def _sort(self, model: Model, state: State) -> None:
+        """Re-sort the body slots along a Z-order curve (removed bodies last); carries model, state and the wall
+        slots along and records where each sphere came from (``previous_of``) for the history carry-over."""
+        m, d, nb = model, self.device, model.n_slots
+        sc = self._sort_scratch
+        if sc is None or sc["keys"].shape[0] < 2 * m._nb:
+            sc = self._sort_scratch = self._allocate_sort_scratch(m)
+        cell = 2.0 * max(m.max_radius, 1e-6)  # a 1024^3 grid of cells, centred on the origin
+        wp.launch(K.body_sort_keys, dim=nb, device=d, inputs=[cell, wp.vec3(-512.0 * cell), m.body_active,
+                                                               state.body_position, sc["keys"], sc["values"]])
+        wp.utils.radix_sort_pairs(sc["keys"], sc["values"], nb)
+        order = sc["values"]
+        wp.launch(K.sorted_sphere_counts, dim=nb, device=d, inputs=[order, m.body_sphere_count, sc["counts"]])
+        wp.utils.array_scan(sc["counts"][:nb], sc["starts"][:nb], inclusive=False)
+        wp.launch(K.permute_kernel(self.history_type), dim=nb, device=d, inputs=[
+            order, sc["starts"],
+            m.body_mass, m.body_inertia, m.body_material, m.body_sphere_start, m.body_sphere_count, m.body_active,
+            m.body_id, m.body_reach, m.sphere_offset, m.sphere_radius,
+            state.body_position, state.body_orientation, state.body_velocity, state.body_angular_velocity,
+            state.body_angular_momentum, state.body_velocity_change, state.body_angular_velocity_change,
+            state.sphere_position,
+            self.wall_slot_wall, self.wall_slot_normal, self.wall_slot_history, self.wall_slot_count,
+            self.max_wall_contacts,
+            *[sc[k] for k in _SORTED_FIELDS], self.previous_of])
+        for k in _SORTED_FIELDS:
+            owner = state if k in State.FIELDS else (self if k.startswith("wall_slot") else m)
+            wp.copy(getattr(owner, k), sc[k])
+        ids = m.body_id.numpy()[:nb]
+        slot_of_id = np.empty(m.n_bodies, dtype=np.int64)
+        slot_of_id[ids] = np.arange(nb)
+        active = m.active_mask()
+        n_live = int(active.sum())
+        n_live_spheres = int(sum(m.shapes[i].n_spheres for i in np.flatnonzero(active)))
+        m._after_sort(slot_of_id, n_live, n_live_spheres)
+
+    def _allocate_sort_scratch(self, m: Model) -> dict:
+        d, nb, ns, mw = self.device, m._nb, m._ns, self.max_wall_contacts
+        sc = {"keys": wp.zeros(2 * nb, dtype=int, device=d), "values": wp.zeros(2 * nb, dtype=int, device=d),
+              "counts": wp.zeros(nb, dtype=int, device=d), "starts": wp.zeros(nb, dtype=int, device=d)}
+        for k in _SORTED_FIELDS:
+            owner = "state" if k in State.FIELDS else ("contacts" if k.startswith("wall_slot") else "model")
+            src = {"state": None, "contacts": self, "model": m}[owner]
+            if src is None:
+                dtype = wp.quat if k == "body_orientation" else wp.vec3
+                shape = ns if k.startswith("sphere") else nb
+            else:
+                a = getattr(src, k)
+                dtype, shape = a.dtype, a.shape
+            sc[k] = wp.zeros(shape, dtype=dtype, device=d)
+        return sc
+
+
+_SORTED_FIELDS = ("body_mass", "body_inertia", "body_material", "body_sphere_start", "body_sphere_count",
+                  "body_active", "body_id", "body_reach", "sphere_body", "sphere_offset", "sphere_radius",
+                  "body_position", "body_orientation", "body_velocity", "body_angular_velocity",
+                  "body_angular_momentum", "body_velocity_change", "body_angular_velocity_change", "sphere_position",
+                  "wall_slot_wall", "wall_slot_normal", "wall_slot_history", "wall_slot_count")
+
+
+def collide(model: Model, state: State, contacts: Contacts, control: Control, dt: float) -> bool:
+    """Keep ``contacts`` valid for stepping ``state`` (Newton's ``collide``); see :meth:`Contacts.collide`."""
+    return contacts.collide(model, state, control, dt)
