@@ -34,3 +34,6 @@ hydra:
     subdir: ${hydra:job.num}
   job:
     chdir: false
+  callbacks:
+    fjfsim:                 # checks the run folder first; lists a multirun's failed jobs (docs/errors.md)
+      _target_: fjfsim.cli.JobReport

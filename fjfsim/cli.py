@@ -1,22 +1,144 @@
-"""The ``fjfsim`` command: a thin Hydra main that dispatches on the ``task`` config group."""
+"""The ``fjfsim`` command: a thin Hydra main that dispatches on the ``task`` config group.
+
+How a run ends (docs/errors.md, :mod:`fjfsim.errors`): a task's :class:`~fjfsim.errors.UserError`
+is printed on one line and gives exit status 2, an incomplete result 3, an output that could not be
+written 4, a stop signal 128 + its number (:mod:`fjfsim.interrupts`), a Hydra config error
+(a key that does not exist, a choice not found) 2, a bug 1 with its traceback. A job that fails
+also leaves ``error.json`` (``exit_status``, ``error``) in its output folder. In a multirun a
+failed job does not stop the sweep: the others run, :class:`JobReport` lists the failed ones at
+the end, and the command exits with the largest status of its jobs.
+"""
 
 from __future__ import annotations
 
+import json
+import sys
+import traceback
+from pathlib import Path
+
 import hydra
-from omegaconf import DictConfig
+from hydra.core.hydra_config import HydraConfig
+from hydra.experimental.callback import Callback
+from hydra.types import RunMode
+from omegaconf import DictConfig, OmegaConf
+from omegaconf.errors import OmegaConfBaseException
 
 from .config_search import register_search_path
+from .errors import JOB_ERROR_FILE, IncompleteResult, OutputError, UserError, exit_status_of, message_of
+from .interrupts import stop_on_signals
 from .tasks import run_task
+
+_LABEL = {2: "error", 3: "incomplete", 4: "error"}
+
+_state = {"exit_status": 0, "started": False}  # of this process's command: set by jobs and JobReport
 
 
 @hydra.main(version_base="1.3", config_path="pkg://fjfsim.configs", config_name="config")
 def _hydra_main(cfg: DictConfig):
-    return run_task(cfg)
+    return run_job(cfg)
+
+
+def run_job(cfg: DictConfig):
+    """Run one job's task. A failure prints one line to stderr and leaves :data:`JOB_ERROR_FILE`; in a
+    single run it sets the command's exit status, in a multirun the sweep goes on. A stop signal
+    (or Ctrl-C) stops the run or the whole sweep."""
+    _state["started"] = True
+    hydra_cfg = HydraConfig.get()
+    out = Path(hydra_cfg.runtime.output_dir)
+    multirun = hydra_cfg.mode == RunMode.MULTIRUN
+    where = f"[job {hydra_cfg.job.num}: {' '.join(hydra_cfg.overrides.task)}] " if multirun else ""
+    (out / JOB_ERROR_FILE).unlink(missing_ok=True)  # from an earlier run in this folder
+    try:
+        return run_task(cfg)
+    except KeyboardInterrupt as exc:
+        print(f"{where}{exc or 'interrupted (Ctrl-C)'}; what the run had is in {out}", file=sys.stderr)
+        _record(out, exit_status_of(exc), str(exc) or "interrupted (Ctrl-C)")
+        raise
+    except (UserError, IncompleteResult, OutputError) as exc:
+        status, message = exc.exit_status, message_of(exc)
+    except OmegaConfBaseException as exc:  # a missing (???) or unresolvable value read by a task
+        status, message = 2, str(exc).splitlines()[0]
+    except SystemExit as exc:  # a task that exits by itself: in a sweep, the other jobs still run
+        if not multirun:
+            raise
+        status = exc.code if isinstance(exc.code, int) else 1
+        message = f"the task exited with status {exc.code}"
+    except Exception as exc:  # a bug: its traceback, and in a sweep the other jobs still run
+        if not multirun:
+            raise
+        traceback.print_exc()
+        status, message = 1, f"{type(exc).__name__}: {message_of(exc)}"
+    if status:
+        print(f"{where}{_LABEL.get(status, 'error')}: {message}", file=sys.stderr)
+        _record(out, status, message)
+    if not multirun:
+        _state["exit_status"] = status
+    return None
+
+
+def _record(out: Path, status: int, message: str) -> None:
+    try:
+        (out / JOB_ERROR_FILE).write_text(json.dumps({"exit_status": status, "error": message}, indent=2) + "\n")
+    except OSError:  # an unwritable folder or a full disk: the message has said so already
+        (out / JOB_ERROR_FILE).unlink(missing_ok=True)
+
+
+def _check_folder(key: str, folder: str) -> None:
+    """Refuse, on one line and with status 2, a run or sweep folder that cannot be written."""
+    from .runner import check_writable
+
+    try:
+        check_writable(Path(folder), key)
+    except UserError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        sys.exit(exc.exit_status)
+
+
+class JobReport(Callback):
+    """Hydra callback (``hydra.callbacks.fjfsim``): checks the run or sweep folder before any job,
+    and after a multirun lists its failed jobs (their :data:`JOB_ERROR_FILE`) and sets the exit status."""
+
+    def on_run_start(self, config: DictConfig, **kwargs) -> None:
+        _state["started"] = True
+        HydraConfig.instance().set_config(config)  # the folder's ${hydra:...} resolve as run_job will
+        _check_folder("hydra.run.dir", config.hydra.run.dir)
+
+    def on_multirun_start(self, config: DictConfig, **kwargs) -> None:
+        _state["started"] = True
+        HydraConfig.instance().set_config(config)
+        _check_folder("hydra.sweep.dir", config.hydra.sweep.dir)
+
+    def on_multirun_end(self, config: DictConfig, **kwargs) -> None:
+        sweep = Path(config.hydra.sweep.dir)
+        jobs = sorted(p.parent for p in sweep.rglob(".hydra") if (p / "overrides.yaml").is_file())
+        failed = []
+        for job in jobs:
+            try:
+                record = json.loads((job / JOB_ERROR_FILE).read_text())
+            except (OSError, ValueError):
+                continue
+            failed.append((job, int(record.get("exit_status", 1)), record.get("error", "")))
+        if failed:
+            print(f"multirun: {len(failed)} of {len(jobs)} jobs failed (see {JOB_ERROR_FILE} in each):", file=sys.stderr)
+            for job, status, message in failed:
+                overrides = OmegaConf.load(job / ".hydra" / "overrides.yaml")
+                print(f"  {job.relative_to(sweep)} [{' '.join(map(str, overrides))}]: status {status}: {message}",
+                      file=sys.stderr)
+        _state["exit_status"] = max((status for _, status, _ in failed), default=0)
 
 
 def main():
     register_search_path()
-    _hydra_main()
+    with stop_on_signals():
+        try:
+            _hydra_main()
+        except KeyboardInterrupt as exc:
+            sys.exit(exit_status_of(exc))
+        except SystemExit as exc:
+            if exc.code == 1 and not _state["started"]:  # Hydra's own error in the config, printed by Hydra
+                sys.exit(UserError.exit_status)
+            raise
+    sys.exit(_state["exit_status"])
 
 
 if __name__ == "__main__":

@@ -141,18 +141,18 @@ def extension_settings(section: Mapping | None) -> list[ExtensionSetting]:
     are refused.
     """
     settings: list[ExtensionSetting] = []
-    for name, values in dict(section or {}).items():
+    for name, values in _mapping("extension", section).items():
         ext = load_extension(str(name))
-        values = dict(values or {})
-        pairs = values.pop("pairs", None) or {}
+        values = _mapping(f"extension.{name}", values)
+        pairs = _mapping(f"extension.{name}.pairs", values.pop("pairs", None))
         allowed = [p.name for p in ext.parameters]
         unknown = sorted(set(values) - set(allowed))
         if unknown:
             raise ParameterError(f"extension.{name}: unknown parameter(s) {unknown}; allowed: {allowed}")
         checked = {p.name: p.check(name, values.get(p.name, p.default)) for p in ext.parameters}
         pair_values = {}
-        for pair_name, overrides in dict(pairs).items():
-            overrides = dict(overrides or {})
+        for pair_name, overrides in pairs.items():
+            overrides = _mapping(f"extension.{name}.pairs.{pair_name}", overrides)
             unknown = sorted(set(overrides) - set(allowed))
             if unknown:
                 raise ParameterError(f"extension.{name}.pairs.{pair_name}: unknown parameter(s) {unknown}; allowed: {allowed}")
@@ -164,6 +164,31 @@ def extension_settings(section: Mapping | None) -> list[ExtensionSetting]:
         if len(users) > 1:
             raise ParameterError(f"extensions {users} both replace the {slot!r} sub-model; switch on one of them")
     return settings
+
+
+def _mapping(where: str, value) -> dict:
+    """``value`` as a dict (None: empty), or :class:`ParameterError` naming ``where``."""
+    if value is None:
+        return {}
+    if not isinstance(value, Mapping):
+        raise ParameterError(f"{where} = {value!r} must be a mapping of parameter names to values")
+    return dict(value)
+
+
+def check_pair_names(settings: Sequence[ExtensionSetting], pairs: Mapping[str, tuple[str, str]]) -> None:
+    """Raise :class:`ParameterError` for a per-pair override (``extension.<name>.pairs.<pair>``) that
+    names no contact pair of the material; ``pairs`` maps the material's pair names to their solids.
+    A pair is spelt as the material spells it: ``steel_fjf`` is refused where the material has
+    ``fjf_steel`` (the message says so), so that one pair never has two names."""
+    for setting in settings:
+        for name in setting.pair_values:
+            if name in pairs:
+                continue
+            where = f"extension.{setting.extension.name}.pairs.{name}"
+            reversed_as = [p for p, (a, b) in pairs.items() if f"{b}_{a}" == name]
+            if reversed_as:
+                raise ParameterError(f"{where}: the material calls this pair {reversed_as[0]!r}; use that name")
+            raise ParameterError(f"{where}: the material has no contact pair {name!r}; its pairs: {sorted(pairs)}")
 
 
 def contact_law(settings: Sequence[ExtensionSetting]) -> ContactLaw:

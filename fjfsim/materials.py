@@ -9,16 +9,26 @@ into the dense per-pair tables the kernels index with ``pair = a * n + b``.
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 
+import numpy as np
 
-class ParameterError(ValueError):
+from .errors import UserError
+
+
+class ParameterError(UserError):
     """A physical parameter is outside its allowed range (names the parameter and the range)."""
 
 
 def check_range(name: str, value, low=None, high=None, low_open=False, high_open=False) -> float:
-    """Return ``float(value)`` or raise :class:`ParameterError` naming ``name`` and the allowed range."""
+    """Return ``float(value)`` or raise :class:`ParameterError` naming ``name`` and the allowed range.
+
+    A number or a string that spells one (PyYAML reads ``4.65e5`` as text); not a bool, which
+    ``float`` would turn into 0 or 1."""
     try:
+        if isinstance(value, (bool, np.bool_)):
+            raise TypeError
         x = float(value)
     except (TypeError, ValueError):
         raise ParameterError(f"{name} = {value!r} is not a number") from None
@@ -43,6 +53,14 @@ def check_count(name: str, value, minimum: int = 1, error: type[Exception] = Par
     if isinstance(value, bool) or not isinstance(value, numbers.Integral) or value < minimum:
         raise error(f"{name} = {value!r} must be a whole number >= {minimum}")
     return int(value)
+
+
+def check_flag(name: str, value) -> bool:
+    """Return ``value`` if it is ``True`` or ``False``, else raise :class:`ParameterError` naming ``name``
+    (``bool("maybe")`` would be True)."""
+    if isinstance(value, (bool, np.bool_)):
+        return bool(value)
+    raise ParameterError(f"{name} = {value!r} must be true or false")
 
 
 @dataclass(frozen=True)
@@ -177,13 +195,18 @@ def materials_from_config(section) -> MaterialTable:
     (:func:`fjfsim.extensions.extension_settings`).  Every value is validated
     (see :class:`Material`, :class:`ContactPair`).
     """
-    from .extensions import MATERIAL_KEY, extension_settings
+    from .extensions import MATERIAL_KEY, check_pair_names, extension_settings
 
+    if not isinstance(section, Mapping):
+        raise ParameterError(f"material = {section!r} must be a mapping of solids and contact pairs")
     section = dict(section)
     table = MaterialTable()
     table.extensions = extension_settings(section.pop(MATERIAL_KEY, None))
     pairs = {}
     for name, values in section.items():
+        if not isinstance(values, Mapping):
+            raise ParameterError(f"material.{name} = {values!r} must be a mapping: a solid needs {sorted(SOLID_KEYS)}, "
+                                 f"a pair {sorted(PAIR_KEYS)}")
         values = dict(values)
         keys = set(values)
         if keys <= SOLID_KEYS | {"name"} and keys & SOLID_KEYS:
@@ -201,11 +224,14 @@ def materials_from_config(section) -> MaterialTable:
                 f"material.{name} has keys {sorted(keys)}: a solid needs {sorted(SOLID_KEYS)}, a pair {sorted(PAIR_KEYS)}"
             )
     solids = [m.name for m in table.materials]
+    pair_solids = {}
     for name, values in pairs.items():
         split = [(name[:k], name[k + 1 :]) for k in range(1, len(name) - 1) if name[k] == "_"]
         match = [(a, b) for a, b in split if a in solids and b in solids]
         if not match:
             raise ParameterError(f"material.{name}: a pair must be named <solid>_<solid> with solids from {solids}")
-        a, b = match[0]
+        a, b = pair_solids[name] = match[0]
         table.set_pair(a, b, ContactPair(name, values["restitution"], values["static_friction"], values["rolling_friction"]))
+    check_pair_names(table.extensions, pair_solids)
     return table
+

@@ -1,23 +1,39 @@
 """Run one scene end to end: validate, simulate, measure, write results.json, final_state.npz and run.rrd.
 
-Used by the CLI's ``simulate`` task and by calibration/diagnosis, which run many scenes.
+Used by the CLI's ``simulate`` task and by calibration/diagnosis, which run many scenes. How a run
+that does not end well is reported (refused, incomplete, interrupted, an output not written):
+docs/errors.md.
 """
 
 from __future__ import annotations
 
+import inspect
 import json
 import os
 import sys
 import time
+from collections.abc import Mapping
 from pathlib import Path
 
 import numpy as np
 
 from . import __version__
+from .errors import Interrupted, OutputError, UserError, message_of
+from .interrupts import stop_on_signals
 from .io.jsonable import json_ready
-from .materials import materials_from_config
+from .materials import check_count, check_flag, check_range, materials_from_config
 from .scenes import RunContext, SceneResult, load_scene
 from .simulation import DEFAULT_RAYLEIGH_FRACTION, SimulationBlowUp, validate_rayleigh_fraction
+
+MAX_SEED = 2**63 - 1
+"""Largest seed: it must fit a 64-bit integer (the result store's, NumPy's seed sequence takes any)."""
+
+NOT_FINISHED = "not finished: the run is still going, or it was killed before it could record its end"
+"""The ``error`` of the results.json a run writes when it starts (rewritten when it ends)."""
+
+RUNNER_SOLVER_KEYS = {"skin_fraction": "Verlet skin / largest sphere radius, > 0",
+                      "max_speed_m_s": "a particle faster than this [m/s] stops the run as blown up, > 0"}
+"""``solver`` settings the runner reads itself; the others are the solver's keyword arguments."""
 
 
 class Progress:
@@ -44,14 +60,100 @@ class Progress:
         self.last, self.last_steps = now, sim.steps
 
 
-def _check_writable(output_dir: Path):
+def check_seed(seed) -> int:
+    """``seed`` as an int: a whole number in [0, :data:`MAX_SEED`] (not a float, bool or text)."""
+    seed = check_count("seed", seed, minimum=0)
+    if seed > MAX_SEED:
+        raise UserError(f"seed = {seed} is outside the allowed range [0, 2^63 - 1]")
+    return seed
+
+
+def check_device(device) -> str:
+    """``device`` if Warp can run on it here ("cpu", "cuda", "cuda:<n>"), else :class:`UserError`
+    listing the devices there are."""
+    if device == "cpu":  # always there; no need to start Warp to know
+        return device
+    import warp as wp
+
+    available = [d.alias for d in wp.get_devices()]
+    if any(name.startswith("cuda") for name in available):
+        available.insert(1, "cuda")
+    if not isinstance(device, str) or device not in available:
+        gpu = "" if "cuda" in available else " (no CUDA GPU or driver was found on this machine)"
+        raise UserError(f"device = {device!r} is not available here; devices: {available}{gpu}")
+    return device
+
+
+def check_solver(solver) -> tuple[float, dict]:
+    """(max_speed_m_s, solver options) from the ``solver`` settings, each checked: the runner's own
+    (:data:`RUNNER_SOLVER_KEYS`) and the keyword arguments of :class:`fjfsim.solver.Solver`, a flag
+    where its default is a bool and a whole number where it is an int."""
+    from .solver import Solver
+
+    if solver is None:
+        solver = {}
+    if not isinstance(solver, Mapping):
+        raise UserError(f"solver = {solver!r} must be a mapping of solver settings")
+    engine = {name: p.default for name, p in inspect.signature(Solver).parameters.items()
+              if p.default is not inspect.Parameter.empty and name not in ("gravity", "skin")}
+    options = dict(solver)
+    unknown = sorted(set(options) - set(RUNNER_SOLVER_KEYS) - set(engine))
+    if unknown:
+        raise UserError(f"solver.{unknown[0]} is not a solver setting; settings: {sorted({*RUNNER_SOLVER_KEYS, *engine})}")
+    max_speed = check_range("solver.max_speed_m_s", options.pop("max_speed_m_s", 50.0), 0.0, low_open=True)
+    if options.get("skin_fraction") is not None:
+        options["skin_fraction"] = check_range("solver.skin_fraction", options["skin_fraction"], 0.0, low_open=True)
+    for name, value in options.items():
+        default = engine.get(name)
+        if isinstance(default, bool):
+            options[name] = check_flag(f"solver.{name}", value)
+        elif isinstance(default, int):
+            options[name] = check_count(f"solver.{name}", value)
+    return max_speed, options
+
+
+def check_settings(*, seed, device, rayleigh_fraction, solver, rerun, final_state, log_interval_s,
+                   progress_interval_s) -> dict:
+    """The run settings every task shares (``seed``, ``device``, ``timestep``, ``solver``, ``output``),
+    checked and normalised (``solver`` split into ``max_speed_m_s`` and the solver options);
+    :class:`UserError` naming the first bad one."""
+    max_speed, options = check_solver(solver)
+    return {
+        "seed": check_seed(seed),
+        "device": check_device(device),
+        "rayleigh_fraction": validate_rayleigh_fraction(rayleigh_fraction),
+        "max_speed_m_s": max_speed,
+        "solver": options,
+        "rerun": check_flag("output.rerun", rerun),
+        "final_state": check_flag("output.final_state", final_state),
+        "log_interval_s": check_range("output.log_interval_s", log_interval_s, 0.0, low_open=True),
+        "progress_interval_s": check_range("output.progress_interval_s", progress_interval_s, 0.0),
+    }
+
+
+def check_writable(folder: Path, key: str = "hydra.run.dir") -> Path:
+    """Create ``folder`` if need be and write a file into it; :class:`UserError` naming the setting
+    ``key`` if that fails (checked before a run, not found out when its results are due)."""
+    folder = Path(folder)
     try:
-        output_dir.mkdir(parents=True, exist_ok=True)
-        probe = output_dir / ".fjfsim-write-test"
+        folder.mkdir(parents=True, exist_ok=True)
+        probe = folder / ".fjfsim-write-test"
         probe.write_text("")
         probe.unlink()
     except OSError as exc:
-        raise ValueError(f"output directory {output_dir} is not writable: {exc}") from None
+        raise UserError(f"{key}: the folder {folder} cannot be written ({exc.strerror or exc}); choose another") from None
+    return folder
+
+
+def _write_json(path: Path, data: dict) -> None:
+    """Write ``data`` to ``path`` atomically (a temporary file, then a rename); OutputError if it cannot."""
+    tmp = path.with_name(path.name + ".tmp")
+    try:
+        tmp.write_text(json.dumps(data, indent=2, allow_nan=False))
+        os.replace(tmp, path)
+    except OSError as exc:
+        tmp.unlink(missing_ok=True)
+        raise OutputError(f"cannot write {path}: {exc.strerror or exc}", data) from None
 
 
 def write_final_state_of(sim, path: Path, metadata: dict):
@@ -92,48 +194,93 @@ def run_scene(
 ) -> dict:
     """Run ``scene`` and write its outputs into ``output_dir``; returns the results dict.
 
-    Bad input raises ValueError/KeyError before anything is simulated.  A
-    blown-up or interrupted run still writes a valid results.json with
-    ``complete: false`` (and re-raises KeyboardInterrupt).
+    * Bad input raises :class:`~fjfsim.errors.UserError` naming the setting, before anything is
+      simulated or written (a scene's ValueError, KeyError or TypeError from its checks too).
+    * Then results.json is written at once, with ``complete: false`` and the resolved config, and
+      rewritten last, when final_state.npz and run.rrd are done: a run killed on the way leaves a
+      results.json that says it did not finish.
+    * A blown-up run ends with ``complete: false`` and the reason in ``error``; so does an
+      interrupted one (Ctrl-C, or a stop signal: :mod:`fjfsim.interrupts`), which then re-raises,
+      and one whose scene raised, which re-raises too.
+    * An output that cannot be written (final_state.npz, run.rrd, results.json itself) raises
+      :class:`~fjfsim.errors.OutputError` holding the results, after writing what can be written:
+      a finished measurement is in results.json even when final_state.npz could not be written.
     """
+    with stop_on_signals():
+        output_dir = Path(output_dir)
+        instance, ctx, rerun, final_state = _prepare(
+            scene, scene_params, material, output_dir, seed=seed, device=device,
+            rayleigh_fraction=rayleigh_fraction, solver=solver, rerun=rerun, log_interval_s=log_interval_s,
+            final_state=final_state, progress_interval_s=progress_interval_s)
+        return _run(instance, ctx, scene, output_dir, rerun=rerun, final_state=final_state,
+                    resolved_config=resolved_config)
+
+
+def _prepare(scene, scene_params, material, output_dir, *, seed, device, rayleigh_fraction, solver, rerun,
+             log_interval_s, final_state, progress_interval_s):
+    """Every check of :func:`run_scene`; the scene instance and its context, or UserError."""
+    try:
+        settings = check_settings(seed=seed, device=device, rayleigh_fraction=rayleigh_fraction, solver=solver,
+                                  rerun=rerun, final_state=final_state, log_interval_s=log_interval_s,
+                                  progress_interval_s=progress_interval_s)
+        materials = materials_from_config(material)
+        scene_cls = load_scene(scene)
+        ctx = RunContext(
+            materials=materials,
+            rayleigh_fraction=settings["rayleigh_fraction"],
+            seed=settings["seed"],
+            device=device,
+            output_dir=output_dir,
+            recorder=None,
+            progress=Progress(settings["progress_interval_s"]),
+            max_speed_m_s=settings["max_speed_m_s"],
+            log_interval_s=settings["log_interval_s"],
+            solver_options=settings["solver"],
+        )
+        instance = scene_cls(scene_params, ctx)  # validates
+    except UserError:
+        raise
+    except (ValueError, KeyError, TypeError) as exc:
+        raise UserError(message_of(exc)) from exc
+    check_writable(output_dir)
+    return instance, ctx, settings["rerun"], settings["final_state"]
+
+
+def _run(instance, ctx, scene, output_dir, *, rerun, final_state, resolved_config) -> dict:
     from .io.recording import make_recorder
 
-    output_dir = Path(output_dir)
-    materials = materials_from_config(material)
-    validate_rayleigh_fraction(rayleigh_fraction)
-    scene_cls = load_scene(scene)
-    solver = dict(solver or {})
-    _check_writable(output_dir)
-    ctx = RunContext(
-        materials=materials,
-        rayleigh_fraction=rayleigh_fraction,
-        seed=int(seed),
-        device=device,
-        output_dir=output_dir,
-        recorder=None,
-        progress=Progress(progress_interval_s),
-        max_speed_m_s=float(solver.pop("max_speed_m_s", 50.0)),
-        log_interval_s=float(log_interval_s),
-        solver_options=solver,
-    )
-    instance = scene_cls(scene_params, ctx)  # validates
-    recorder = ctx.recorder = make_recorder(output_dir / "run.rrd", enabled=bool(rerun))
+    header = {"scene": scene, "seed": ctx.seed, "complete": False, "error": NOT_FINISHED, "device": ctx.device,
+              "fjfsim_version": __version__}
+    config = {} if resolved_config is None else {"config": json_ready(resolved_config)}
+    _write_json(output_dir / "results.json", header | config)
+    try:
+        ctx.recorder = make_recorder(output_dir / "run.rrd", enabled=rerun)
+    except Exception as exc:  # noqa: BLE001 - Rerun raises RuntimeError for a full disk
+        raise OutputError(f"cannot write {output_dir / 'run.rrd'}: {_reason(exc)}", header) from None
     t0 = time.perf_counter()
-    interrupted = False
+    stop = None
     try:
         result = instance.run()
     except SimulationBlowUp as exc:
         result = SceneResult({}, getattr(instance, "simulation", None), complete=False, error=str(exc))
-    except KeyboardInterrupt:
-        interrupted = True
-        result = SceneResult({}, getattr(instance, "simulation", None), complete=False, error="interrupted (Ctrl-C)")
+    except KeyboardInterrupt as exc:
+        stop = exc
+        reason = str(exc) if isinstance(exc, Interrupted) else "interrupted (Ctrl-C)"
+        result = SceneResult({}, getattr(instance, "simulation", None), complete=False, error=reason)
+    except Exception as exc:  # noqa: BLE001 - recorded, then re-raised: a scene's bug still gets its traceback
+        stop = exc
+        result = SceneResult({}, getattr(instance, "simulation", None), complete=False,
+                             error=f"{type(exc).__name__}: {message_of(exc)}")
     wall = time.perf_counter() - t0
     sim = result.simulation if result.simulation is not None else ctx.simulation
+    output_errors = {}
     if sim is not None:
-        ctx.record(sim, force=True)
+        try:
+            ctx.record(sim, force=True)
+        except Exception as exc:  # noqa: BLE001 - a frame lost is reported, not fatal
+            output_errors["recording_error"] = f"{type(exc).__name__}: {exc}"
     results = {
-        "scene": scene,
-        "seed": int(seed),
+        **header,
         "complete": bool(result.complete),
         "error": result.error,
         "n_particles": int(sim.model.n_bodies) if sim is not None else 0,  # simulated (inserted) in all
@@ -143,19 +290,38 @@ def run_scene(
         "steps": int(sim.steps) if sim is not None else 0,
         "time_step_s": float(sim.dt) if sim is not None else None,
         "sphere_steps_per_s": (sim.sphere_steps / wall) if sim is not None and wall > 0 else 0.0,
-        "device": device,
-        "fjfsim_version": __version__,
         **(result.measurement if result.complete else {}),
     }
-    if resolved_config is not None:
-        results["config"] = resolved_config
-    results = json_ready(results)
+    results = json_ready(results | config)
+    try:  # the measurement first: a nearly full disk still takes these few kB
+        _write_json(output_dir / "results.json", results)
+    except OutputError as exc:
+        output_errors["results_error"] = str(exc)
     if sim is not None and final_state:
-        write_final_state_of(sim, output_dir / "final_state.npz", {"scene": scene, "seed": int(seed), "sim_time_s": sim.time})
-    recorder.close()
-    tmp = output_dir / "results.json.tmp"
-    tmp.write_text(json.dumps(results, indent=2, allow_nan=False))
-    os.replace(tmp, output_dir / "results.json")
-    if interrupted:
-        raise KeyboardInterrupt
+        path = output_dir / "final_state.npz"
+        partial = output_dir / "final_state.partial.npz"  # renamed when whole: a killed run leaves no torn file
+        try:
+            write_final_state_of(sim, partial, {"scene": scene, "seed": ctx.seed, "sim_time_s": sim.time})
+            os.replace(partial, path)
+        except (OSError, ValueError) as exc:
+            partial.unlink(missing_ok=True)
+            output_errors["final_state_error"] = f"cannot write {path}: {_reason(exc)}"
+    try:
+        ctx.recorder.close()
+    except Exception as exc:  # noqa: BLE001 - what Rerun raises when it cannot write
+        output_errors["recording_error"] = f"cannot finish {output_dir / 'run.rrd'}: {_reason(exc)}"
+    if output_errors:  # recorded last, beside the measurement
+        results = json_ready(results | {k: v for k, v in output_errors.items() if k != "results_error"})
+        try:
+            _write_json(output_dir / "results.json", results)
+        except OutputError:
+            pass  # results_error says so
+    if stop is not None:
+        raise stop
+    if output_errors:
+        raise OutputError("; ".join(output_errors.values()), results)
     return results
+
+
+def _reason(exc: BaseException) -> str:
+    return (exc.strerror if isinstance(exc, OSError) else None) or str(exc)

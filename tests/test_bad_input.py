@@ -1,11 +1,25 @@
-"""Non-physical input stops before simulating, naming the parameter and its range; blow-ups stop cleanly."""
+"""Non-physical input stops before simulating, naming the parameter and its range; blow-ups stop cleanly;
+a run that cannot finish says so in results.json; a stop signal ends a run and its workers cleanly."""
+
+import errno
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
 
 import numpy as np
 import pytest
 
 from fjfsim import shapes
+from fjfsim.errors import Interrupted, OutputError, UserError
+from fjfsim.interrupts import stop_on_signals
 from fjfsim.materials import ParameterError, materials_from_config, paper_calibrated_materials
 from fjfsim.model import ModelBuilder
+from fjfsim.runner import run_scene
+from fjfsim.scenes import Scene, SceneResult
 from fjfsim.simulation import Simulation, SimulationBlowUp, time_step
 from fjfsim.solver import Solver
 
@@ -29,6 +43,7 @@ PAPER = {
         ("fjf_fjf.static_friction", -0.1, "material.fjf_fjf.static_friction = -0.1 is outside the allowed range [0, inf)"),
         ("fjf_steel.rolling_friction", float("nan"), "material.fjf_steel.rolling_friction"),
         ("fjf.density", "heavy", "material.fjf.density = 'heavy' is not a number"),
+        ("fjf.density", True, "material.fjf.density = True is not a number"),  # float(True) would be 1 kg/m^3
     ],
 )
 def test_non_physical_material_is_rejected_with_its_name_and_range(path, value, fragment):
@@ -47,6 +62,29 @@ def test_material_config_structure_errors():
         materials_from_config({**PAPER, "fjf_rubber": {"restitution": 0.5, "static_friction": 0.5, "rolling_friction": 0.0}})
     with pytest.raises(ParameterError, match="has keys"):
         materials_from_config({**PAPER, "fjf": {"density": 800.0, "colour": "red"}})
+    with pytest.raises(ParameterError, match="material.fjf = 3 must be a mapping"):
+        materials_from_config({**PAPER, "fjf": 3})
+    with pytest.raises(ParameterError, match="must be a mapping of solids"):
+        materials_from_config([1, 2])
+
+
+@pytest.mark.parametrize(
+    "pair, fragment",
+    [
+        ("steel_fjf", "extension.cohesion.pairs.steel_fjf: the material calls this pair 'fjf_steel'"),
+        ("fjf_rubber", "extension.cohesion.pairs.fjf_rubber: the material has no contact pair 'fjf_rubber'"),
+        ("fjf_stel", "no contact pair 'fjf_stel'; its pairs: ['fjf_fjf', 'fjf_steel']"),
+    ],
+)
+def test_per_pair_extension_override_must_name_a_pair_of_the_material(pair, fragment):
+    """An override for a pair the material does not have would be silently unused."""
+    cohesion = {"cohesion": {"energy_density": 1e4, "pairs": {pair: {"energy_density": 5e4}}}}
+    with pytest.raises(ParameterError) as err:
+        materials_from_config({**PAPER, "extensions": cohesion})
+    assert fragment in str(err.value)
+    named = {"cohesion": {"energy_density": 1e4, "pairs": {"fjf_steel": {"energy_density": 5e4}}}}
+    setting = materials_from_config({**PAPER, "extensions": named}).extensions[0]
+    assert setting.values_for("fjf_steel")["energy_density"] == 5e4
 
 
 def test_any_pair_a_config_defines_is_used():
@@ -87,3 +125,190 @@ def test_blown_up_simulation_stops_with_step_time_particle_and_keeps_last_valid_
     assert np.isfinite(sim.body("position")).all() and np.isfinite(sim.body("velocity")).all()
     assert np.linalg.norm(sim.body("velocity"), axis=1).max() <= 20.0
     assert sim.steps % 10 == 0 and sim.steps < err.value.step  # rolled back to the last checked state
+
+
+# -- run settings: refused before anything is simulated or written -----------------------------------
+
+
+@pytest.mark.parametrize(
+    "setting, value, fragment",
+    [
+        ("seed", 1.5, "seed = 1.5 must be a whole number >= 0"),  # int() would run seed 1
+        ("seed", True, "seed = True must be a whole number"),
+        ("seed", "x", "seed = 'x' must be a whole number"),
+        ("seed", None, "seed = None must be a whole number"),
+        ("seed", -1, "seed = -1 must be a whole number >= 0"),
+        ("seed", 2**64, "seed = 18446744073709551616 is outside the allowed range [0, 2^63 - 1]"),
+        ("device", "banana", "device = 'banana' is not available here; devices: ['cpu'"),
+        ("device", "cuda:99", "device = 'cuda:99' is not available here"),
+        ("solver", {"skin_fraction": 0}, "solver.skin_fraction = 0 is outside the allowed range (0, inf)"),
+        ("solver", {"skin_fraction": -0.25}, "solver.skin_fraction = -0.25 is outside"),
+        ("solver", {"max_speed_m_s": 0}, "solver.max_speed_m_s = 0 is outside"),
+        ("solver", {"parallel_contact_damping": "yes"}, "solver.parallel_contact_damping = 'yes' must be true or false"),
+        ("solver", {"skin": 0.01}, "solver.skin is not a solver setting; settings: ["),
+        ("rerun", "maybe", "output.rerun = 'maybe' must be true or false"),  # bool("maybe") is True
+        ("final_state", 1, "output.final_state = 1 must be true or false"),
+        ("log_interval_s", 0, "output.log_interval_s = 0 is outside the allowed range (0, inf)"),
+        ("log_interval_s", -0.05, "output.log_interval_s = -0.05 is outside"),
+        ("progress_interval_s", -1, "output.progress_interval_s = -1 is outside the allowed range [0, inf)"),
+    ],
+)
+def test_bad_run_setting_is_refused_naming_it_before_anything_is_written(tmp_path, setting, value, fragment):
+    with pytest.raises(UserError) as err:
+        run_scene("impact", {}, PAPER, tmp_path / "run", **{setting: value})
+    assert fragment in str(err.value)
+    assert not (tmp_path / "run").exists()
+
+
+# -- what a run writes when it does not end well -------------------------------------------------------
+
+
+class ProbeScene(Scene):
+    """One falling sphere; reads results.json while it runs, then finishes, is interrupted or crashes
+    (``params["then"]``)."""
+
+    name = "probe"
+
+    def run(self):
+        ctx = self.context
+        seen = json.loads((ctx.output_dir / "results.json").read_text())
+        b = ModelBuilder(ctx.materials)
+        b.add_clump(shapes.sphere(0.01), "fjf", (0.0, 0.0, 0.1))
+        sim = ctx.make_simulation(b)
+        sim.step(10)
+        if self.params["then"] == "interrupt":
+            raise Interrupted(signal.SIGTERM)
+        if self.params["then"] == "crash":
+            raise RuntimeError("a bug in the scene")
+        return SceneResult({"height_m": float(sim.body("position")[0, 2]), "seen_while_running": seen}, sim)
+
+
+@pytest.fixture
+def probe_scene(monkeypatch):
+    monkeypatch.setattr("fjfsim.runner.load_scene", lambda name: ProbeScene)
+
+
+def _results(folder: Path) -> dict:
+    return json.loads((folder / "results.json").read_text())
+
+
+def test_results_json_is_written_at_start_incomplete_with_the_config_and_last_with_the_measurement(tmp_path, probe_scene):
+    results = run_scene("probe", {"then": "finish"}, PAPER, tmp_path, rerun=False, resolved_config={"seed": 0})
+    seen = results["seen_while_running"]
+    assert seen["complete"] is False and "not finished" in seen["error"] and seen["config"] == {"seed": 0}
+    final = _results(tmp_path)
+    assert final["complete"] is True and final["error"] is None and 0.09 < final["height_m"] < 0.1
+    assert (tmp_path / "final_state.npz").is_file() and not list(tmp_path.glob("*.partial.npz"))
+
+
+@pytest.mark.parametrize("then, raised, error", [("interrupt", Interrupted, "interrupted by SIGTERM"),
+                                                 ("crash", RuntimeError, "RuntimeError: a bug in the scene")])
+def test_a_run_stopped_on_the_way_says_so_and_reraises(tmp_path, probe_scene, then, raised, error):
+    with pytest.raises(raised):
+        run_scene("probe", {"then": then}, PAPER, tmp_path)
+    results = _results(tmp_path)
+    assert results["complete"] is False and results["error"] == error and results["steps"] == 10
+    assert "height_m" not in results and (tmp_path / "final_state.npz").is_file()
+    verify = subprocess.run([sys.executable, "-m", "rerun", "rrd", "verify", str(tmp_path / "run.rrd")],
+                            capture_output=True, text=True)
+    assert verify.returncode == 0, verify.stderr
+
+
+def test_a_final_state_that_cannot_be_written_keeps_the_measurement(tmp_path, probe_scene, monkeypatch):
+    def full_disk(*args, **kwargs):
+        raise OSError(errno.ENOSPC, "No space left on device")
+
+    monkeypatch.setattr("fjfsim.runner.write_final_state_of", full_disk)
+    with pytest.raises(OutputError, match="final_state.npz: No space left on device") as err:
+        run_scene("probe", {"then": "finish"}, PAPER, tmp_path, rerun=False)
+    results = _results(tmp_path)
+    assert results["complete"] is True and "height_m" in results and "No space" in results["final_state_error"]
+    assert err.value.results["height_m"] == results["height_m"]
+    assert not list(tmp_path.glob("final_state*"))
+
+
+def test_a_full_disk_at_the_start_stops_before_simulating(tmp_path, probe_scene, monkeypatch):
+    write_text = Path.write_text
+
+    def full_for_results(path, *args, **kwargs):
+        if path.name.startswith("results.json"):
+            raise OSError(errno.ENOSPC, "No space left on device")
+        return write_text(path, *args, **kwargs)
+
+    monkeypatch.setattr(Path, "write_text", full_for_results)
+    monkeypatch.setattr(ProbeScene, "run", lambda self: pytest.fail("simulated although nothing could be recorded"))
+    with pytest.raises(OutputError, match="results.json: No space left on device"):
+        run_scene("probe", {"then": "finish"}, PAPER, tmp_path, rerun=False)
+    assert not list(tmp_path.iterdir())
+
+
+# -- stop signals -------------------------------------------------------------------------------------
+
+
+def test_a_stop_signal_raises_interrupted_once_and_the_old_handlers_come_back():
+    """The first signal stops the run; one arriving while it writes its results must not cut that short."""
+    before = signal.getsignal(signal.SIGTERM)
+    with pytest.raises(Interrupted) as err:
+        with stop_on_signals():
+            try:
+                os.kill(os.getpid(), signal.SIGTERM)
+                time.sleep(5)
+            finally:  # the clean-up: a second signal is ignored
+                os.kill(os.getpid(), signal.SIGHUP)
+                time.sleep(0.05)
+    assert err.value.signum == signal.SIGTERM and err.value.exit_status == 143 and str(err.value) == "interrupted by SIGTERM"
+    assert signal.getsignal(signal.SIGTERM) is before
+
+
+# -- task settings -------------------------------------------------------------------------------------
+
+
+def _run_task(out: Path, *overrides):
+    """A task run in this process as the fjfsim command runs it (its Hydra config set, output into ``out``)."""
+    from hydra import compose, initialize_config_module
+    from hydra.core.hydra_config import HydraConfig
+    from omegaconf import open_dict
+
+    from fjfsim.config_search import register_search_path
+    from fjfsim.tasks import run_task
+
+    register_search_path()
+    with initialize_config_module(config_module="fjfsim.configs", version_base="1.3"):
+        cfg = compose(config_name="config", overrides=list(overrides), return_hydra_config=True)
+    with open_dict(cfg):
+        cfg.hydra.runtime.output_dir = str(out)
+    HydraConfig.instance().set_config(cfg)
+    return run_task(cfg)
+
+
+SYNTHETIC_CALIBRATION = ("task=calibrate", "+scene=repose", "calibration.simulator=synthetic", "calibration.store=null",
+                         "calibration.material_dir=null")
+
+
+@pytest.mark.parametrize(
+    "override, fragment",
+    [
+        ("calibration.material_name=../../escaped", "calibration.material_name = '../../escaped' must be a plain name"),
+        ("calibration.retry_failed=maybe", "calibration.retry_failed = 'maybe' must be true or false"),
+        ("calibration.observable=angle_of_repose", "calibration.observable = 'angle_of_repose' is not what scene "
+                                                   "'repose' measures; its observables: ['angle_of_repose_deg'"),
+        ("calibration.n_jobs=1.5", "calibration.n_jobs = 1.5 must be a whole number >= 1"),
+        ("seed=1.5", "seed = 1.5 must be a whole number >= 0"),  # every task: int(cfg.seed) would calibrate seed 1
+    ],
+)
+def test_a_bad_calibration_setting_is_refused_before_any_simulation(tmp_path, override, fragment):
+    with pytest.raises(UserError) as err:
+        _run_task(tmp_path / "out", *SYNTHETIC_CALIBRATION, override)
+    assert fragment in str(err.value)
+    assert not (tmp_path / "out").exists() and not list(tmp_path.rglob("escaped*"))
+
+
+def test_collect_refuses_a_value_the_runs_did_not_measure(tmp_path):
+    job = tmp_path / "sweep" / "0"
+    job.mkdir(parents=True)
+    (job / "results.json").write_text(json.dumps({"scene": "impact", "complete": True, "restitution_measured": 0.3}))
+    with pytest.raises(UserError, match=r"task.value = 'restitution' is not a number the runs measured; "
+                                        r"numbers: \['restitution_measured'\]"):
+        _run_task(tmp_path / "c", "task=collect", f"task.dir={tmp_path / 'sweep'}", "task.value=restitution")
+    with pytest.raises(UserError, match="task.dir is not set"):
+        _run_task(tmp_path / "c", "task=collect")

@@ -1,6 +1,7 @@
 """The ``fjfsim`` command end to end: outputs of a run, errors for bad input, scenes from outside the repository."""
 
 import json
+import signal
 import subprocess
 import sys
 
@@ -61,8 +62,8 @@ def test_material_override_reaches_the_simulation(tmp_path):
 )
 def test_bad_parameter_stops_before_simulating(tmp_path, override, message):
     proc = fjfsim("+scene=incline", override, f"hydra.run.dir={tmp_path / 'x'}", cwd=tmp_path, check=False)
-    assert proc.returncode != 0
-    assert message in proc.stderr
+    assert proc.returncode == 2
+    assert message in proc.stderr and "Traceback" not in proc.stderr
     assert not (tmp_path / "x" / "results.json").exists() and not (tmp_path / "x" / "run.rrd").exists()
 
 
@@ -72,16 +73,53 @@ def test_unknown_scene_lists_the_choices(tmp_path):
     assert "impact" in proc.stderr and "incline" in proc.stderr
 
 
-def test_misspelled_key_is_a_hydra_error(tmp_path):
+def test_misspelled_key_is_a_hydra_error_and_bad_input(tmp_path):
     proc = fjfsim("+scene=impact", "scene.impact_sped_m_s=2", cwd=tmp_path, check=False)
-    assert proc.returncode != 0 and "impact_sped_m_s" in proc.stderr
+    assert proc.returncode == 2 and "impact_sped_m_s" in proc.stderr
 
 
-def test_unwritable_output_directory_is_reported(tmp_path):
+def _lines(stderr: str) -> list[str]:
+    """stderr without Warp's note that this machine has no CUDA driver."""
+    return [line for line in stderr.splitlines() if line.strip() and not line.startswith("Warp CUDA")]
+
+
+def test_unwritable_output_directory_is_refused_on_one_line(tmp_path):
     blocker = tmp_path / "file"
     blocker.write_text("not a directory")
     proc = fjfsim("+scene=impact", f"hydra.run.dir={blocker / 'run'}", cwd=tmp_path, check=False)
-    assert proc.returncode != 0
+    assert proc.returncode == 2
+    assert _lines(proc.stderr) == [f"error: hydra.run.dir: the folder {blocker / 'run'} cannot be written "
+                                   "(Not a directory); choose another"]
+
+
+def test_a_blown_up_run_is_incomplete_and_exits_3(tmp_path):
+    """The roll scene's sphere starts at 0.5 m/s, beyond a 0.1 m/s speed limit: blown up at the first check."""
+    out = tmp_path / "run"
+    proc = fjfsim("+scene=roll", "solver.max_speed_m_s=0.1", "output.rerun=false", f"hydra.run.dir={out}",
+                  cwd=tmp_path, check=False)
+    assert proc.returncode == 3, proc.stderr
+    results = json.loads((out / "results.json").read_text())
+    assert results["complete"] is False and "blew up" in results["error"]
+    assert _lines(proc.stderr)[-1].startswith("incomplete: roll: ") and "blew up" in _lines(proc.stderr)[-1]
+    assert json.loads((out / "error.json").read_text())["exit_status"] == 3
+
+
+def test_a_refused_job_does_not_stop_the_sweep_and_collect_lists_it(tmp_path):
+    """Job 0's seed is refused: job 1 still runs, the sweep exits 2 and lists job 0; collect keeps both."""
+    sweep = tmp_path / "sweep"
+    proc = fjfsim("-m", "+scene=impact", "seed=x,3", "hydra/launcher=basic", "output.rerun=false",
+                  "output.final_state=false", f"hydra.sweep.dir={sweep}", cwd=tmp_path, check=False)
+    assert proc.returncode == 2, proc.stderr
+    assert json.loads((sweep / "0" / "error.json").read_text())["exit_status"] == 2
+    assert json.loads((sweep / "1" / "results.json").read_text())["complete"] is True
+    assert "multirun: 1 of 2 jobs failed" in proc.stderr and "seed = 'x' must be a whole number" in proc.stderr
+    collected = fjfsim("task=collect", f"task.dir={sweep}", f"hydra.run.dir={tmp_path / 'c'}", cwd=tmp_path)
+    assert f"failed: {sweep / '0'}: status 2: seed = 'x'" in collected.stderr
+    import csv
+
+    with open(tmp_path / "c" / "results.csv") as f:
+        rows = {r["seed"]: r for r in csv.DictReader(f)}
+    assert rows["x"]["status"] == "failed" and rows["3"]["status"] == "complete"
 
 
 THIRD_PARTY_SCENE = '''
@@ -123,8 +161,10 @@ def test_third_party_scene_plugin_runs_through_the_cli(tmp_path):
     assert 0.009 < results["rest_height_m"] < 0.012  # lying on its side: about half the width
 
 
-def test_ctrl_c_leaves_incomplete_results_and_a_readable_recording(tmp_path):
-    import signal
+@pytest.mark.parametrize("signum", [signal.SIGINT, signal.SIGTERM])
+def test_a_stop_signal_leaves_incomplete_results_and_a_readable_recording(tmp_path, signum):
+    """Ctrl-C, or SIGTERM (a cluster's cancel or time limit): results.json says complete: false, run.rrd
+    verifies, and the exit status is 128 + the signal's number."""
     import time
 
     out = tmp_path / "run"
@@ -135,10 +175,11 @@ def test_ctrl_c_leaves_incomplete_results_and_a_readable_recording(tmp_path):
         assert time.time() < deadline and proc.poll() is None, proc.communicate()
         time.sleep(0.2)
     time.sleep(1.0)
-    proc.send_signal(signal.SIGINT)
+    proc.send_signal(signum)
     proc.communicate(timeout=60)
+    assert proc.returncode == 128 + signum
     results = json.loads((out / "results.json").read_text())
-    assert results["complete"] is False and "interrupted" in results["error"]
+    assert results["complete"] is False and results["error"] == f"interrupted by {signal.Signals(signum).name}"
     assert 0 < results["sim_time_s"] < 100
     verify = subprocess.run([sys.executable, "-m", "rerun", "rrd", "verify", str(out / "run.rrd")], capture_output=True, text=True)
     assert verify.returncode == 0, verify.stderr

@@ -268,3 +268,12 @@ def test_recording_cost_fits_a_repose_run(tmp_path):
     assert bytes_per_sphere_frame < 20.0  # positions 12 B + colour 4 B, before LZ4
     assert shortest_interval_s <= REPOSE_FRAME_INTERVAL_S
     assert logging_wall_s <= 0.1 * run_wall_s
+
+
+def test_a_recording_not_written_whole_is_reported_when_closed(tmp_path, monkeypatch):
+    """Rerun only logs a write that fails (a full disk) and the file then lacks its footer: close() says so."""
+    recorder = RerunRecorder(tmp_path / "run.rrd")
+    recorder.log_scalar("kinetic_energy", 0.0, 1.0)
+    monkeypatch.setattr(recorder._stream, "disconnect", lambda: None)  # as if the footer could not be written
+    with pytest.raises(OSError, match="was not written whole"):
+        recorder.close()

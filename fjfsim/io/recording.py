@@ -24,6 +24,7 @@ Times are simulated seconds on the ``sim_time`` timeline; lengths are metres.
 from __future__ import annotations
 
 import time
+import warnings
 from abc import ABC, abstractmethod
 from collections.abc import Mapping
 from pathlib import Path
@@ -193,7 +194,8 @@ class RerunRecorder(Recorder):
     The file is flushed at least every ``flush_interval_s`` of wall-clock time, so a
     run that dies without `close` (killed, out of memory) leaves a readable file
     holding all but the last interval; ``rerun rrd verify --check-footers false``
-    accepts it.  `close` also writes the RRD footer.
+    accepts it.  `close` also writes the RRD footer, and raises OSError if the file
+    was not written whole (Rerun itself only logs a failed write, e.g. a full disk).
 
     Args:
         path: the ``.rrd`` file to write [created with its parent folders, overwritten].
@@ -362,11 +364,29 @@ class RerunRecorder(Recorder):
         self._last_flush = time.monotonic()
 
     def close(self) -> None:
+        """Finish the file (flush, write the RRD footer); OSError if it was not written whole (a full
+        disk), which Rerun reports only in its log."""
         if self._stream is None:
             return
-        self.flush()
-        self._stream.disconnect()  # finishes the file: writes the RRD footer
-        self._stream = None
+        try:
+            self.flush()
+        finally:
+            stream, self._stream = self._stream, None
+            stream.disconnect()  # finishes the file: writes the RRD footer
+        self._check_written()
+
+    def _check_written(self) -> None:
+        """Raise OSError if the file cannot be read back or has no footer (a truncated file warns when opened)."""
+        from rerun.chunk import RrdReader
+
+        with warnings.catch_warnings(record=True) as caught:
+            warnings.simplefilter("always")
+            try:
+                RrdReader(self.path)
+            except Exception as exc:  # noqa: BLE001 - whatever the reader raises for a damaged file
+                raise OSError(f"{self.path} cannot be read back: {exc}") from None
+        if caught:
+            raise OSError(f"{self.path} was not written whole (no RRD footer; is the disk full?)")
 
     def _live(self) -> rr.RecordingStream:
         if self._stream is None:

@@ -7,25 +7,31 @@ calibration.json, calibration.md (tables and plots per phase) and the calibrated
 ``<material_name>.yaml`` into Hydra's run dir, and the material also into ``calibration.material_dir``:
 by default ("user") the ``material/`` folder of the user config folder (``$FJFSIM_CONFIG_DIR``, else
 ``~/.config/fjfsim``), which fjfsim's search-path plugin puts on the config search path, so that
-``fjfsim material=<material_name>`` uses it. Bad input exits with status 2 before any simulation;
-a calibration stopped on the way (e.g. an unreachable target) writes what it has and exits with 1.
+``fjfsim material=<material_name>`` uses it. Bad input (a UserError) exits with status 2 before any
+simulation; a calibration stopped on the way (e.g. an unreachable target) writes what it has and
+exits with 3 (an IncompleteResult; docs/errors.md).
 """
 
 from __future__ import annotations
 
-import sys
+import re
 from pathlib import Path
 
 from hydra.core.hydra_config import HydraConfig
-from ..config_search import user_config_dir
 from omegaconf import OmegaConf
 
 from ..calibration import report, strategies
 from ..calibration.simulator import Observable, Simulator, make_executor
 from ..calibration.store import ResultStore
+from ..config_search import user_config_dir
+from ..errors import IncompleteResult, UserError, message_of
 from ..extensions import material_of_config
-from ..scenes import available_scenes, scene_config
-from ..materials import ParameterError
+from ..materials import check_count, check_flag
+from ..runner import check_writable
+from ..scenes import available_scenes, load_scene, scene_config
+
+MATERIAL_NAME = re.compile(r"[A-Za-z0-9_][A-Za-z0-9_-]*")
+"""What ``calibration.material_name`` may be: a file name in material/ and a Hydra choice, never a path."""
 
 
 def run(cfg):
@@ -33,21 +39,21 @@ def run(cfg):
     out = Path(HydraConfig.get().runtime.output_dir)
     try:
         strategy, simulator, inputs = _prepare(cfg, c, out)
-    except (ParameterError, strategies.CalibrationError, ValueError, KeyError, TypeError) as exc:
-        _fail(f"error: {exc}", 2)
+    except (strategies.CalibrationError, ValueError, KeyError, TypeError) as exc:
+        raise UserError(message_of(exc)) from exc
     try:
         with simulator:
             result = strategy(simulator, **inputs)
     except strategies.CalibrationError as exc:
         if exc.partial is None:
-            _fail(f"error: {exc}", 2)
+            raise UserError(message_of(exc)) from exc
         partial = exc.partial | {"error": str(exc), "synthetic": c["simulator"] == "synthetic"}
         if isinstance(exc, strategies.TargetUnreachable):
             partial["reachable_interval"] = list(exc.reachable)
         files = report.write(partial, out, c["material_name"], title=f"{c['name']} (stopped)")
-        _fail(f"calibration stopped: {exc}\n  partial results: {files['json']}", 1)
-    except (ParameterError, ValueError, KeyError) as exc:
-        _fail(f"error: {exc}", 2)
+        raise IncompleteResult(f"calibration stopped: {exc}; partial results: {files['json']}") from exc
+    except (ValueError, KeyError) as exc:
+        raise UserError(message_of(exc)) from exc
     result["synthetic"] = c["simulator"] == "synthetic"
     files = report.write(result, out, c["material_name"], _material_dir(c.get("material_dir")), title=c["name"])
     _summary(result, files)
@@ -81,6 +87,19 @@ def _prepare(cfg, c: dict, out: Path):
     else:
         raise strategies.CalibrationError(
             f"calibration.simulator must be 'scene' or 'synthetic', got {c['simulator']!r}")
+    for o in observables:
+        known = load_scene(o.scene).observables
+        if known and o.key not in known:
+            key = "calibration.observable" if name != "multi" else f"the observable of measurement {o.label!r}"
+            raise UserError(f"{key} = {o.key!r} is not what scene {o.scene!r} measures; its observables: {sorted(known)}")
+    if not isinstance(c["material_name"], str) or not MATERIAL_NAME.fullmatch(c["material_name"]):
+        raise UserError(f"calibration.material_name = {c['material_name']!r} must be a plain name (letters, digits, "
+                        f"_ and -), as material=<name> selects it")
+    check_flag("calibration.retry_failed", c.get("retry_failed", False))
+    check_count("calibration.n_jobs", c["n_jobs"])
+    material_dir = _material_dir(c.get("material_dir"))
+    if material_dir is not None:
+        check_writable(material_dir, "calibration.material_dir")
     store = ResultStore(c["store"]) if c.get("store") else None
     simulator = Simulator(
         material_of_config(cfg), observables, store=store, run_fn=run_fn,
@@ -133,6 +152,3 @@ def _summary(result: dict, files: dict) -> None:
                  else f" --config-dir {Path(files['material'][-1]).parent.parent}"))
 
 
-def _fail(message: str, status: int):
-    print(message, file=sys.stderr)
-    sys.exit(status)

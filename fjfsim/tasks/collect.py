@@ -1,8 +1,12 @@
 """``task=collect``: gather the results.json files under a multirun directory into results.csv and a PNG plot.
 
-The swept parameters are the overrides Hydra recorded for each job
-(``.hydra/overrides.yaml``); the plotted value is ``task.value`` or the scene's
-main measurement.
+A job is a folder holding Hydra's ``.hydra/overrides.yaml`` or a results.json. Each gets one row
+with its ``status``: ``complete``; ``incomplete`` (its results.json says ``complete: false``: a
+blow-up, an interruption, a run killed before it ended); ``failed`` (it left the CLI's error.json,
+e.g. a refused setting); ``missing`` (neither: it never started, or it was killed before its run
+began). The jobs that are not complete are listed on stderr. The swept parameters are the
+overrides Hydra recorded for each job; the plotted value is ``task.value`` or the scene's main
+measurement, over the complete jobs.
 """
 
 from __future__ import annotations
@@ -10,35 +14,79 @@ from __future__ import annotations
 import csv
 import json
 import sys
+from numbers import Number
 from pathlib import Path
 
 import yaml
+from omegaconf import OmegaConf
+
+from ..errors import JOB_ERROR_FILE, IncompleteResult, UserError
 
 MAIN_MEASUREMENT = {"repose": "angle_of_repose_deg", "groove": "mass_flow_rate_kg_s", "impact": "restitution_measured",
                     "incline": "acceleration_m_s2", "roll": "acceleration_m_s2"}
 
 
-def collect(directory: Path, value: str | None = None):
-    """Rows (overrides + results) of every job under ``directory``, the swept keys, and the plotted value key."""
+def collect(directory: Path, value: str | None = None, exclude: Path | None = None):
+    """Rows (overrides, ``status``, results) of every job under ``directory`` (not under ``exclude``),
+    the swept keys and the plotted value key; :class:`UserError` if there is no job or no such value."""
+    directory = Path(directory)
+    if not directory.is_dir():
+        raise UserError(f"task.dir = {str(directory)!r} is not a folder; give a multirun folder "
+                        f"(multirun/simulate/<date>_<time>)")
+    folders = {p.parent.parent for p in directory.rglob(".hydra/overrides.yaml")}
+    folders |= {p.parent for p in directory.rglob("results.json")}
+    if exclude is not None:
+        folders = {f for f in folders if not f.resolve().is_relative_to(Path(exclude).resolve())}
+    if not folders:
+        raise UserError(f"task.dir = {str(directory)!r} holds no job (no results.json, no .hydra/overrides.yaml)")
     rows, swept = [], []
-    for path in sorted(Path(directory).rglob("results.json")):
-        results = json.loads(path.read_text())
-        overrides_file = path.parent / ".hydra" / "overrides.yaml"
-        overrides = yaml.safe_load(overrides_file.read_text()) if overrides_file.exists() else []
+    for folder in sorted(folders, key=_job_order):
         params = {}
-        for item in overrides or []:
+        for item in _overrides(folder):
             key, _, val = str(item).lstrip("+~").partition("=")
             if key != "scene" and not key.startswith("hydra"):
                 params[key] = yaml.safe_load(val)
                 if key not in swept:
                     swept.append(key)
-        flat = {k: v for k, v in results.items() if not isinstance(v, (dict, list))}
-        rows.append({"job_dir": str(path.parent), **params, **flat})
-    if not rows:
-        raise ValueError(f"no results.json under {directory}")
-    value = value or MAIN_MEASUREMENT.get(rows[0].get("scene"), "sim_time_s")
+        rows.append({"job_dir": str(folder), **params, **_outcome(folder)})
+    complete = [r for r in rows if r["status"] == "complete"]
+    value = value or MAIN_MEASUREMENT.get((complete or rows)[0].get("scene"), "sim_time_s")
+    numeric = sorted({k for r in complete for k, v in r.items() if isinstance(v, Number) and not isinstance(v, bool)})
+    if complete and value not in numeric:
+        raise UserError(f"task.value = {value!r} is not a number the runs measured; numbers: {numeric}")
     varying = [k for k in swept if len({str(r.get(k)) for r in rows}) > 1]
     return rows, varying or swept, value
+
+
+def _job_order(folder: Path):
+    return [int(p) if p.isdigit() else p for p in folder.parts]  # job 10 after job 9
+
+
+def _overrides(folder: Path) -> list:
+    path = folder / ".hydra" / "overrides.yaml"
+    try:
+        return list(yaml.safe_load(path.read_text()) or []) if path.is_file() else []
+    except (OSError, yaml.YAMLError, TypeError):
+        return []
+
+
+def _outcome(folder: Path) -> dict:
+    """``status`` and, for a job that is not complete, its ``error``; a results.json's flat values."""
+    try:
+        results = json.loads((folder / "results.json").read_text())
+    except FileNotFoundError:
+        results = None
+    except (OSError, ValueError) as exc:
+        return {"status": "incomplete", "error": f"results.json cannot be read: {exc}"}
+    if isinstance(results, dict):
+        flat = {k: v for k, v in results.items() if not isinstance(v, (dict, list))}
+        status = "complete" if results.get("complete") is True else "incomplete"
+        return {**flat, "status": status}
+    try:
+        record = json.loads((folder / JOB_ERROR_FILE).read_text())
+        return {"status": "failed", "error": f"status {record.get('exit_status')}: {record.get('error')}"}
+    except (OSError, ValueError, AttributeError):
+        return {"status": "missing", "error": "no results.json: the job never ran, or was killed before it began"}
 
 
 def write_outputs(rows, swept, value, out: Path):
@@ -52,6 +100,7 @@ def write_outputs(rows, swept, value, out: Path):
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
+    rows = [r for r in rows if r["status"] == "complete"]
     fig, ax = plt.subplots(figsize=(6, 4))
     if swept:
         x_key = swept[0]
@@ -78,14 +127,18 @@ def write_outputs(rows, swept, value, out: Path):
 def run(cfg):
     from hydra.core.hydra_config import HydraConfig
 
-    directory = Path(str(cfg.task.dir))
-    try:
-        rows, swept, value = collect(directory, cfg.task.get("value"))
-    except ValueError as exc:
-        print(f"error: {exc}", file=sys.stderr)
-        sys.exit(2)
+    if OmegaConf.is_missing(cfg.task, "dir"):
+        raise UserError("task.dir is not set; add task.dir=<multirun folder> (multirun/simulate/<date>_<time>)")
     out = Path(HydraConfig.get().runtime.output_dir)
+    rows, swept, value = collect(Path(str(cfg.task.dir)), cfg.task.get("value"), exclude=out)
     out.mkdir(parents=True, exist_ok=True)
     write_outputs(rows, swept, value, out)
-    print(f"collected {len(rows)} runs, swept {swept}: {out / 'results.csv'}, {out / (value + '.png')}")
-    return {"n_runs": len(rows), "swept": swept, "value": value}
+    complete = sum(r["status"] == "complete" for r in rows)
+    print(f"collected {len(rows)} jobs ({complete} complete), swept {swept}: {out / 'results.csv'}, "
+          f"{out / (value + '.png')}")
+    for r in rows:
+        if r["status"] != "complete":
+            print(f"  {r['status']}: {r['job_dir']}: {r.get('error')}", file=sys.stderr)
+    if not complete:
+        raise IncompleteResult(f"no job under {cfg.task.dir} is complete; their statuses are in {out / 'results.csv'}")
+    return {"n_runs": len(rows), "n_complete": complete, "swept": swept, "value": value}

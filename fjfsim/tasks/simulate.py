@@ -2,12 +2,12 @@
 
 from __future__ import annotations
 
-import sys
 from pathlib import Path
 
 from hydra.core.hydra_config import HydraConfig
-from omegaconf import OmegaConf
+from omegaconf import DictConfig, OmegaConf
 
+from ..errors import IncompleteResult, OutputError, UserError
 from ..extensions import material_of_config
 from ..runner import run_scene
 from ..scenes import available_scenes
@@ -17,11 +17,13 @@ SUMMARY_KEYS = ("angle_of_repose_deg", "angles_deg", "mass_flow_rate_kg_s", "res
 
 
 def run(cfg):
-    if cfg.get("scene") is None:
-        print(f"error: no scene chosen; add +scene=<name>, one of {sorted(available_scenes())}", file=sys.stderr)
-        sys.exit(2)
+    """The results dict; :class:`IncompleteResult` when the run ended ``complete: false``."""
+    if not isinstance(cfg.get("scene"), DictConfig):
+        raise UserError(f"no scene chosen; add +scene=<name>, one of {sorted(available_scenes())}")
     scene_params = OmegaConf.to_container(cfg.scene, resolve=True)
-    name = scene_params.pop("name")
+    name = scene_params.pop("name", None)
+    if name is None:
+        raise UserError(f"the scene config has no name; choose a scene with +scene=<name>, one of {sorted(available_scenes())}")
     out = Path(HydraConfig.get().runtime.output_dir)
     try:
         results = run_scene(
@@ -39,9 +41,17 @@ def run(cfg):
             progress_interval_s=cfg.output.progress_interval_s,
             resolved_config=OmegaConf.to_container(cfg, resolve=True),
         )
-    except (ValueError, KeyError, TypeError) as exc:
-        print(f"error: {exc}", file=sys.stderr)
-        sys.exit(2)
+    except OutputError as exc:  # the measurement, if there is one, is not lost: print it
+        if exc.results and "wall_time_s" in exc.results:
+            _summary(name, exc.results, out)
+        raise
+    _summary(name, results, out)
+    if not results["complete"]:
+        raise IncompleteResult(f"{name}: {results.get('error')}; results (complete: false) in {out / 'results.json'}")
+    return results
+
+
+def _summary(name: str, results: dict, out: Path) -> None:
     status = "complete" if results["complete"] else f"INCOMPLETE: {results.get('error')}"
     print(f"{name}: {status}; {results['n_particles']} particles, {results['sim_time_s']:.3f} s simulated "
           f"in {results['wall_time_s']:.1f} s ({results['sphere_steps_per_s'] / 1e6:.2f} M sphere-steps/s)")
@@ -49,4 +59,3 @@ def run(cfg):
         if key in results:
             print(f"  {key}: {results[key]}")
     print(f"  outputs: {out}")
-    return results
