@@ -3,13 +3,16 @@
 from __future__ import annotations
 
 import math
+import os
 from dataclasses import dataclass
+from pathlib import Path
 
 import numpy as np
 from scipy.spatial import cKDTree
+from scipy.special import ndtr, ndtri
 
 from . import shapes
-from .materials import check_range
+from .materials import ParameterError, check_range
 
 
 @dataclass(frozen=True)
@@ -36,24 +39,38 @@ class JujubeSizes:
     mesh_file: str | None = None
 
     def __post_init__(self):
-        if self.mesh_file is not None:
-            template = shapes.from_mesh(self.mesh_file, self.n_spheres, name="scan")
-            object.__setattr__(self, "_template", (template, shapes.length_along_x(template)))
         check_range("sizes.length_mean_m", self.length_mean_m, 0.0, 1.0, low_open=True)
         check_range("sizes.width_mean_m", self.width_mean_m, 0.0, 1.0, low_open=True)
         check_range("sizes.length_sd_m", self.length_sd_m, 0.0, 0.5 * self.length_mean_m)
         check_range("sizes.width_sd_m", self.width_sd_m, 0.0, 0.5 * self.width_mean_m)
-        check_range("sizes.truncate_sd", self.truncate_sd, 0.0, 5.0)
+        if self.truncate_sd == 0:  # read as "no truncation" in some codes; here it would be "no spread"
+            raise ParameterError("sizes.truncate_sd = 0 would leave every fruit at the mean size; for fixed sizes "
+                                 "set length_sd_m and width_sd_m to 0 (truncate_sd must lie in (0, 5])")
+        check_range("sizes.truncate_sd", self.truncate_sd, 0.0, 5.0, low_open=True)
         if self.width_mean_m - self.truncate_sd * self.width_sd_m <= 0:
-            raise ValueError("sizes: the truncated width distribution reaches zero; lower width_sd_m or truncate_sd")
+            raise ParameterError("sizes: the truncated width distribution reaches zero; lower width_sd_m or truncate_sd")
+        if self.mesh_file is not None:
+            template = self._mesh_template()
+            object.__setattr__(self, "_template", (template, shapes.length_along_x(template)))
+
+    def _mesh_template(self) -> shapes.ClumpShape:
+        """The clump fitted to ``mesh_file``; a file that is missing, unreadable or not a closed mesh
+        raises :class:`ParameterError` naming ``sizes.mesh_file``."""
+        name = f"sizes.mesh_file = {self.mesh_file!r}"
+        if not isinstance(self.mesh_file, (str, os.PathLike)) or not Path(self.mesh_file).is_file():
+            raise ParameterError(f"{name}: not a file; give the path of a closed STL, OBJ or PLY mesh of a fruit")
+        try:
+            return shapes.from_mesh(Path(self.mesh_file), self.n_spheres, name="scan")
+        except Exception as exc:  # noqa: BLE001 - whatever trimesh raises for a file it cannot read
+            raise ParameterError(f"{name}: {exc}") from None
 
     def _draw(self, rng, mean, sd, n):
+        """``n`` values of the normal (mean, sd) truncated at +-truncate_sd SDs, by inverse transform:
+        z = Phi^-1(Phi(-t) + u (Phi(t) - Phi(-t))), u uniform in [0, 1) (one draw per value, any t > 0)."""
         if sd == 0:
             return np.full(n, mean)
-        z = rng.standard_normal(n)
-        while np.any(bad := np.abs(z) > self.truncate_sd):
-            z[bad] = rng.standard_normal(int(bad.sum()))
-        return mean + sd * z
+        low = ndtr(-self.truncate_sd)
+        return mean + sd * ndtri(low + rng.random(n) * (1.0 - 2.0 * low))
 
     def sample(self, rng: np.random.Generator, n: int = 1):
         """(lengths, widths) [m] of n fruit."""

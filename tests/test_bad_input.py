@@ -15,6 +15,7 @@ import pytest
 
 from fjfsim import shapes
 from fjfsim.errors import Interrupted, OutputError, UserError
+from fjfsim.factory import JujubeSizes
 from fjfsim.interrupts import stop_on_signals
 from fjfsim.materials import ParameterError, materials_from_config, paper_calibrated_materials
 from fjfsim.model import ModelBuilder
@@ -158,6 +159,39 @@ def test_bad_run_setting_is_refused_naming_it_before_anything_is_written(tmp_pat
         run_scene("impact", {}, PAPER, tmp_path / "run", **{setting: value})
     assert fragment in str(err.value)
     assert not (tmp_path / "run").exists()
+
+
+def test_truncation_at_zero_sds_is_refused_with_what_to_do_instead():
+    """truncate_sd = 0 hung in the rejection sampler; it reads as "no truncation" to some users and
+    "no spread" to the sampler, so it is refused, pointing at SD 0 for fixed sizes."""
+    with pytest.raises(ParameterError, match=r"sizes.truncate_sd = 0 .* set length_sd_m and width_sd_m to 0"):
+        JujubeSizes(0.030, 0.002, 0.022, 0.0015, truncate_sd=0.0)
+    with pytest.raises(ParameterError, match=r"sizes.truncate_sd = -1.0 is outside the allowed range \(0, 5\]"):
+        JujubeSizes(0.030, 0.002, 0.022, 0.0015, truncate_sd=-1.0)
+
+
+@pytest.mark.parametrize("t", [0.05, 1.0, 3.0])
+def test_truncated_normal_sizes_have_the_closed_form_spread(t):
+    """A normal truncated at +-t SDs has variance sd^2 (1 - 2 t phi(t) / (2 Phi(t) - 1)); every draw lies within
+    the bounds. 200 000 draws: the variance's relative SE is ~0.3 %, the tolerance 1.5 %."""
+    from scipy.stats import norm
+
+    sizes = JujubeSizes(0.030, 0.002, 0.022, 0.0015, truncate_sd=t)
+    L, W = sizes.sample(np.random.default_rng(11), 200_000)
+    z = np.concatenate([(L - 0.030) / 0.002, (W - 0.022) / 0.0015])  # length >= width swaps no pair here
+    expected = 1 - 2 * t * norm.pdf(t) / (2 * norm.cdf(t) - 1)
+    assert np.abs(z).max() <= t * (1 + 1e-9)
+    assert np.var(z) == pytest.approx(expected, rel=0.015)
+    assert abs(np.mean(z)) < 4 * np.sqrt(expected / z.size)
+
+
+@pytest.mark.parametrize("mesh", ["missing.stl", "notes.stl", "folder", 42])
+def test_a_bad_fruit_mesh_file_is_refused_naming_the_setting(tmp_path, mesh):
+    (tmp_path / "notes.stl").write_text("not a mesh\n")
+    (tmp_path / "folder").mkdir()
+    path = mesh if isinstance(mesh, int) else str(tmp_path / mesh)
+    with pytest.raises(ParameterError, match=r"sizes.mesh_file = "):
+        JujubeSizes(0.030, 0.002, 0.022, 0.0015, mesh_file=path)
 
 
 # -- what a run writes when it does not end well -------------------------------------------------------
