@@ -5,7 +5,9 @@
   folder then holds config groups (``scene/<name>.yaml``, ``extension/<name>.yaml``, ...);
 * the user config folder (:func:`user_config_dir`), when it exists. ``task=calibrate`` writes
   calibrated materials to its ``material/`` folder, so ``material=<name>`` selects them without
-  ``--config-dir``.
+  ``--config-dir``. Hydra sees only that ``material/`` folder, and each file in it as data
+  (:class:`UserMaterialSource`): a file there cannot set ``hydra.callbacks`` (which runs code),
+  another package (``# @package _global_``), a defaults list or anything but a material.
 
 Both come after fjfsim's own configs: a user file cannot shadow a shipped config of the same name.
 
@@ -23,11 +25,17 @@ from importlib.metadata import entry_points
 from pathlib import Path
 
 from hydra.core.config_search_path import ConfigSearchPath
+from hydra.core.object_type import ObjectType
+from hydra.errors import ConfigCompositionException
+from hydra.plugins.config_source import ConfigLoadError, ConfigResult, ConfigSource
 from hydra.plugins.search_path_plugin import SearchPathPlugin
+from omegaconf import OmegaConf
 
 USER_CONFIG_ENV = "FJFSIM_CONFIG_DIR"
 CONFIG_GROUP = "fjfsim.configs"
 PROVIDER_PREFIX = "fjfsim-"
+USER_GROUP = "material"
+"""The one config group of the user config folder."""
 
 
 def user_config_dir() -> Path:
@@ -56,14 +64,62 @@ class FjfsimSearchPathPlugin(SearchPathPlugin):
                 search_path.append(provider=provider, path=f"pkg://{ep.value}")
         user = user_config_dir()
         if user.is_dir() and f"{PROVIDER_PREFIX}user" not in present:
-            search_path.append(provider=f"{PROVIDER_PREFIX}user", path=f"file://{user}")
+            search_path.append(provider=f"{PROVIDER_PREFIX}user", path=f"{UserMaterialSource.scheme()}://{user}")
+
+
+class UserMaterialSource(ConfigSource):
+    """The user config folder as Hydra reads it: its ``material/<name>.yaml`` files only, each read
+    as data by :func:`fjfsim.materials.read_material_file` (only the keys a material may have,
+    numbers only) and placed at ``material``, whatever its ``# @package`` line says."""
+
+    @staticmethod
+    def scheme() -> str:
+        return "fjfsim-user"
+
+    def _file(self, config_path: str) -> Path | None:
+        parts = [p for p in config_path.split("/") if p]
+        if len(parts) != 2 or parts[0] != USER_GROUP:
+            return None
+        path = Path(self.path) / USER_GROUP / self._normalize_file_name(parts[1])
+        return path if path.is_file() else None
+
+    def load_config(self, config_path: str) -> ConfigResult:
+        from .materials import ParameterError, read_material_file
+
+        path = self._file(config_path)
+        if path is None:
+            raise ConfigLoadError(f"Config not found : {config_path} in {self.path}")
+        try:
+            material = read_material_file(path)
+        except ParameterError as exc:  # Hydra prints this kind on one line, without a traceback
+            raise ConfigCompositionException(str(exc)) from None
+        return ConfigResult(config=OmegaConf.create(material), path=self.full_path(), provider=self.provider,
+                            header={"package": None})
+
+    def available(self) -> bool:
+        return Path(self.path).is_dir()
+
+    def is_group(self, config_path: str) -> bool:
+        return config_path.strip("/") in ("", USER_GROUP) and (Path(self.path) / config_path.strip("/")).is_dir()
+
+    def is_config(self, config_path: str) -> bool:
+        return self._file(config_path) is not None
+
+    def list(self, config_path: str, results_filter: ObjectType | None) -> list[str]:
+        if config_path.strip("/") == "" and self.is_group(USER_GROUP) and results_filter != ObjectType.CONFIG:
+            return [USER_GROUP]
+        if config_path.strip("/") != USER_GROUP or results_filter == ObjectType.GROUP:
+            return []
+        return sorted(p.stem for p in (Path(self.path) / USER_GROUP).glob("*.yaml") if p.is_file())
 
 
 def register_search_path() -> None:
-    """Register :class:`FjfsimSearchPathPlugin` with Hydra (needed for editable installs)."""
+    """Register :class:`FjfsimSearchPathPlugin` and :class:`UserMaterialSource` with Hydra (needed
+    for editable installs)."""
     from hydra.core.plugins import Plugins
 
     Plugins.instance().register(FjfsimSearchPathPlugin)
+    Plugins.instance().register(UserMaterialSource)
 
 
 def compose(overrides=(), config_name: str = "config"):

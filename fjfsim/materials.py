@@ -11,6 +11,7 @@ from __future__ import annotations
 import math
 from collections.abc import Mapping
 from dataclasses import dataclass, field
+from pathlib import Path
 
 import numpy as np
 
@@ -235,3 +236,42 @@ def materials_from_config(section) -> MaterialTable:
     check_pair_names(table.extensions, pair_solids)
     return table
 
+
+MAX_MATERIAL_FILE_BYTES = 1_000_000
+"""A material file is a few hundred bytes; a larger one is refused unread."""
+
+
+def read_material_file(path) -> dict:
+    """A material file (``material/<name>.yaml`` of the user config folder, as ``task=calibrate``
+    writes it) read as data: YAML read with ``yaml.safe_load``, without anchors or aliases (an
+    alias bomb), holding only what a material may hold -- solids, contact pairs and
+    ``extensions``, each value a number -- and validated by :func:`materials_from_config`.
+    Decimal text (PyYAML reads ``4.65e5`` as a string) becomes a float. Raises
+    :class:`ParameterError` naming the file."""
+    import yaml
+
+    path = Path(path)
+    try:
+        if path.stat().st_size > MAX_MATERIAL_FILE_BYTES:
+            raise ParameterError(f"material file {path} is larger than {MAX_MATERIAL_FILE_BYTES} bytes")
+        text = path.read_text(encoding="utf-8")
+        if any(isinstance(e, yaml.AliasEvent) or getattr(e, "anchor", None) for e in yaml.parse(text, Loader=yaml.SafeLoader)):
+            raise ParameterError(f"material file {path} uses YAML anchors or aliases (& and *); write each value out")
+        data = yaml.safe_load(text)
+    except (OSError, UnicodeDecodeError, yaml.YAMLError) as exc:
+        raise ParameterError(f"material file {path} cannot be read: {exc}") from None
+
+    def numbers(value, where):
+        if isinstance(value, Mapping):
+            return {str(k): numbers(v, f"{where}.{k}") for k, v in value.items()}
+        if isinstance(value, str):
+            value = check_range(where, value)  # decimal text, else "is not a number"
+        if isinstance(value, (bool, list)) or not isinstance(value, (int, float)):
+            raise ParameterError(f"{where} = {value!r}: a material file holds numbers only")
+        return value
+
+    try:
+        materials_from_config(data)
+        return numbers(data, "material")
+    except ParameterError as exc:
+        raise ParameterError(f"material file {path}: {exc}") from None

@@ -294,6 +294,52 @@ def test_a_stop_signal_raises_interrupted_once_and_the_old_handlers_come_back():
     assert signal.getsignal(signal.SIGTERM) is before
 
 
+# -- the user config folder: materials, read as data -----------------------------------------------------
+
+RUNS_CODE = "# @package _global_\nhydra:\n  callbacks:\n    run_code:\n      _target_: builtins.print\n"
+
+
+def _material_yaml(**fjf) -> str:
+    import yaml
+
+    return yaml.safe_dump({**PAPER, "fjf": {**PAPER["fjf"], **fjf}})
+
+
+@pytest.mark.parametrize(
+    "text, fragment",
+    [
+        (RUNS_CODE, "material.hydra has keys ['callbacks']"),  # Hydra would instantiate builtins.print
+        ("defaults:\n  - /task: calibrate\n", "material.defaults = [{'/task': 'calibrate'}] must be a mapping"),
+        (_material_yaml(density="${oc.env:HOME}"), "material.fjf.density = '${oc.env:HOME}' is not a number"),
+        (_material_yaml(name="${oc.env:HOME}"), "material.fjf.name = '${oc.env:HOME}' is not a number"),
+        ("fjf: &solid {density: 1.0, poisson: 0.3, shear_modulus: 1.0}\nsteel: *solid\n", "anchors or aliases"),
+    ],
+)
+def test_a_file_in_the_user_config_folder_is_read_as_a_material_and_nothing_else(tmp_path, monkeypatch, text, fragment):
+    from fjfsim.config_search import compose
+
+    (tmp_path / "user" / "material").mkdir(parents=True)
+    (tmp_path / "user" / "material" / "bad.yaml").write_text(text)
+    monkeypatch.setenv("FJFSIM_CONFIG_DIR", str(tmp_path / "user"))
+    with pytest.raises(Exception) as err:
+        compose(["material=bad"])
+    assert fragment in str(err.value)
+
+
+def test_the_user_config_folder_offers_its_materials_and_no_other_group(tmp_path, monkeypatch):
+    from fjfsim.config_search import compose
+
+    (tmp_path / "user" / "material").mkdir(parents=True)
+    (tmp_path / "user" / "scene").mkdir()
+    (tmp_path / "user" / "material" / "mine.yaml").write_text("# calibrated\n" + _material_yaml(poisson=0.3))
+    (tmp_path / "user" / "scene" / "mine.yaml").write_text("name: impact\n")
+    monkeypatch.setenv("FJFSIM_CONFIG_DIR", str(tmp_path / "user"))
+    material = compose(["material=mine"]).material
+    assert material.fjf.poisson == 0.3 and material.fjf.shear_modulus == PAPER["fjf"]["shear_modulus"]
+    with pytest.raises(Exception, match="Could not find 'scene/mine'"):
+        compose(["+scene=mine"])
+
+
 # -- task settings -------------------------------------------------------------------------------------
 
 
