@@ -16,13 +16,15 @@ import pytest
 from fjfsim import shapes
 from fjfsim.errors import Interrupted, OutputError, UserError
 from fjfsim.factory import JujubeSizes
-from fjfsim.interrupts import stop_on_signals
+from fjfsim.interrupts import stop_on_signals, worker_pool
 from fjfsim.materials import ParameterError, materials_from_config, paper_calibrated_materials
 from fjfsim.model import ModelBuilder
 from fjfsim.runner import run_scene
 from fjfsim.scenes import Scene, SceneResult
 from fjfsim.simulation import Simulation, SimulationBlowUp, time_step
 from fjfsim.solver import Solver
+
+TESTS = Path(__file__).resolve().parent
 
 PAPER = {
     "fjf": {"density": 807.87, "poisson": 0.248, "shear_modulus": 4.65e5},
@@ -292,6 +294,65 @@ def test_a_stop_signal_raises_interrupted_once_and_the_old_handlers_come_back():
                 time.sleep(0.05)
     assert err.value.signum == signal.SIGTERM and err.value.exit_status == 143 and str(err.value) == "interrupted by SIGTERM"
     assert signal.getsignal(signal.SIGTERM) is before
+
+
+def _wait_for(paths, timeout_s=60.0):
+    deadline = time.monotonic() + timeout_s
+    while not all(Path(p).exists() for p in paths):
+        assert time.monotonic() < deadline, f"not all of {paths} appeared"
+        time.sleep(0.05)
+
+
+def _gone(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return True
+    return False
+
+
+def test_a_pools_workers_stop_with_an_interrupted_parent_and_queued_work_never_starts(tmp_path, monkeypatch):
+    """A SIGTERM to the driver reaches its two running workers, which record the interruption and exit;
+    the two queued runs never start, and the driver does not wait for them."""
+    monkeypatch.syspath_prepend(str(TESTS))
+    from stand_in_work import wait_then_mark
+
+    markers = [str(tmp_path / f"run{i}") for i in range(4)]
+    pool = worker_pool(2)
+    t0 = time.monotonic()
+    with pytest.raises(Interrupted):
+        with stop_on_signals(), pool:
+            for m in markers:
+                pool.submit(wait_then_mark, m, 120.0)
+            _wait_for([m + ".started" for m in markers[:2]])
+            os.kill(os.getpid(), signal.SIGTERM)
+            time.sleep(120)
+    assert time.monotonic() - t0 < 60
+    pids = [int(Path(m + ".started").read_text()) for m in markers[:2]]
+    assert [Path(m).read_text() for m in markers[:2]] == ["interrupted by SIGTERM"] * 2
+    assert not any(Path(m + ".started").exists() for m in markers[2:])
+    deadline = time.monotonic() + 10
+    while not all(map(_gone, pids)):
+        assert time.monotonic() < deadline, "a worker outlived the pool"
+        time.sleep(0.05)
+
+
+def test_a_worker_whose_parent_is_killed_stops_its_run(tmp_path):
+    """SIGKILL leaves the driver no chance to pass anything on: the workers notice it is gone."""
+    marker = str(tmp_path / "run")
+    driver = (f"import sys, time; sys.path.insert(0, {str(TESTS)!r})\n"
+              "from fjfsim.interrupts import worker_pool\nfrom stand_in_work import wait_then_mark\n"
+              "if __name__ == '__main__':\n"
+              f"    pool = worker_pool(1); pool.submit(wait_then_mark, {marker!r}, 120.0); time.sleep(120)\n")
+    (tmp_path / "driver.py").write_text(driver)
+    proc = subprocess.Popen([sys.executable, str(tmp_path / "driver.py")])
+    try:
+        _wait_for([marker + ".started"])
+    finally:
+        proc.kill()
+        proc.wait()
+    _wait_for([marker], timeout_s=20)
+    assert Path(marker).read_text() == "interrupted by SIGTERM"
 
 
 # -- the user config folder: materials, read as data -----------------------------------------------------

@@ -51,16 +51,16 @@ device=...)`` and returns a results dict; it must be picklable for the process p
 from __future__ import annotations
 
 import copy
-import multiprocessing
 import traceback
 from collections.abc import Callable, Mapping, Sequence
-from concurrent.futures import Future, ProcessPoolExecutor
+from concurrent.futures import Future
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 
 from fjfsim.calibration.store import ResultStore, simulation_key, simulation_spec
+from fjfsim.interrupts import worker_pool
 from fjfsim.materials import check_count, materials_from_config
 
 MAX_ATTEMPTS = 2
@@ -149,10 +149,11 @@ class RayExecutor:
 
 
 def local_executor(n_jobs: int):
-    """This process for ``n_jobs = 1`` (:class:`InlineExecutor`), else a pool of ``n_jobs`` spawned processes."""
+    """This process for ``n_jobs = 1`` (:class:`InlineExecutor`), else a pool of ``n_jobs`` spawned
+    processes that end with the run (:func:`fjfsim.interrupts.worker_pool`)."""
     if n_jobs == 1:
         return InlineExecutor()
-    return ProcessPoolExecutor(n_jobs, mp_context=multiprocessing.get_context("spawn"))
+    return worker_pool(n_jobs)
 
 
 def make_executor(kind: str, n_jobs: int = 2, options: Mapping | None = None):

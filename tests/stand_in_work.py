@@ -1,0 +1,22 @@
+"""A stand-in for a simulation in a worker process: light to import (a spawned worker imports this
+module), it waits inside ``stop_on_signals`` as ``run_scene`` does and leaves marker files."""
+
+import os
+import time
+from pathlib import Path
+
+
+def wait_then_mark(marker: str, seconds: float) -> int:
+    """Write ``<marker>.started``, wait ``seconds``, write ``marker`` saying how the wait ended
+    ("finished", or the interruption); returns this process's id."""
+    from fjfsim.interrupts import stop_on_signals
+
+    Path(marker + ".started").write_text(str(os.getpid()))
+    with stop_on_signals():
+        try:
+            time.sleep(seconds)
+        except KeyboardInterrupt as exc:
+            Path(marker).write_text(str(exc))
+            raise
+    Path(marker).write_text("finished")
+    return os.getpid()
