@@ -196,6 +196,26 @@ def test_a_bad_fruit_mesh_file_is_refused_naming_the_setting(tmp_path, mesh):
         JujubeSizes(0.030, 0.002, 0.022, 0.0015, mesh_file=path)
 
 
+def test_a_result_store_damaged_after_its_header_is_refused_when_opened(tmp_path):
+    """Damage past the first page only shows when those pages are read: after the first simulations."""
+    from fjfsim.calibration.store import ResultStore, simulation_spec
+
+    path = tmp_path / "store.sqlite"
+    store = ResultStore(path)
+    for i in range(30):  # ~25 pages of 4 kB
+        store.put(simulation_spec("impact", {"i": i}, {}, seed=i, rayleigh_fraction=0.1), "ok",
+                  results={"x": i, "padding": "y" * 3000})
+    import sqlite3
+
+    with sqlite3.connect(path) as db:
+        db.execute("PRAGMA wal_checkpoint(TRUNCATE)")
+    with open(path, "r+b") as f:
+        f.seek(4 * 4096)
+        f.write(np.random.default_rng(0).bytes(4 * 4096))
+    with pytest.raises(ValueError, match="cannot be opened as SQLite"):
+        ResultStore(path)
+
+
 # -- what a run writes when it does not end well -------------------------------------------------------
 
 

@@ -149,6 +149,10 @@ class ResultStore:
         try:
             self.path.parent.mkdir(parents=True, exist_ok=True)
             self._write(lambda db: db.execute(_SCHEMA), mode_wal=True)
+            with self._connect() as db:  # damage after the header shows only when its pages are read
+                problems = [row[0] for row in db.execute("PRAGMA quick_check").fetchall()]
+            if problems != ["ok"]:
+                raise sqlite3.DatabaseError(f"damaged: {problems[0]}")
         except sqlite3.DatabaseError as exc:
             raise ValueError(f"result store {self.path} cannot be opened as SQLite: {exc}") from None
         except OSError as exc:
