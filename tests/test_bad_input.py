@@ -212,8 +212,22 @@ def test_a_result_store_damaged_after_its_header_is_refused_when_opened(tmp_path
     with open(path, "r+b") as f:
         f.seek(4 * 4096)
         f.write(np.random.default_rng(0).bytes(4 * 4096))
-    with pytest.raises(ValueError, match="cannot be opened as SQLite"):
+    with pytest.raises(ValueError, match="cannot be opened as SQLite: database disk image is malformed"):
         ResultStore(path)
+
+
+def test_a_result_store_holding_a_row_its_schema_forbids_is_refused_when_opened(tmp_path):
+    """quick_check also reports rows that break the schema's constraints, without raising itself."""
+    import sqlite3
+
+    from fjfsim.calibration.store import ResultStore
+
+    ResultStore(tmp_path / "store.sqlite")
+    with sqlite3.connect(tmp_path / "store.sqlite") as db:
+        db.execute("PRAGMA ignore_check_constraints = 1")
+        db.execute("INSERT INTO simulations VALUES ('k', 'impact', 0, '{}', 'maybe', NULL, NULL, 1, 't', 't')")
+    with pytest.raises(ValueError, match="damaged: CHECK constraint failed in simulations"):
+        ResultStore(tmp_path / "store.sqlite")
 
 
 # -- what a run writes when it does not end well -------------------------------------------------------
