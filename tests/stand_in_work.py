@@ -6,9 +6,10 @@ import time
 from pathlib import Path
 
 
-def wait_then_mark(marker: str, seconds: float) -> int:
+def wait_then_mark(marker: str, seconds: float, cleanup_s: float = 0.0) -> int:
     """Write ``<marker>.started``, wait ``seconds``, write ``marker`` saying how the wait ended
-    ("finished", or the interruption); returns this process's id."""
+    ("finished", or the interruption, after ``cleanup_s`` as a run takes to write its results);
+    returns this process's id."""
     from fjfsim.interrupts import stop_on_signals
 
     Path(marker + ".started").write_text(str(os.getpid()))
@@ -16,6 +17,7 @@ def wait_then_mark(marker: str, seconds: float) -> int:
         try:
             time.sleep(seconds)
         except KeyboardInterrupt as exc:
+            time.sleep(cleanup_s)
             Path(marker).write_text(str(exc))
             raise
     Path(marker).write_text("finished")

@@ -14,9 +14,10 @@ import numpy as np
 import pytest
 
 from fjfsim import shapes
+from fjfsim.calibration.simulator import local_executor
 from fjfsim.errors import Interrupted, OutputError, UserError
 from fjfsim.factory import JujubeSizes
-from fjfsim.interrupts import stop_on_signals, worker_pool
+from fjfsim.interrupts import stop_on_signals
 from fjfsim.materials import ParameterError, materials_from_config, paper_calibrated_materials
 from fjfsim.model import ModelBuilder
 from fjfsim.runner import run_scene
@@ -297,6 +298,27 @@ def test_a_final_state_that_cannot_be_written_keeps_the_measurement(tmp_path, pr
     assert not list(tmp_path.glob("final_state*"))
 
 
+def test_a_disk_that_fills_up_while_the_outputs_are_written_keeps_the_measurement(tmp_path, probe_scene, monkeypatch):
+    """results.json takes the measurement before the larger final_state.npz fills the disk."""
+    write_text, disk = Path.write_text, {"full": False}
+
+    def final_state_fills_the_disk(*args, **kwargs):
+        disk["full"] = True
+        raise OSError(errno.ENOSPC, "No space left on device")
+
+    def write_while_space(path, *args, **kwargs):
+        if disk["full"]:
+            raise OSError(errno.ENOSPC, "No space left on device")
+        return write_text(path, *args, **kwargs)
+
+    monkeypatch.setattr("fjfsim.runner.write_final_state_of", final_state_fills_the_disk)
+    monkeypatch.setattr(Path, "write_text", write_while_space)
+    with pytest.raises(OutputError, match="final_state.npz: No space left on device"):
+        run_scene("probe", {"then": "finish"}, PAPER, tmp_path, rerun=False)
+    results = _results(tmp_path)
+    assert results["complete"] is True and 0.09 < results["height_m"] < 0.1
+
+
 def test_a_full_disk_at_the_start_stops_before_simulating(tmp_path, probe_scene, monkeypatch):
     write_text = Path.write_text
 
@@ -347,17 +369,18 @@ def _gone(pid: int) -> bool:
 
 def test_a_pools_workers_stop_with_an_interrupted_parent_and_queued_work_never_starts(tmp_path, monkeypatch):
     """A SIGTERM to the driver reaches its two running workers, which record the interruption and exit;
-    the two queued runs never start, and the driver does not wait for them."""
+    the two queued runs never start (one already sits in the pool's call queue), and the driver does
+    not wait for them."""
     monkeypatch.syspath_prepend(str(TESTS))
     from stand_in_work import wait_then_mark
 
     markers = [str(tmp_path / f"run{i}") for i in range(4)]
-    pool = worker_pool(2)
+    pool = local_executor(2)  # the pool of a calibration's or a diagnosis' simulations
     t0 = time.monotonic()
     with pytest.raises(Interrupted):
         with stop_on_signals(), pool:
             for m in markers:
-                pool.submit(wait_then_mark, m, 120.0)
+                pool.submit(wait_then_mark, m, 120.0, 1.0)  # 1 s to "write the results", as run_scene does
             _wait_for([m + ".started" for m in markers[:2]])
             os.kill(os.getpid(), signal.SIGTERM)
             time.sleep(120)
@@ -375,9 +398,9 @@ def test_a_worker_whose_parent_is_killed_stops_its_run(tmp_path):
     """SIGKILL leaves the driver no chance to pass anything on: the workers notice it is gone."""
     marker = str(tmp_path / "run")
     driver = (f"import sys, time; sys.path.insert(0, {str(TESTS)!r})\n"
-              "from fjfsim.interrupts import worker_pool\nfrom stand_in_work import wait_then_mark\n"
+              "from fjfsim.calibration.simulator import local_executor\nfrom stand_in_work import wait_then_mark\n"
               "if __name__ == '__main__':\n"
-              f"    pool = worker_pool(1); pool.submit(wait_then_mark, {marker!r}, 120.0); time.sleep(120)\n")
+              f"    pool = local_executor(2); pool.submit(wait_then_mark, {marker!r}, 120.0); time.sleep(120)\n")
     (tmp_path / "driver.py").write_text(driver)
     proc = subprocess.Popen([sys.executable, str(tmp_path / "driver.py")])
     try:
