@@ -501,12 +501,37 @@ def test_a_bad_calibration_setting_is_refused_before_any_simulation(tmp_path, ov
     assert not (tmp_path / "out").exists() and not list(tmp_path.rglob("escaped*"))
 
 
-def test_collect_refuses_a_value_the_runs_did_not_measure(tmp_path):
-    job = tmp_path / "sweep" / "0"
-    job.mkdir(parents=True)
-    (job / "results.json").write_text(json.dumps({"scene": "impact", "complete": True, "restitution_measured": 0.3}))
+def _job(sweep: Path, number: int, overrides: str, **files) -> Path:
+    job = sweep / str(number)
+    (job / ".hydra").mkdir(parents=True)
+    (job / ".hydra" / "overrides.yaml").write_text(overrides)
+    for name, content in files.items():
+        (job / f"{name}.json").write_text(json.dumps(content))
+    return job
+
+
+def test_collect_gives_every_job_a_status_and_refuses_a_value_the_runs_did_not_measure(tmp_path, capsys):
+    import csv
+
+    from fjfsim.errors import IncompleteResult
+
+    sweep = tmp_path / "sweep"
+    _job(sweep, 0, "- seed=0\n", results={"scene": "impact", "complete": True, "restitution_measured": 0.3})
+    _job(sweep, 1, "- seed=1\n", results={"scene": "impact", "complete": False, "error": "interrupted by SIGTERM"})
+    _job(sweep, 2, "- seed=x\n", error={"exit_status": 2, "error": "seed = 'x' must be a whole number >= 0"})
+    _job(sweep, 3, "- seed=3\n")  # killed before its run began
+    _run_task(tmp_path / "c", "task=collect", f"task.dir={sweep}")
+    with open(tmp_path / "c" / "results.csv") as f:
+        assert [(r["seed"], r["status"]) for r in csv.DictReader(f)] == [
+            ("0", "complete"), ("1", "incomplete"), ("x", "failed"), ("3", "missing")]
+    listed = capsys.readouterr().err
+    assert "incomplete: " in listed and "interrupted by SIGTERM" in listed and "status 2: seed = 'x'" in listed
     with pytest.raises(UserError, match=r"task.value = 'restitution' is not a number the runs measured; "
                                         r"numbers: \['restitution_measured'\]"):
-        _run_task(tmp_path / "c", "task=collect", f"task.dir={tmp_path / 'sweep'}", "task.value=restitution")
+        _run_task(tmp_path / "c", "task=collect", f"task.dir={sweep}", "task.value=restitution")
     with pytest.raises(UserError, match="task.dir is not set"):
         _run_task(tmp_path / "c", "task=collect")
+    for job in ("0", "1"):
+        (sweep / job / "results.json").unlink()
+    with pytest.raises(IncompleteResult, match="no job under .* is complete"):
+        _run_task(tmp_path / "c", "task=collect", f"task.dir={sweep}")
