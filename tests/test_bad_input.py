@@ -86,6 +86,8 @@ def test_per_pair_extension_override_must_name_a_pair_of_the_material(pair, frag
     with pytest.raises(ParameterError) as err:
         materials_from_config({**PAPER, "extensions": cohesion})
     assert fragment in str(err.value)
+    with pytest.raises(ParameterError, match="extension.cohesion = 3 must be a mapping"):
+        materials_from_config({**PAPER, "extensions": {"cohesion": 3}})
     named = {"cohesion": {"energy_density": 1e4, "pairs": {"fjf_steel": {"energy_density": 5e4}}}}
     setting = materials_from_config({**PAPER, "extensions": named}).extensions[0]
     assert setting.values_for("fjf_steel")["energy_density"] == 5e4
@@ -298,6 +300,17 @@ def test_a_final_state_that_cannot_be_written_keeps_the_measurement(tmp_path, pr
     assert not list(tmp_path.glob("final_state*"))
 
 
+def test_a_recording_that_cannot_be_started_stops_before_simulating(tmp_path, probe_scene, monkeypatch):
+    def full_disk(*args, **kwargs):
+        raise RuntimeError("Failed to encode LogMsg: Failed to write: No space left on device (os error 28)")
+
+    monkeypatch.setattr("fjfsim.io.recording.make_recorder", full_disk)  # what Rerun raises on a full disk
+    monkeypatch.setattr(ProbeScene, "run", lambda self: pytest.fail("simulated although nothing could be recorded"))
+    with pytest.raises(OutputError, match="run.rrd: Failed to encode LogMsg"):
+        run_scene("probe", {"then": "finish"}, PAPER, tmp_path)
+    assert _results(tmp_path)["complete"] is False
+
+
 def test_a_disk_that_fills_up_while_the_outputs_are_written_keeps_the_measurement(tmp_path, probe_scene, monkeypatch):
     """results.json takes the measurement before the larger final_state.npz fills the disk."""
     write_text, disk = Path.write_text, {"full": False}
@@ -444,6 +457,16 @@ def test_a_file_in_the_user_config_folder_is_read_as_a_material_and_nothing_else
     assert fragment in str(err.value)
 
 
+def test_a_material_file_too_large_to_be_a_material_is_refused_unread(tmp_path, monkeypatch):
+    from fjfsim.config_search import compose
+
+    (tmp_path / "user" / "material").mkdir(parents=True)
+    (tmp_path / "user" / "material" / "huge.yaml").write_text("# " + "x" * 1_000_000 + "\n" + _material_yaml())
+    monkeypatch.setenv("FJFSIM_CONFIG_DIR", str(tmp_path / "user"))
+    with pytest.raises(Exception, match="is larger than 1000000 bytes"):
+        compose(["material=huge"])
+
+
 def test_the_user_config_folder_offers_its_materials_and_no_other_group(tmp_path, monkeypatch):
     from fjfsim.config_search import compose
 
@@ -499,6 +522,22 @@ def test_a_bad_calibration_setting_is_refused_before_any_simulation(tmp_path, ov
         _run_task(tmp_path / "out", *SYNTHETIC_CALIBRATION, override)
     assert fragment in str(err.value)
     assert not (tmp_path / "out").exists() and not list(tmp_path.rglob("escaped*"))
+
+
+def test_a_material_folder_that_cannot_be_written_is_refused_before_the_calibration(tmp_path):
+    blocker = tmp_path / "file"
+    blocker.write_text("")
+    with pytest.raises(UserError, match="calibration.material_dir: the folder .* cannot be written"):
+        _run_task(tmp_path / "out", *SYNTHETIC_CALIBRATION[:-1], f"calibration.material_dir={blocker / 'material'}")
+
+
+def test_a_calibration_that_stops_on_the_way_writes_what_it_has_and_is_incomplete(tmp_path):
+    """An angle of repose of 80 deg is beyond what the factor region gives: the paper workflow stops."""
+    from fjfsim.errors import IncompleteResult
+
+    with pytest.raises(IncompleteResult, match="calibration stopped: .*partial results: "):
+        _run_task(tmp_path / "out", *SYNTHETIC_CALIBRATION, "calibration.target=80")
+    assert "error" in json.loads((tmp_path / "out" / "calibration.json").read_text())
 
 
 def _job(sweep: Path, number: int, overrides: str, **files) -> Path:

@@ -211,3 +211,68 @@ def test_multirun_launchers_compose_local_joblib_by_default_and_slurm_on_request
     assert "JoblibLauncher" in local and "n_jobs: 2" in local
     slurm = fjfsim("hydra/launcher=slurm", "+scene=groove", "--cfg", "hydra", cwd=tmp_path).stdout
     assert "submitit" in slurm.lower() and "cpus_per_task: 1" in slurm and "n_jobs" not in slurm
+
+
+def _job_config(tmp_path, mode):
+    """A composed config as Hydra hands it to one job of ``mode`` (RUN or MULTIRUN), output into tmp_path."""
+    from hydra import compose, initialize_config_module
+    from hydra.core.hydra_config import HydraConfig
+    from omegaconf import open_dict
+
+    from fjfsim.config_search import register_search_path
+
+    register_search_path()
+    with initialize_config_module(config_module="fjfsim.configs", version_base="1.3"):
+        cfg = compose(config_name="config", overrides=["+scene=impact"], return_hydra_config=True)
+    with open_dict(cfg):
+        cfg.hydra.runtime.output_dir = str(tmp_path)
+        cfg.hydra.mode = mode
+        cfg.hydra.job.num = 4
+    HydraConfig.instance().set_config(cfg)
+    return cfg
+
+
+def _raise(error):
+    def task(cfg):
+        raise error
+    return task
+
+
+@pytest.mark.parametrize(
+    "error, status, line",
+    [
+        (None, 2, "error: seed = 'x' must be a whole number >= 0"),  # a UserError
+        ("incomplete", 3, "incomplete: impact: blew up"),
+        ("missing", 2, "error: Missing mandatory value: task.file"),  # omegaconf's, from a task reading cfg.task.file
+        (SystemExit(2), 2, None),  # a task that exits by itself (it printed its message)
+        (ZeroDivisionError("a bug"), 1, "error: ZeroDivisionError: a bug"),
+    ],
+)
+def test_a_failed_job_of_a_sweep_is_recorded_and_the_sweep_goes_on(tmp_path, monkeypatch, capsys, error, status, line):
+    """In a multirun, run_job returns (Hydra then launches the next job) and leaves error.json; Hydra would
+    stop the sweep at a SystemExit and report a task's exception only after the last job."""
+    from omegaconf.errors import MissingMandatoryValue
+
+    from fjfsim import cli
+    from fjfsim.errors import IncompleteResult, UserError
+
+    error = {None: UserError("seed = 'x' must be a whole number >= 0"), "incomplete": IncompleteResult("impact: blew up"),
+             "missing": MissingMandatoryValue("Missing mandatory value: task.file")}.get(error, error)
+    monkeypatch.setattr(cli, "run_task", _raise(error))
+    assert cli.run_job(_job_config(tmp_path, "MULTIRUN")) is None
+    assert json.loads((tmp_path / "error.json").read_text())["exit_status"] == status
+    if line:
+        assert f"[job 4: +scene=impact] {line}" in capsys.readouterr().err
+
+
+def test_a_failed_single_run_sets_the_exit_status_and_a_bug_keeps_its_traceback(tmp_path, monkeypatch):
+    from fjfsim import cli
+    from fjfsim.errors import UserError
+
+    monkeypatch.setattr(cli, "run_task", _raise(UserError("seed = 1.5 must be a whole number >= 0")))
+    monkeypatch.setitem(cli._state, "exit_status", 0)
+    cli.run_job(_job_config(tmp_path, "RUN"))
+    assert cli._state["exit_status"] == 2
+    monkeypatch.setattr(cli, "run_task", _raise(ZeroDivisionError("a bug")))
+    with pytest.raises(ZeroDivisionError):  # Hydra prints it with its traceback, exit 1
+        cli.run_job(_job_config(tmp_path, "RUN"))
