@@ -59,15 +59,18 @@ def run_job(cfg: DictConfig):
     except OmegaConfBaseException as exc:  # a missing (???) or unresolvable value read by a task
         status, message = 2, str(exc).splitlines()[0]
     except SystemExit as exc:  # a task that exits by itself: in a sweep, the other jobs still run
+        status = exc.code if isinstance(exc.code, int) else 1
+        if status:
+            _record(out, status, f"the task exited with status {exc.code}")
         if not multirun:
             raise
-        status = exc.code if isinstance(exc.code, int) else 1
-        message = f"the task exited with status {exc.code}"
-    except Exception as exc:  # a bug: its traceback, and in a sweep the other jobs still run
+        return None
+    except Exception as exc:  # a bug: its traceback (Hydra prints it in a single run), and a sweep goes on
+        status, message = 1, f"{type(exc).__name__}: {message_of(exc)}"
         if not multirun:
+            _record(out, status, message)
             raise
         traceback.print_exc()
-        status, message = 1, f"{type(exc).__name__}: {message_of(exc)}"
     if status:
         print(f"{where}{_LABEL.get(status, 'error')}: {message}", file=sys.stderr)
         _record(out, status, message)

@@ -276,3 +276,4 @@ def test_a_failed_single_run_sets_the_exit_status_and_a_bug_keeps_its_traceback(
     monkeypatch.setattr(cli, "run_task", _raise(ZeroDivisionError("a bug")))
     with pytest.raises(ZeroDivisionError):  # Hydra prints it with its traceback, exit 1
         cli.run_job(_job_config(tmp_path, "RUN"))
+    assert json.loads((tmp_path / "error.json").read_text()) == {"exit_status": 1, "error": "ZeroDivisionError: a bug"}
