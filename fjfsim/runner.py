@@ -31,9 +31,9 @@ MAX_SEED = 2**63 - 1
 NOT_FINISHED = "not finished: the run is still going, or it was killed before it could record its end"
 """The ``error`` of the results.json a run writes when it starts (rewritten when it ends)."""
 
-RUNNER_SOLVER_KEYS = {"skin_fraction": "Verlet skin / largest sphere radius, > 0",
-                      "max_speed_m_s": "a particle faster than this [m/s] stops the run as blown up, > 0"}
-"""``solver`` settings the runner reads itself; the others are the solver's keyword arguments."""
+RUNNER_SOLVER_KEYS = ("skin_fraction", "max_speed_m_s")
+"""``solver`` settings the runner reads itself (Verlet skin / largest sphere radius, > 0; the speed [m/s]
+beyond which a run has blown up, > 0); the others are the keyword arguments of the Solver."""
 
 
 class Progress:
