@@ -51,7 +51,8 @@ def collect(directory: Path, value: str | None = None, exclude: Path | None = No
         rows.append({"job_dir": str(folder), **params, **_outcome(folder)})
     complete = [r for r in rows if r["status"] == "complete"]
     value = value or MAIN_MEASUREMENT.get((complete or rows)[0].get("scene"), "sim_time_s")
-    numeric = sorted({k for r in complete for k, v in r.items() if isinstance(v, Number) and not isinstance(v, bool)})
+    numeric = sorted({k for r in complete for k, v in r.items()
+                      if isinstance(v, Number) and not isinstance(v, bool) and k not in swept})
     if complete and value not in numeric:
         raise UserError(f"task.value = {value!r} is not a number the runs measured; numbers: {numeric}")
     varying = [k for k in swept if len({str(r.get(k)) for r in rows}) > 1]
