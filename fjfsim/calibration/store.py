@@ -148,9 +148,11 @@ class ResultStore:
         self.write_retries = int(write_retries)
         try:
             self.path.parent.mkdir(parents=True, exist_ok=True)
-            self._write(lambda db: db.execute(_SCHEMA), mode_wal=True)
-            with self._connect() as db:  # damage after the header shows only when its pages are read
-                problems = [row[0] for row in db.execute("PRAGMA quick_check").fetchall()]
+            def create_and_check(db):  # damage after the header shows only when its pages are read
+                db.execute(_SCHEMA)
+                return [row[0] for row in db.execute("PRAGMA quick_check").fetchall()]
+
+            problems = self._write(create_and_check, mode_wal=True)  # retried while another writer holds the lock
             if problems != ["ok"]:
                 raise sqlite3.DatabaseError(f"damaged: {problems[0]}")
         except sqlite3.DatabaseError as exc:
