@@ -148,7 +148,13 @@ class ResultStore:
         self.write_retries = int(write_retries)
         try:
             self.path.parent.mkdir(parents=True, exist_ok=True)
-            self._write(lambda db: db.execute(_SCHEMA), mode_wal=True)
+            def create_and_check(db):  # damage after the header shows only when its pages are read
+                db.execute(_SCHEMA)
+                return [row[0] for row in db.execute("PRAGMA quick_check").fetchall()]
+
+            problems = self._write(create_and_check, mode_wal=True)  # retried while another writer holds the lock
+            if problems != ["ok"]:
+                raise sqlite3.DatabaseError(f"damaged: {problems[0]}")
         except sqlite3.DatabaseError as exc:
             raise ValueError(f"result store {self.path} cannot be opened as SQLite: {exc}") from None
         except OSError as exc:
