@@ -19,6 +19,7 @@ solver:
   skin_fraction: 0.25       # Verlet skin as a fraction of the largest sphere radius
   parallel_contact_damping: true
   max_speed_m_s: 50.0       # a particle faster than this stops the run as blown up
+  max_overlap_fraction: 0.5 # an overlap deeper than this fraction of a sphere radius stops the run as blown up
 
 output:
   rerun: true               # write run.rrd

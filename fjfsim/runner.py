@@ -31,9 +31,10 @@ MAX_SEED = 2**63 - 1
 NOT_FINISHED = "not finished: the run is still going, or it was killed before it could record its end"
 """The ``error`` of the results.json a run writes when it starts (rewritten when it ends)."""
 
-RUNNER_SOLVER_KEYS = ("skin_fraction", "max_speed_m_s")
-"""``solver`` settings the runner reads itself (Verlet skin / largest sphere radius, > 0; the speed [m/s]
-beyond which a run has blown up, > 0); the others are the keyword arguments of the Solver."""
+RUNNER_SOLVER_KEYS = ("skin_fraction", "max_speed_m_s", "max_overlap_fraction")
+"""``solver`` settings the runner reads itself (Verlet skin / largest sphere radius, > 0; the speed [m/s] and
+the overlap / radius, in (0, 1], beyond which a run has blown up); the others are the keyword arguments of the
+Solver and of the Contacts."""
 
 
 class Progress:
@@ -86,15 +87,16 @@ def check_device(device) -> str:
 
 def check_solver(solver) -> tuple[float, dict]:
     """(max_speed_m_s, solver options) from the ``solver`` settings, each checked: the runner's own
-    (:data:`RUNNER_SOLVER_KEYS`) and the keyword arguments of :class:`fjfsim.solver.Solver`, a flag
-    where its default is a bool and a whole number where it is an int."""
+    (:data:`RUNNER_SOLVER_KEYS`) and the keyword arguments of :class:`fjfsim.solver.Solver` and
+    :class:`fjfsim.contacts.Contacts`, a flag where its default is a bool and a whole number where it is an int."""
+    from .contacts import Contacts
     from .solver import Solver
 
     if solver is None:
         solver = {}
     if not isinstance(solver, Mapping):
         raise UserError(f"solver = {solver!r} must be a mapping of solver settings")
-    engine = {name: p.default for name, p in inspect.signature(Solver).parameters.items()
+    engine = {name: p.default for cls in (Solver, Contacts) for name, p in inspect.signature(cls).parameters.items()
               if p.default is not inspect.Parameter.empty and name not in ("gravity", "skin")}
     options = dict(solver)
     unknown = sorted(set(options) - set(RUNNER_SOLVER_KEYS) - set(engine))
@@ -103,6 +105,9 @@ def check_solver(solver) -> tuple[float, dict]:
     max_speed = check_range("solver.max_speed_m_s", options.pop("max_speed_m_s", 50.0), 0.0, low_open=True)
     if options.get("skin_fraction") is not None:
         options["skin_fraction"] = check_range("solver.skin_fraction", options["skin_fraction"], 0.0, low_open=True)
+    if "max_overlap_fraction" in options:
+        options["max_overlap_fraction"] = check_range("solver.max_overlap_fraction", options["max_overlap_fraction"],
+                                                      0.0, 1.0, low_open=True)
     for name, value in options.items():
         default = engine.get(name)
         if isinstance(default, bool):

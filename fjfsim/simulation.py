@@ -87,8 +87,9 @@ class Simulation:
             raise ValueError(f"time step dt = {dt!r} s must be positive")
         self.model = model
         self.dt = float(dt)
-        self.solver = solver or Solver(model, gravity=gravity, max_wall_contacts=contact_options.get("max_wall_contacts", 4))
-        self.contacts: Contacts = self.solver.contacts(**{k: v for k, v in contact_options.items() if k != "max_wall_contacts"})
+        self.solver = solver or Solver(model, gravity=gravity, max_wall_contacts=contact_options.pop("max_wall_contacts", 4))
+        contact_options.pop("max_wall_contacts", None)
+        self.contacts: Contacts = self.solver.contacts(**contact_options)
         self.control = model.control()
         self.state_0 = model.state()
         self.state_1 = model.state()
