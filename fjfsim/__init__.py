@@ -19,7 +19,8 @@ if _os.environ.get("FJFSIM_WARP_VERBOSE", "0") in ("", "0"):
     _wp.config.quiet = True
     _wp.config.log_level = _wp.LOG_WARNING
 
-from .materials import ContactPair, Material, MaterialTable, ParameterError, paper_calibrated_materials  # noqa: E402
+from .checks import ParameterError  # noqa: E402
+from .materials import ContactPair, Material, MaterialTable, paper_calibrated_materials  # noqa: E402
 from .model import Model, ModelBuilder, Wall  # noqa: E402
 from .simulation import Simulation, SimulationBlowUp, time_step  # noqa: E402
 from .solver import Solver  # noqa: E402

@@ -25,9 +25,13 @@ from abc import ABC, abstractmethod
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from importlib.metadata import entry_points
+from typing import TYPE_CHECKING
 
+from .checks import ParameterError, check_range
 from .contact import SLOTS, ContactLaw, SubModel
-from .materials import ContactPair, ParameterError, check_range
+
+if TYPE_CHECKING:  # materials imports this module (a material holds its extension settings)
+    from .materials import ContactPair
 
 EXTENSION_GROUP = "fjfsim.extensions"
 MATERIAL_KEY = "extensions"

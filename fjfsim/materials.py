@@ -11,38 +11,10 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field
 
-
-class ParameterError(ValueError):
-    """A physical parameter is outside its allowed range (names the parameter and the range)."""
-
-
-def check_range(name: str, value, low=None, high=None, low_open=False, high_open=False) -> float:
-    """Return ``float(value)`` or raise :class:`ParameterError` naming ``name`` and the allowed range."""
-    try:
-        x = float(value)
-    except (TypeError, ValueError):
-        raise ParameterError(f"{name} = {value!r} is not a number") from None
-    ok = math.isfinite(x)
-    if ok and low is not None:
-        ok = x > low if low_open else x >= low
-    if ok and high is not None:
-        ok = x < high if high_open else x <= high
-    if not ok:
-        lo = "-inf" if low is None else f"{low:g}"
-        hi = "inf" if high is None else f"{high:g}"
-        interval = ("(" if low_open or low is None else "[") + f"{lo}, {hi}" + (")" if high_open or high is None else "]")
-        raise ParameterError(f"{name} = {value!r} is outside the allowed range {interval}")
-    return x
-
-
-def check_count(name: str, value, minimum: int = 1, error: type[Exception] = ParameterError) -> int:
-    """Return ``int(value)`` for a whole number (Python or NumPy integer, not bool) >= ``minimum``,
-    else raise ``error`` naming ``name``."""
-    import numbers
-
-    if isinstance(value, bool) or not isinstance(value, numbers.Integral) or value < minimum:
-        raise error(f"{name} = {value!r} must be a whole number >= {minimum}")
-    return int(value)
+# ParameterError and check_range are imported from here by the engine modules (simulation.py); their home is
+# fjfsim.checks.
+from .checks import ParameterError, check_range
+from .extensions import MATERIAL_KEY, ExtensionSetting, extension_settings
 
 
 @dataclass(frozen=True)
@@ -120,7 +92,7 @@ class MaterialTable:
 
     materials: list[Material] = field(default_factory=list)
     pairs: dict[tuple[str, str], ContactPair] = field(default_factory=dict)
-    extensions: list = field(default_factory=list)  # fjfsim.extensions.ExtensionSetting, one per replaced slot
+    extensions: list[ExtensionSetting] = field(default_factory=list)  # one per replaced contact-law slot
 
     def add_material(self, material: Material) -> int:
         for i, m in enumerate(self.materials):
@@ -177,8 +149,6 @@ def materials_from_config(section) -> MaterialTable:
     (:func:`fjfsim.extensions.extension_settings`).  Every value is validated
     (see :class:`Material`, :class:`ContactPair`).
     """
-    from .extensions import MATERIAL_KEY, extension_settings
-
     section = dict(section)
     table = MaterialTable()
     table.extensions = extension_settings(section.pop(MATERIAL_KEY, None))

@@ -13,7 +13,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .materials import check_range
+from .checks import check_range
 
 
 @dataclass(frozen=True)

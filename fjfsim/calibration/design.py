@@ -14,7 +14,7 @@ import numpy as np
 import pyDOE3
 from scipy.interpolate import interp1d
 
-from fjfsim.materials import check_count
+from fjfsim.checks import check_count
 
 # First row of the 12-run Plackett-Burman design (Plackett & Burman 1946, N = 12); the other
 # factorial rows are its cyclic right shifts, and the last row is all -1.

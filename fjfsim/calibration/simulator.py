@@ -61,7 +61,8 @@ from pathlib import Path
 import numpy as np
 
 from fjfsim.calibration.store import ResultStore, simulation_key, simulation_spec
-from fjfsim.materials import check_count, materials_from_config
+from fjfsim.checks import check_count
+from fjfsim.materials import materials_from_config
 
 MAX_ATTEMPTS = 2
 """A crashed simulation is run at most twice (retried once)."""

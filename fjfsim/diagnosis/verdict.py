@@ -37,7 +37,8 @@ from dataclasses import asdict, dataclass, fields
 import numpy as np
 from scipy import stats
 
-from fjfsim.materials import check_count, materials_from_config
+from fjfsim.checks import check_count
+from fjfsim.materials import materials_from_config
 
 from . import statistics as st
 from .candidates import Candidate, ResponseTable, candidates_for, fit, is_neutral

@@ -25,7 +25,7 @@ from ..calibration.simulator import Observable, Simulator, make_executor
 from ..calibration.store import ResultStore
 from ..extensions import material_of_config
 from ..scenes import available_scenes, scene_config
-from ..materials import ParameterError
+from ..checks import ParameterError
 
 
 def run(cfg):

@@ -23,7 +23,7 @@ from ..diagnosis import ConditionRunner, DataError, diagnose, load_dataset, sett
 from ..diagnosis.report import write
 from ..diagnosis.verdict import check_inputs
 from ..extensions import material_of_config
-from ..materials import ParameterError, check_count
+from ..checks import ParameterError, check_count
 
 
 def shipped_data(name: str) -> Path | None:

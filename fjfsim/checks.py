@@ -1,0 +1,52 @@
+"""Input checks shared by every layer: a value in its range, a whole-number count, a mapping without
+unknown keys. Each failure is a :class:`ParameterError` that names the setting and what is allowed.
+
+A leaf module (it imports nothing from fjfsim), so materials, extensions, scenes, tasks and the
+calibration can all use it without importing each other.
+"""
+
+from __future__ import annotations
+
+import math
+import numbers
+from collections.abc import Iterable
+
+
+class ParameterError(ValueError):
+    """A setting is outside what is allowed (the message names the setting and the allowed values)."""
+
+
+def check_range(name: str, value, low=None, high=None, low_open=False, high_open=False) -> float:
+    """Return ``float(value)`` or raise :class:`ParameterError` naming ``name`` and the allowed range."""
+    try:
+        x = float(value)
+    except (TypeError, ValueError):
+        raise ParameterError(f"{name} = {value!r} is not a number") from None
+    ok = math.isfinite(x)
+    if ok and low is not None:
+        ok = x > low if low_open else x >= low
+    if ok and high is not None:
+        ok = x < high if high_open else x <= high
+    if not ok:
+        lo = "-inf" if low is None else f"{low:g}"
+        hi = "inf" if high is None else f"{high:g}"
+        interval = ("(" if low_open or low is None else "[") + f"{lo}, {hi}" + (")" if high_open or high is None else "]")
+        raise ParameterError(f"{name} = {value!r} is outside the allowed range {interval}")
+    return x
+
+
+def check_count(name: str, value, minimum: int = 1, error: type[Exception] = ParameterError) -> int:
+    """Return ``int(value)`` for a whole number (Python or NumPy integer, not bool) >= ``minimum``,
+    else raise ``error`` naming ``name``."""
+    if isinstance(value, bool) or not isinstance(value, numbers.Integral) or value < minimum:
+        raise error(f"{name} = {value!r} must be a whole number >= {minimum}")
+    return int(value)
+
+
+def check_keys(name: str, given: Iterable[str], known: Iterable[str]) -> None:
+    """Raise :class:`ParameterError` if ``given`` holds a key that is not ``known`` (a misspelling),
+    naming the section ``name`` and listing the known keys."""
+    known = sorted(known)
+    unknown = sorted(set(given) - set(known))
+    if unknown:
+        raise ParameterError(f"{name} has no parameter(s) {unknown}; known: {known}")
