@@ -9,7 +9,8 @@ import numpy as np
 from scipy.spatial import cKDTree
 
 from . import shapes
-from .materials import check_range
+from .checks import check_range
+from .rotations import random_quaternions, rotate
 
 
 @dataclass(frozen=True)
@@ -106,19 +107,6 @@ class BoxRegion:
         return rng.uniform(lo, hi, (n, 3))
 
 
-def random_quaternions(rng, n):
-    """Uniformly random unit quaternions (x, y, z, w) (Shoemake)."""
-    u1, u2, u3 = rng.random((3, n))
-    a, b = np.sqrt(1 - u1), np.sqrt(u1)
-    return np.column_stack([a * np.sin(2 * np.pi * u2), a * np.cos(2 * np.pi * u2), b * np.sin(2 * np.pi * u3), b * np.cos(2 * np.pi * u3)])
-
-
-def _rotate(q, v):
-    u, w = q[:3], q[3]
-    t = 2.0 * np.cross(u, v)
-    return v + w * t + np.cross(u, t)
-
-
 class ParticleFactory:
     """Inserts ``total`` clumps into ``region`` at ``rate_per_s`` with random orientations.
 
@@ -181,7 +169,7 @@ class ParticleFactory:
             for _ in range(self.max_attempts):
                 c = self.region.sample(self.rng, 1, bound)[0]
                 q = random_quaternions(self.rng, 1)[0]
-                xs = _rotate(q, shape.offsets) + c
+                xs = rotate(q, shape.offsets) + c
                 if tree is not None:
                     hits = tree.query_ball_point(xs, shape.radii + r_max_existing)
                     if any(np.any(np.linalg.norm(np.asarray(placed_x)[h] - x, axis=1) < r + np.asarray(placed_r)[h])

@@ -9,7 +9,7 @@ import pytest
 import yaml
 from scipy.optimize import brentq
 
-from fjfsim import shapes
+from fjfsim import rotations, shapes
 from fjfsim.extensions import available_extensions, extension_settings, load_extension, material_with_extensions
 from fjfsim.materials import ParameterError, effective_young, materials_from_config
 from fjfsim.model import ModelBuilder, Wall
@@ -139,20 +139,9 @@ def test_epsd_rolling_spring_holds_a_sphere_against_a_small_torque_elastically()
         sim.step()
         omega.append(model.bodies.angular_velocity.numpy()[0, 1])
     q1 = model.bodies.orientation.numpy()[0]
-    angle = 2.0 * math.asin(min(1.0, np.linalg.norm(_quat_mul(q1, _quat_conj(q0))[:3])))
+    angle = 2.0 * math.asin(min(1.0, np.linalg.norm(rotations.multiply(q1, rotations.conjugate(q0))[:3])))
     assert abs(omega[-1]) < 0.01  # held (a damped rocking that has died down), not rolling away
     assert angle == pytest.approx(torque / k_r, rel=0.05)
-
-
-def _quat_conj(q):
-    return np.array([-q[0], -q[1], -q[2], q[3]])
-
-
-def _quat_mul(a, b):
-    ax, ay, az, aw = a
-    bx, by, bz, bw = b
-    return np.array([aw * bx + ax * bw + ay * bz - az * by, aw * by - ax * bz + ay * bw + az * bx,
-                     aw * bz + ax * by - ay * bx + az * bw, aw * bw - ax * bx - ay * by - az * bz])
 
 
 def test_cohesion_deepens_the_resting_overlap_to_the_force_balance():

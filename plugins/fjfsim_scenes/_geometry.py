@@ -5,6 +5,8 @@ from __future__ import annotations
 import numpy as np
 import trimesh
 
+from fjfsim.rotations import about_axis, rotate
+
 
 def plate(size_x: float, size_y: float, thickness: float = 0.01) -> trimesh.Trimesh:
     """A flat box whose top face is the plane z = 0, centred on the origin."""
@@ -19,23 +21,13 @@ def tilt_about_y(angle_deg: float) -> np.ndarray:
     Applied to a plate, its +x direction then points downhill:
     R x = (cos a, 0, -sin a) and its normal R z = (sin a, 0, cos a).
     """
-    half = 0.5 * np.radians(angle_deg)
-    return np.array([0.0, np.sin(half), 0.0, np.cos(half)])
+    return about_axis((0.0, 1.0, 0.0), np.radians(angle_deg))
 
 
 def inclined_plate(angle_deg: float, length: float, width: float = 0.5):
     """A plate tilted by ``angle_deg`` about +y: its mesh, orientation (x, y, z, w), downhill and normal unit vectors."""
     q = tilt_about_y(angle_deg)
     return plate(length, width), q, rotate(q, [1.0, 0.0, 0.0]), rotate(q, [0.0, 0.0, 1.0])
-
-
-def rotate(q_xyzw, v) -> np.ndarray:
-    """Rotate vector(s) v by the unit quaternion q (x, y, z, w)."""
-    q = np.asarray(q_xyzw, dtype=float)
-    u, w = q[:3], q[3]
-    v = np.asarray(v, dtype=float)
-    t = 2.0 * np.cross(u, v)
-    return v + w * t + np.cross(u, t)
 
 
 def fit_acceleration(t: np.ndarray, s: np.ndarray) -> float:
