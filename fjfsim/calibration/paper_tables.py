@@ -8,8 +8,6 @@ only ever appear under keys named ``reported``.
 
 from __future__ import annotations
 
-import csv
-import io
 import json
 import math
 import pathlib
@@ -17,6 +15,7 @@ from importlib import resources
 
 import numpy as np
 
+from fjfsim.io.commented_csv import read_commented_csv
 from fjfsim.io.jsonable import json_ready
 from fjfsim.calibration.analysis import (
     CodedRegion,
@@ -79,8 +78,7 @@ def run(output_dir: pathlib.Path) -> dict:
 
 def _read(name: str) -> list[dict[str, str]]:
     text = resources.files("fjfsim.data").joinpath("paper", name).read_text()
-    lines = [line for line in text.splitlines() if line.strip() and not line.lstrip().startswith("#")]
-    return list(csv.DictReader(io.StringIO("\n".join(lines))))
+    return list(read_commented_csv(text))
 
 
 def _columns(rows: list[dict[str, str]], names: tuple[str, ...]) -> np.ndarray:

@@ -26,8 +26,6 @@ fitted model, the optimum, the verification, the calibrated material and simulat
 
 from __future__ import annotations
 
-import csv
-import io
 import math
 import warnings
 from collections.abc import Callable, Mapping, Sequence
@@ -58,9 +56,11 @@ from fjfsim.calibration.design import (
     steepest_ascent_path,
 )
 from fjfsim.calibration.gp import GaussianProcess
+from fjfsim.io.commented_csv import read_commented_csv
 from fjfsim.io.jsonable import json_ready as plain
 from fjfsim.calibration.simulator import Observable, Simulator, material_at
-from fjfsim.materials import ParameterError, check_count, check_range, materials_from_config
+from fjfsim.checks import ParameterError, check_count, check_range
+from fjfsim.materials import materials_from_config
 
 OBSERVABLE_DOMAINS = {
     "angle_of_repose_deg": {"low": 0.0, "high": 90.0, "low_open": True, "high_open": True},
@@ -766,11 +766,10 @@ def load_measurements(path: str | Path) -> list[Measurement]:
         text = path.read_text()
     except OSError as exc:
         raise CalibrationError(f"measured-data file {path} cannot be read: {exc.strerror or exc}") from None
-    lines = [line for line in text.splitlines() if line.strip() and not line.lstrip().startswith("#")]
-    if not lines:
+    reader = read_commented_csv(text)
+    if reader.fieldnames is None:
         raise CalibrationError(f"measured-data file {path} is empty: it needs a header row "
                                f"({', '.join(REQUIRED_COLUMNS)}, ...) and at least one measurement")
-    reader = csv.DictReader(io.StringIO("\n".join(lines)))
     columns = [c.strip() for c in (reader.fieldnames or [])]
     missing = [c for c in REQUIRED_COLUMNS if c not in columns]
     if missing:

@@ -24,14 +24,14 @@ non-positive SD, NaN, n < 1 -- raises :class:`DataError` naming the file and the
 
 from __future__ import annotations
 
-import csv
-import io
 import math
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import yaml
+
+from fjfsim.io.commented_csv import read_commented_csv
 
 REQUIRED_FIELDS = ("scene", "observable", "mean", "sd", "n")
 OPTIONAL_FIELDS = ("name", "conditions", "provenance", "notes")
@@ -138,11 +138,10 @@ def dataset_from_mapping(doc, source: str = "<data>") -> Dataset:
 
 
 def _from_csv(text: str, path: Path) -> Dataset:
-    lines = [line for line in text.splitlines() if line.strip() and not line.lstrip().startswith("#")]
-    if not lines:
+    reader = read_commented_csv(text)
+    if reader.fieldnames is None:
         raise DataError(f"measured-data file {path} is empty: it needs a header row "
                         f"({', '.join(REQUIRED_FIELDS)}, provenance, ...) and at least one measurement")
-    reader = csv.DictReader(io.StringIO("\n".join(lines)))
     columns = [c.strip() for c in (reader.fieldnames or [])]
     missing = [c for c in (*REQUIRED_FIELDS, "provenance") if c not in columns]
     if missing:

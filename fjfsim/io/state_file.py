@@ -44,6 +44,8 @@ from pathlib import Path
 
 import numpy as np
 
+from .commented_csv import comment_free_lines
+
 FORMAT_NAME = "fjfsim-final-state"
 FORMAT_VERSION = 1
 
@@ -168,11 +170,7 @@ def _read_npz(path: Path) -> FinalState:
 def _read_sphere_csv(path: Path, length_unit_m: float) -> FinalState:
     if not (np.isfinite(length_unit_m) and length_unit_m > 0.0):
         raise ValueError(f"length_unit_m must be a positive number, got {length_unit_m}")
-    lines = [
-        line.strip()
-        for line in path.read_text().splitlines()
-        if line.strip() and not line.lstrip().startswith("#")
-    ]
+    lines = [line.strip() for line in comment_free_lines(path.read_text())]
     if not lines:
         raise ValueError(f"{path}: no header line")
     columns = [name.strip().lower() for name in lines[0].split(",")]
