@@ -21,26 +21,40 @@ from .simulation import DEFAULT_RAYLEIGH_FRACTION, SimulationBlowUp, validate_ra
 
 
 class Progress:
-    """Prints simulated time, steps/s and ETA to stderr at most every ``interval_s`` wall seconds."""
+    """Prints the phase, simulated time, steps/s and, where the scene gives the phase's fraction done, the wall
+    time left in that phase, to stderr at most every ``interval_s`` wall seconds.
+
+    The time left is extrapolated within the phase only: (wall seconds since the phase began) x
+    (1 - f) / (f - f_first), so a cheap phase does not make an expensive one look short. A phase without a
+    fraction (settling until still) gets no estimate.
+    """
 
     def __init__(self, interval_s: float = 5.0, stream=sys.stderr):
         self.interval = float(interval_s)
         self.stream = stream
-        self.start = time.perf_counter()
-        self.last = self.start
+        self.last = time.perf_counter()
         self.last_steps = 0
+        self.phase = None
+        self.phase_start = (self.last, None)  # wall time and fraction done at the phase's first report
 
-    def __call__(self, sim, fraction_done: float | None = None):
+    def __call__(self, sim, fraction_done: float | None = None, phase: str | None = None):
         if self.interval <= 0:
             return
         now = time.perf_counter()
+        if phase != self.phase:
+            self.phase, self.phase_start = phase, (now, fraction_done)
         if now - self.last < self.interval:
             return
         rate = (sim.steps - self.last_steps) / (now - self.last)
-        eta = ""
-        if fraction_done and fraction_done > 0:
-            eta = f", ETA {((now - self.start) * (1 - fraction_done) / fraction_done):.0f} s"
-        print(f"[fjfsim] t = {sim.time:.3f} s simulated, {rate:.0f} steps/s{eta}", file=self.stream, flush=True)
+        head, left = [phase] if phase else [], ""
+        started, first = self.phase_start
+        if fraction_done is not None:
+            head.append(f"{100 * min(fraction_done, 1.0):.0f} %")
+            if first is not None and fraction_done > first:
+                seconds = (now - started) * max(1.0 - fraction_done, 0.0) / (fraction_done - first)
+                left = f", ~{seconds:.0f} s left in this phase"
+        head = f"{' '.join(head)}: " if head else ""
+        print(f"[fjfsim] {head}t = {sim.time:.3f} s simulated, {rate:.0f} steps/s{left}", file=self.stream, flush=True)
         self.last, self.last_steps = now, sim.steps
 
 

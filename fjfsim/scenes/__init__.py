@@ -5,18 +5,26 @@ A scene is a subclass of :class:`Scene` registered under the entry-point group
 ``scene/<name>.yaml`` lives in a config module registered under
 ``fjfsim.configs``.  Built-in scenes (``plugins/fjfsim_scenes``) use exactly
 that mechanism, so a third-party package adds a scene without touching fjfsim.
+
+A scene's parameters and their defaults are its config, composed as Hydra composes it
+(:func:`scene_config`; a fruit scene's ``sizes`` come from the ``sizes`` config group): the command
+line and the Python API start from the same values, and a key the config does not have is refused.
 """
 
 from __future__ import annotations
 
+import copy
+import functools
 import math
 from abc import ABC, abstractmethod
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 from importlib.metadata import entry_points
 from pathlib import Path
 
 import numpy as np
 
+from ..checks import ParameterError, check_keys
 from ..materials import MaterialTable
 from ..model import Model, ModelBuilder
 from ..simulation import DEFAULT_RAYLEIGH_FRACTION, Simulation, time_step
@@ -35,7 +43,7 @@ class RunContext:
     device: str = "cpu"
     output_dir: Path = field(default_factory=Path.cwd)
     recorder: object = None  # fjfsim.io.recording.Recorder; None -> nothing recorded
-    progress: object = None  # callable(sim_time_s, fraction_done) or None
+    progress: object = None  # callable(sim, fraction_done, phase) or None (fjfsim.runner.Progress)
     max_speed_m_s: float = 50.0
     log_interval_s: float = 0.05  # simulated seconds between recorded frames
     solver_options: dict = field(default_factory=dict)
@@ -68,10 +76,16 @@ class RunContext:
         self._last_frame, self._meshes_logged = -math.inf, False
         return self.simulation
 
-    def record(self, sim: Simulation, force: bool = False, fraction_done: float | None = None):
-        """Log a frame (particles, wall poses, kinetic energy, particle count) every ``log_interval_s``; report progress."""
+    def record(self, sim: Simulation, force: bool = False, fraction_done: float | None = None, phase: str | None = None):
+        """Log a frame (particles, wall poses, kinetic energy, particle count) every ``log_interval_s``; report progress.
+
+        ``phase`` names the part of the run under way (``"fill"``, ``"lift"``, ...); ``fraction_done`` is the
+        fraction of that phase's work done, given only where the rest of the phase costs in proportion
+        (simulated time at a steady body count, or a known work model); None where the phase's length is
+        unknown (settling until still), so no ETA is printed for it.
+        """
         if self.progress is not None:
-            self.progress(sim, fraction_done)
+            self.progress(sim, fraction_done, phase)
         rec = self.recorder
         if rec is None or (not force and sim.time - self._last_frame < self.log_interval_s - 1e-12):
             return
@@ -103,16 +117,40 @@ class SceneResult:
 
 
 class Scene(ABC):
-    """Base class of scenes.  ``params`` is the scene's config section (plain dict)."""
+    """Base class of scenes.
+
+    ``params`` (the scene's config section, a plain dict, possibly partial) is merged over
+    :meth:`defaults` into ``self.params``, which then holds every parameter; a key the defaults do not
+    have raises :class:`~fjfsim.checks.ParameterError` naming the known ones. Then :meth:`validate` runs.
+    """
 
     name: str = "scene"
     observables: dict[str, str] = {}
     """Numeric results keys a measurement may compare with, and their units (``{"angle_of_repose_deg": "deg"}``)."""
+    main_observable: str | None = None
+    """The scene's headline result, one of ``observables``: what ``task=collect`` plots and ``task=simulate``
+    prints first. Default: the first of ``observables``."""
+    summary_keys: tuple[str, ...] = ()
+    """Further results keys ``task=simulate`` prints after the observables (e.g. the single angles of a heap)."""
+
+    def __init_subclass__(cls, **kwargs):
+        super().__init_subclass__(**kwargs)
+        if cls.main_observable is None and cls.observables:
+            cls.main_observable = next(iter(cls.observables))
+        if cls.main_observable is not None and cls.main_observable not in cls.observables:
+            raise TypeError(f"{cls.__name__}.main_observable = {cls.main_observable!r} is not one of its "
+                            f"observables {sorted(cls.observables)}")
 
     def __init__(self, params: dict, context: RunContext):
-        self.params = dict(params)
+        self.params = merged_params(f"scene {self.name!r}", self.defaults(), params)
         self.context = context
         self.validate()
+
+    @classmethod
+    def defaults(cls) -> dict:
+        """Every parameter with its default: the scene's config ``scene/<name>.yaml``, composed as Hydra
+        composes it (:func:`scene_config`). A scene without a config overrides this."""
+        return scene_config(cls.name)
 
     def validate(self) -> None:
         """Raise ValueError for bad parameters before anything is simulated."""
@@ -127,24 +165,52 @@ def available_scenes() -> dict[str, object]:
     return {ep.name: ep for ep in entry_points(group=SCENE_GROUP)}
 
 
-def scene_config(name: str) -> dict:
-    """The shipped config ``scene/<name>.yaml`` of a scene (the defaults a run starts from), without its
-    ``name``, from the config modules registered under ``fjfsim.configs``; KeyError if none has it.
-    Read with OmegaConf, as Hydra reads it (``4.65e5`` is a number, not a string)."""
-    from importlib.resources import files
+def merged_params(where: str, defaults: Mapping, given: Mapping | None) -> dict:
+    """``given`` over a copy of ``defaults``, a nested mapping (a fruit scene's ``sizes``) key by key;
+    :class:`~fjfsim.checks.ParameterError` for a key ``defaults`` does not have, naming ``where`` and the
+    known keys. A top-level ``name`` (Hydra's copy of the scene's name) is dropped."""
+    given = {k: v for k, v in dict(given or {}).items() if k != "name"}
+    check_keys(where, given, defaults)
+    out = copy.deepcopy(dict(defaults))
+    for key, value in given.items():
+        if isinstance(out[key], Mapping):
+            if not isinstance(value, Mapping):
+                raise ParameterError(f"scene.{key} = {value!r} must be a mapping with keys {sorted(out[key])}")
+            out[key] = merged_params(f"scene.{key}", out[key], value)
+        else:
+            out[key] = value
+    return out
 
+
+def scene_config(name: str) -> dict:
+    """The config ``scene/<name>.yaml`` of a scene (the defaults a run starts from), without its ``name``,
+    composed by Hydra (``+scene=<name>``) from fjfsim's configs and the config modules registered under
+    ``fjfsim.configs``, so its defaults list (``/sizes@sizes: assumed``) and interpolations resolve exactly
+    as on the command line; KeyError if no config module has it. Inside a running fjfsim app the app's
+    own Hydra composes it (its search path, its ``--config-dir``)."""
+    return copy.deepcopy(_composed_scene_config(name))
+
+
+@functools.lru_cache(maxsize=None)
+def _composed_scene_config(name: str) -> dict:
+    from hydra import compose
+    from hydra.core.global_hydra import GlobalHydra
+    from hydra.errors import MissingConfigException
     from omegaconf import OmegaConf
 
-    for ep in sorted(entry_points(group="fjfsim.configs"), key=lambda e: e.name):
-        try:
-            path = files(ep.value) / "scene" / f"{name}.yaml"
-        except ModuleNotFoundError:
-            continue
-        if path.is_file():
-            values = OmegaConf.to_container(OmegaConf.create(path.read_text())) or {}
-            values.pop("name", None)
-            return values
-    raise KeyError(f"scene {name!r} has no config scene/{name}.yaml in any registered config module")
+    from ..config_search import compose as fjfsim_compose
+
+    overrides = [f"+scene={name}"]
+    try:
+        if GlobalHydra.instance().is_initialized():
+            cfg = compose(config_name=None, overrides=overrides)
+        else:
+            cfg = fjfsim_compose(overrides, config_name=None)
+    except MissingConfigException:
+        raise KeyError(f"scene {name!r} has no config scene/{name}.yaml in any registered config module") from None
+    values = OmegaConf.to_container(cfg.scene, resolve=True)
+    values.pop("name", None)
+    return values
 
 
 def load_scene(name: str) -> type[Scene]:

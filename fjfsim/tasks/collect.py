@@ -1,8 +1,8 @@
 """``task=collect``: gather the results.json files under a multirun directory into results.csv and a PNG plot.
 
 The swept parameters are the overrides Hydra recorded for each job
-(``.hydra/overrides.yaml``); the plotted value is ``task.value`` or the scene's
-main measurement.
+(``.hydra/overrides.yaml``); the plotted value is ``task.value`` or the scene's main
+observable (:attr:`fjfsim.scenes.Scene.main_observable`).
 """
 
 from __future__ import annotations
@@ -14,8 +14,7 @@ from pathlib import Path
 
 import yaml
 
-MAIN_MEASUREMENT = {"repose": "angle_of_repose_deg", "groove": "mass_flow_rate_kg_s", "impact": "restitution_measured",
-                    "incline": "acceleration_m_s2", "roll": "acceleration_m_s2"}
+from ..scenes import load_scene
 
 
 def collect(directory: Path, value: str | None = None):
@@ -36,9 +35,20 @@ def collect(directory: Path, value: str | None = None):
         rows.append({"job_dir": str(path.parent), **params, **flat})
     if not rows:
         raise ValueError(f"no results.json under {directory}")
-    value = value or MAIN_MEASUREMENT.get(rows[0].get("scene"), "sim_time_s")
+    value = value or main_observable(rows[0].get("scene"))
     varying = [k for k in swept if len({str(r.get(k)) for r in rows}) > 1]
     return rows, varying or swept, value
+
+
+def main_observable(scene: str | None) -> str:
+    """The scene's declared :attr:`~fjfsim.scenes.Scene.main_observable`; ValueError if it has none."""
+    try:
+        key = load_scene(str(scene)).main_observable
+    except (KeyError, TypeError) as exc:
+        raise ValueError(f"{exc.args[0]}; name the value to plot with task.value=<results key>") from None
+    if key is None:
+        raise ValueError(f"scene {scene!r} declares no observables; name the value to plot with task.value=<results key>")
+    return key
 
 
 def write_outputs(rows, swept, value, out: Path):

@@ -10,10 +10,7 @@ from omegaconf import OmegaConf
 
 from ..extensions import material_of_config
 from ..runner import run_scene
-from ..scenes import available_scenes
-
-SUMMARY_KEYS = ("angle_of_repose_deg", "angles_deg", "mass_flow_rate_kg_s", "restitution_measured",
-                "contact_duration_s", "max_overlap_m", "slid", "acceleration_m_s2", "distance_m")
+from ..scenes import available_scenes, load_scene
 
 
 def run(cfg):
@@ -45,7 +42,8 @@ def run(cfg):
     status = "complete" if results["complete"] else f"INCOMPLETE: {results.get('error')}"
     print(f"{name}: {status}; {results['n_particles']} particles, {results['sim_time_s']:.3f} s simulated "
           f"in {results['wall_time_s']:.1f} s ({results['sphere_steps_per_s'] / 1e6:.2f} M sphere-steps/s)")
-    for key in SUMMARY_KEYS:
+    scene = load_scene(name)
+    for key in dict.fromkeys([scene.main_observable, *scene.observables, *scene.summary_keys]):
         if key in results:
             print(f"  {key}: {results[key]}")
     print(f"  outputs: {out}")

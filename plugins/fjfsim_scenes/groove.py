@@ -37,18 +37,17 @@ import math
 import numpy as np
 import trimesh
 
+from fjfsim.checks import check_count, check_range
 from fjfsim.factory import ParticleFactory
-from fjfsim.materials import check_range
 from fjfsim.measure.flow import OutletCrossingDetector, mass_flow_rate
 from fjfsim.model import ModelBuilder, Wall
+from fjfsim.rotations import rotate, rotate_inverse
 from fjfsim.scenes import Scene, SceneResult
 
-from ._fruit import check_keys, fruit_sizes, int_param, scene_defaults
-from ._geometry import rotate, tilt_about_y
+from ._fruit import fruit_sizes
+from ._geometry import tilt_about_y
 
 MIN_BATCH = 5  # fewer fruit cannot give a steady window of >= 3 events
-
-DEFAULTS = {k: v for k, v in scene_defaults("groove").items() if k != "sizes"}
 
 
 def rectangle(corners) -> tuple[np.ndarray, np.ndarray]:
@@ -108,38 +107,34 @@ class ChuteBoxRegion:
 class GrooveScene(Scene):
     name = "groove"
     observables = {"mass_flow_rate_kg_s": "kg/s"}
-
-    def _p(self, key):
-        value = self.params.get(key)
-        return DEFAULTS[key] if value is None else value
+    main_observable = "mass_flow_rate_kg_s"
 
     def validate(self):
-        p = self._p
-        self.theta = check_range("scene.incline_deg", p("incline_deg"), 0.0, 60.0)
-        check_keys("groove", self.params, [*DEFAULTS, "sizes"])
-        self.n = int_param("scene.n_particles", p("n_particles"), 1)
+        p = self.params
+        self.theta = check_range("scene.incline_deg", p["incline_deg"], 0.0, 60.0)
+        self.n = check_count("scene.n_particles", p["n_particles"], 1)
         if self.n < MIN_BATCH:
             raise ValueError(f"scene.n_particles = {self.n}: a flow rate needs a batch of at least {MIN_BATCH} fruit")
-        self.sizes = fruit_sizes(self.params.get("sizes"))
-        length = check_range("scene.chute_length_m", p("chute_length_m"), 0.0, 20.0, low_open=True)
-        width = check_range("scene.chute_width_m", p("chute_width_m"), 0.0, 5.0, low_open=True)
-        side = check_range("scene.side_wall_height_m", p("side_wall_height_m"), 0.0, 5.0, low_open=True)
-        res_l = check_range("scene.reservoir_length_m", p("reservoir_length_m"), 0.0, length, low_open=True, high_open=True)
-        res_h = check_range("scene.reservoir_height_m", p("reservoir_height_m"), side, 5.0)
-        check_range("scene.gate_speed_m_s", p("gate_speed_m_s"), 0.0, 20.0, low_open=True)
-        check_range("scene.generation_rate_per_s", p("generation_rate_per_s"), 0.0, 1e6, low_open=True)
-        phi = check_range("scene.packing_fraction", p("packing_fraction"), 0.0, 0.74, low_open=True)
-        check_range("scene.settle_ke_per_fruit_j", p("settle_ke_per_fruit_j"), 0.0, low_open=True)
-        check_range("scene.min_settle_s", p("min_settle_s"), 0.0, 100.0)
-        check_range("scene.max_settle_s", p("max_settle_s"), 0.0, 1000.0)
-        check_range("scene.sample_interval_s", p("sample_interval_s"), 0.0, 0.1, low_open=True)
-        check_range("scene.removal_distance_m", p("removal_distance_m"), 0.0, 10.0, low_open=True)
-        check_range("scene.stall_time_s", p("stall_time_s"), 0.0, 100.0, low_open=True)
-        check_range("scene.max_discharge_s", p("max_discharge_s"), 0.0, 1000.0, low_open=True)
-        fractions = list(p("window_fractions"))
+        self.sizes = fruit_sizes(p["sizes"])
+        length = check_range("scene.chute_length_m", p["chute_length_m"], 0.0, 20.0, low_open=True)
+        width = check_range("scene.chute_width_m", p["chute_width_m"], 0.0, 5.0, low_open=True)
+        side = check_range("scene.side_wall_height_m", p["side_wall_height_m"], 0.0, 5.0, low_open=True)
+        res_l = check_range("scene.reservoir_length_m", p["reservoir_length_m"], 0.0, length, low_open=True, high_open=True)
+        res_h = check_range("scene.reservoir_height_m", p["reservoir_height_m"], side, 5.0)
+        check_range("scene.gate_speed_m_s", p["gate_speed_m_s"], 0.0, 20.0, low_open=True)
+        check_range("scene.generation_rate_per_s", p["generation_rate_per_s"], 0.0, 1e6, low_open=True)
+        phi = check_range("scene.packing_fraction", p["packing_fraction"], 0.0, 0.74, low_open=True)
+        check_range("scene.settle_ke_per_fruit_j", p["settle_ke_per_fruit_j"], 0.0, low_open=True)
+        check_range("scene.min_settle_s", p["min_settle_s"], 0.0, 100.0)
+        check_range("scene.max_settle_s", p["max_settle_s"], 0.0, 1000.0)
+        check_range("scene.sample_interval_s", p["sample_interval_s"], 0.0, 0.1, low_open=True)
+        check_range("scene.removal_distance_m", p["removal_distance_m"], 0.0, 10.0, low_open=True)
+        check_range("scene.stall_time_s", p["stall_time_s"], 0.0, 100.0, low_open=True)
+        check_range("scene.max_discharge_s", p["max_discharge_s"], 0.0, 1000.0, low_open=True)
+        fractions = list(p["window_fractions"])
         if len(fractions) != 2 or not 0.0 <= float(fractions[0]) < float(fractions[1]) <= 1.0:
             raise ValueError(f"scene.window_fractions = {fractions}: need [low, high] with 0 <= low < high <= 1")
-        int_param("scene.sub_window_count", p("sub_window_count"), 2)
+        check_count("scene.sub_window_count", p["sub_window_count"], 2)
         longest = self.sizes.length_mean_m + self.sizes.truncate_sd * self.sizes.length_sd_m
         if width <= longest or res_h <= longest or res_l <= longest:
             raise ValueError(
@@ -156,30 +151,30 @@ class GrooveScene(Scene):
             )
 
     def run(self) -> SceneResult:
-        p, ctx = self._p, self.context
+        p, ctx = self.params, self.context
         rec = ctx.recorder
-        length, width = float(p("chute_length_m")), float(p("chute_width_m"))
-        res_l, res_h = float(p("reservoir_length_m")), float(p("reservoir_height_m"))
+        length, width = float(p["chute_length_m"]), float(p["chute_width_m"])
+        res_l, res_h = float(p["reservoir_length_m"]), float(p["reservoir_height_m"])
         q = tilt_about_y(self.theta)
         downhill = rotate(q, [1.0, 0.0, 0.0])
         normal = rotate(q, [0.0, 0.0, 1.0])
-        ke_limit = float(p("settle_ke_per_fruit_j"))
+        ke_limit = float(p["settle_ke_per_fruit_j"])
 
         builder = ModelBuilder(ctx.materials)
         builder.add_wall(Wall.from_trimesh(
-            "groove", groove_mesh(length, width, float(p("side_wall_height_m")), res_l, res_h), "steel", orientation=q))
+            "groove", groove_mesh(length, width, float(p["side_wall_height_m"]), res_l, res_h), "steel", orientation=q))
         builder.add_wall(Wall.from_trimesh("gate", gate_mesh(width, res_l, res_h), "steel", orientation=q))
         region = ChuteBoxRegion((0.0, -0.5 * width, 0.0), (res_l, 0.5 * width, res_h), q)
-        factory = ParticleFactory(self.sizes, region, float(p("generation_rate_per_s")), self.n, "fjf", rng=ctx.rng)
+        factory = ParticleFactory(self.sizes, region, float(p["generation_rate_per_s"]), self.n, "fjf", rng=ctx.rng)
         r_min, _ = self.sizes.extreme_radii()
         nb, ns = factory.capacity()
         sim = ctx.make_simulation(builder, min_radius=r_min, body_capacity=nb, sphere_capacity=ns)
         self.simulation = sim
-        every = max(1, int(round(float(p("sample_interval_s")) / sim.dt)))
-        removal = float(p("removal_distance_m"))
+        every = max(1, int(round(float(p["sample_interval_s"]) / sim.dt)))
+        removal = float(p["removal_distance_m"])
 
         def chute_coords(x):
-            return rotate(q * np.array([-1.0, -1.0, -1.0, 1.0]), x)  # world -> chute frame (origin at 0)
+            return rotate_inverse(q, x)  # world -> chute frame (origin at 0)
 
         spilled = 0
 
@@ -205,20 +200,20 @@ class GrooveScene(Scene):
             return sim.kinetic_energy() / n if n else 0.0
 
         # 1. fill the reservoir behind the closed gate and let the batch settle
-        fill_s = self.n / float(p("generation_rate_per_s"))
+        fill_s = self.n / float(p["generation_rate_per_s"])
         while not factory.done:
             factory.update(sim)
             sim.step(every)
-            ctx.record(sim, fraction_done=0.1 * min(sim.time / (fill_s + 0.5), 1.0))
+            ctx.record(sim, fraction_done=(factory.inserted / self.n) ** 2, phase="fill")  # work ~ fruit inserted
             if sim.time > 10.0 * fill_s + 5.0:
                 return SceneResult({}, sim, complete=False,
                                    error=f"only {factory.inserted} of {self.n} fruit could be generated in the reservoir")
         t0 = sim.time
         settled = False
-        while sim.time - t0 < float(p("max_settle_s")):
+        while sim.time - t0 < float(p["max_settle_s"]):
             sim.step(every)
-            ctx.record(sim, fraction_done=0.1)
-            if sim.time - t0 >= float(p("min_settle_s")) and ke_per_fruit() < ke_limit:
+            ctx.record(sim, phase="settle behind the gate")
+            if sim.time - t0 >= float(p["min_settle_s"]) and ke_per_fruit() < ke_limit:
                 settled = True
                 break
 
@@ -228,7 +223,7 @@ class GrooveScene(Scene):
         outlet = rotate(q, [length, 0.0, 0.0])
         detector = OutletCrossingDetector(masses, outlet, downhill)
         t_open = sim.time
-        gate_speed = float(p("gate_speed_m_s"))
+        gate_speed = float(p["gate_speed_m_s"])
         gate_open_s = res_h / gate_speed
         sim.solver.set_wall_motion("gate", velocity=gate_speed * normal)
         gate_moving = True
@@ -248,13 +243,13 @@ class GrooveScene(Scene):
             if rec is not None and sim.time - last_log >= ctx.log_interval_s - 1e-12:
                 last_log = sim.time
                 rec.log_scalar("outlet_mass", sim.time, float(events.mass_kg.sum()))
-            ctx.record(sim, fraction_done=0.1 + 0.9 * n_events / self.n)
+            ctx.record(sim, phase="discharge")  # no ETA: the stream's tail and a stall have no known length
             if not sim.model.active_mask().any():
                 break
-            if not gate_moving and sim.time - last_event > float(p("stall_time_s")) and ke_per_fruit() < ke_limit:
+            if not gate_moving and sim.time - last_event > float(p["stall_time_s"]) and ke_per_fruit() < ke_limit:
                 stalled = True
                 break
-            if sim.time - t_open > float(p("max_discharge_s")):
+            if sim.time - t_open > float(p["max_discharge_s"]):
                 timed_out = True
                 break
 
@@ -275,8 +270,8 @@ class GrooveScene(Scene):
             "time_step_s": sim.dt,
         }
         try:
-            flow = mass_flow_rate(events.time_s, events.mass_kg, tuple(float(f) for f in p("window_fractions")),
-                                  int(p("sub_window_count")))
+            flow = mass_flow_rate(events.time_s, events.mass_kg, tuple(float(f) for f in p["window_fractions"]),
+                                  int(p["sub_window_count"]))
         except ValueError as exc:
             left = f"{info['n_discharged']} of {info['n_batch']} fruit left the outlet"
             return SceneResult(info, sim, complete=False, error=f"no flow rate: {exc} ({left})")

@@ -19,11 +19,11 @@ import numpy as np
 
 from fjfsim import shapes
 from fjfsim.contact import hertz_contact_duration, hertz_max_overlap
-from fjfsim.materials import check_range, effective_young
+from fjfsim.checks import check_range
+from fjfsim.materials import effective_young
 from fjfsim.model import ModelBuilder, Wall
 from fjfsim.scenes import Scene, SceneResult
 
-from ._fruit import scene_defaults
 from ._geometry import plate
 
 
@@ -41,9 +41,9 @@ def flat_triplet(radius: float) -> shapes.ClumpShape:
 class ImpactScene(Scene):
     name = "impact"
     observables = {"restitution_measured": "-", "contact_duration_s": "s", "max_overlap_m": "m"}
+    main_observable = "restitution_measured"
 
     def validate(self):
-        self.params = {**scene_defaults(self.name), **self.params}
         p = self.params
         if p["target"] not in ("wall", "sphere"):
             raise ValueError(f"scene.target = {p.get('target')!r}: choose 'wall' or 'sphere'")

@@ -11,11 +11,10 @@ from __future__ import annotations
 
 import numpy as np
 
-from fjfsim.materials import check_range
+from fjfsim.checks import check_range
 from fjfsim.model import ModelBuilder, Wall
 from fjfsim.scenes import Scene, SceneResult
 
-from ._fruit import scene_defaults
 from ._geometry import fit_acceleration, inclined_plate
 from .impact import flat_triplet
 
@@ -23,9 +22,10 @@ from .impact import flat_triplet
 class InclineScene(Scene):
     name = "incline"
     observables = {"acceleration_m_s2": "m/s^2", "drift_m": "m"}
+    main_observable = "acceleration_m_s2"
+    summary_keys = ("slid",)
 
     def validate(self):
-        self.params = {**scene_defaults(self.name), **self.params}
         p = self.params
         check_range("scene.incline_deg", p["incline_deg"], 0.0, 60.0)
         check_range("scene.radius_m", p["radius_m"], 0.0, 1.0, low_open=True)
@@ -48,7 +48,7 @@ class InclineScene(Scene):
         for k in range(n):
             sim.step()
             if (k + 1) % every == 0:
-                ctx.record(sim, fraction_done=(k + 1) * sim.dt / duration)
+                ctx.record(sim, fraction_done=(k + 1) * sim.dt / duration, phase=self.name)
                 times.append(sim.time)
                 along.append(float((sim.body("position")[0] - start) @ downhill))
         t, s = np.asarray(times), np.asarray(along)

@@ -32,13 +32,13 @@ import math
 import numpy as np
 import trimesh
 
+from fjfsim.checks import check_count, check_range
 from fjfsim.factory import CylinderRegion, ParticleFactory
-from fjfsim.materials import check_range
 from fjfsim.measure.repose import angle_of_repose
 from fjfsim.model import ModelBuilder, Wall
 from fjfsim.scenes import Scene, SceneResult
 
-from ._fruit import check_keys, fruit_sizes, int_param, scene_defaults
+from ._fruit import fruit_sizes
 
 
 def open_tube(inner_radius: float, height: float, segments: int = 48) -> trimesh.Trimesh:
@@ -86,47 +86,41 @@ def disc(radius: float, spacing: float = 0.04, segments: int = 128) -> trimesh.T
     return trimesh.Trimesh(np.column_stack([xy, np.zeros(len(xy))]), faces, process=False)
 
 
-DEFAULTS = {k: v for k, v in scene_defaults("repose").items() if k != "sizes"}
-
-
 class ReposeScene(Scene):
     name = "repose"
     observables = {"angle_of_repose_deg": "deg", "heap_height_m": "m"}
-
-    def _p(self, key):
-        value = self.params.get(key)
-        return DEFAULTS[key] if value is None else value
+    main_observable = "angle_of_repose_deg"
+    summary_keys = ("angles_deg",)
 
     def validate(self):
-        p = self._p
-        check_keys("repose", self.params, [*DEFAULTS, "sizes"])
-        self.n = int_param("scene.n_particles", p("n_particles"), 1)
-        self.sizes = fruit_sizes(self.params.get("sizes"))
-        check_range("scene.generation_rate_per_s", p("generation_rate_per_s"), 0.0, 1e6, low_open=True)
-        disc_d = check_range("scene.disc_diameter_m", p("disc_diameter_m"), 0.0, 10.0, low_open=True)
-        cyl_d = check_range("scene.cylinder_inner_diameter_m", p("cylinder_inner_diameter_m"), 0.0, 10.0, low_open=True)
-        cyl_h = check_range("scene.cylinder_height_m", p("cylinder_height_m"), 0.0, 10.0, low_open=True)
-        int_param("scene.cylinder_segments", p("cylinder_segments"), 8)
-        region_h = check_range("scene.fill_region_height_m", p("fill_region_height_m"), 0.0, cyl_h, low_open=True)
-        phi = check_range("scene.packing_fraction", p("packing_fraction"), 0.0, 0.74, low_open=True)
-        check_range("scene.lift_speed_m_s", p("lift_speed_m_s"), 0.0, 5.0, low_open=True)
-        check_range("scene.lift_clearance_m", p("lift_clearance_m"), 0.0, 1.0)
-        check_range("scene.settle_ke_per_fruit_j", p("settle_ke_per_fruit_j"), 0.0, low_open=True)
-        check_range("scene.min_settle_s", p("min_settle_s"), 0.0, 100.0)
-        check_range("scene.max_fill_settle_s", p("max_fill_settle_s"), 0.0, 1000.0)
-        check_range("scene.max_final_settle_s", p("max_final_settle_s"), 0.0, 1000.0)
-        check_range("scene.removal_depth_m", p("removal_depth_m"), 0.0, 10.0, low_open=True)
-        check_range("scene.update_interval_s", p("update_interval_s"), 0.0, 1.0, low_open=True)
-        if p("pixel_size_m") is not None:
-            check_range("scene.pixel_size_m", p("pixel_size_m"), 0.0, 0.1, low_open=True)
-        int_param("scene.views", p("views"), 1)
+        p = self.params
+        self.n = check_count("scene.n_particles", p["n_particles"], 1)
+        self.sizes = fruit_sizes(p["sizes"])
+        check_range("scene.generation_rate_per_s", p["generation_rate_per_s"], 0.0, 1e6, low_open=True)
+        disc_d = check_range("scene.disc_diameter_m", p["disc_diameter_m"], 0.0, 10.0, low_open=True)
+        cyl_d = check_range("scene.cylinder_inner_diameter_m", p["cylinder_inner_diameter_m"], 0.0, 10.0, low_open=True)
+        cyl_h = check_range("scene.cylinder_height_m", p["cylinder_height_m"], 0.0, 10.0, low_open=True)
+        check_count("scene.cylinder_segments", p["cylinder_segments"], 8)
+        region_h = check_range("scene.fill_region_height_m", p["fill_region_height_m"], 0.0, cyl_h, low_open=True)
+        phi = check_range("scene.packing_fraction", p["packing_fraction"], 0.0, 0.74, low_open=True)
+        check_range("scene.lift_speed_m_s", p["lift_speed_m_s"], 0.0, 5.0, low_open=True)
+        check_range("scene.lift_clearance_m", p["lift_clearance_m"], 0.0, 1.0)
+        check_range("scene.settle_ke_per_fruit_j", p["settle_ke_per_fruit_j"], 0.0, low_open=True)
+        check_range("scene.min_settle_s", p["min_settle_s"], 0.0, 100.0)
+        check_range("scene.max_fill_settle_s", p["max_fill_settle_s"], 0.0, 1000.0)
+        check_range("scene.max_final_settle_s", p["max_final_settle_s"], 0.0, 1000.0)
+        check_range("scene.removal_depth_m", p["removal_depth_m"], 0.0, 10.0, low_open=True)
+        check_range("scene.update_interval_s", p["update_interval_s"], 0.0, 1.0, low_open=True)
+        if p["pixel_size_m"] is not None:
+            check_range("scene.pixel_size_m", p["pixel_size_m"], 0.0, 0.1, low_open=True)
+        check_count("scene.views", p["views"], 1)
 
         longest = self.sizes.length_mean_m + self.sizes.truncate_sd * self.sizes.length_sd_m
         if cyl_d <= longest:
             raise ValueError(
                 f"scene.cylinder_inner_diameter_m = {cyl_d:g} m is narrower than a fruit: the longest fruit the "
                 f"size distribution can give is {longest:g} m long, and fruit are generated in random "
-                f"orientations; choose a cylinder wider than that (the default is {DEFAULTS['cylinder_inner_diameter_m']} m)"
+                f"orientations; choose a cylinder wider than that (the default is {self.defaults()['cylinder_inner_diameter_m']} m)"
             )
         if cyl_d >= disc_d:
             raise ValueError(
@@ -166,34 +160,29 @@ class ReposeScene(Scene):
 
     # -- run -----------------------------------------------------------------
     def run(self) -> SceneResult:
-        p, ctx = self._p, self.context
+        p, ctx = self.params, self.context
         rec = ctx.recorder
-        disc_r = 0.5 * float(p("disc_diameter_m"))
-        cyl_r = 0.5 * float(p("cylinder_inner_diameter_m"))
-        cyl_h = float(p("cylinder_height_m"))
-        lift_speed = float(p("lift_speed_m_s"))
-        ke_limit = float(p("settle_ke_per_fruit_j"))
-        depth = float(p("removal_depth_m"))
+        disc_r = 0.5 * float(p["disc_diameter_m"])
+        cyl_r = 0.5 * float(p["cylinder_inner_diameter_m"])
+        cyl_h = float(p["cylinder_height_m"])
+        lift_speed = float(p["lift_speed_m_s"])
+        ke_limit = float(p["settle_ke_per_fruit_j"])
+        depth = float(p["removal_depth_m"])
 
         builder = ModelBuilder(ctx.materials)
         builder.add_wall(Wall.from_trimesh("disc", disc(disc_r), "steel"))
-        builder.add_wall(Wall.from_trimesh("cylinder", open_tube(cyl_r, cyl_h, int(p("cylinder_segments"))), "steel"))
+        builder.add_wall(Wall.from_trimesh("cylinder", open_tube(cyl_r, cyl_h, int(p["cylinder_segments"])), "steel"))
         r_min, _ = self.sizes.extreme_radii()
-        region = CylinderRegion((0.0, 0.0), cyl_r, cyl_h - float(p("fill_region_height_m")), cyl_h)
-        factory = ParticleFactory(self.sizes, region, float(p("generation_rate_per_s")), self.n, "fjf", rng=ctx.rng)
+        region = CylinderRegion((0.0, 0.0), cyl_r, cyl_h - float(p["fill_region_height_m"]), cyl_h)
+        factory = ParticleFactory(self.sizes, region, float(p["generation_rate_per_s"]), self.n, "fjf", rng=ctx.rng)
         n_bodies, n_spheres = factory.capacity()
         sim = ctx.make_simulation(builder, min_radius=r_min, body_capacity=n_bodies, sphere_capacity=n_spheres)
         self.simulation = sim
-        every = max(1, int(round(float(p("update_interval_s")) / sim.dt)))
+        every = max(1, int(round(float(p["update_interval_s"]) / sim.dt)))
         cyl = sim.model.wall_index("cylinder")
 
         removed = 0
         last_series = -math.inf
-        # rough duration of each phase, for the progress ETA only
-        fill_s = self.n / float(p("generation_rate_per_s")) + math.sqrt(2 * cyl_h / 9.81) + 0.5
-        lift_s = 0.5 * cyl_h / lift_speed
-        settle_s = 2.0
-        total_s = fill_s + lift_s + settle_s
 
         def rim_height():
             return float(sim.model.wall_arrays.position.numpy()[cyl][2])
@@ -202,7 +191,7 @@ class ReposeScene(Scene):
             x, r, _ = self._spheres(sim)
             return float((x[:, 2] + r).max()) if len(r) else 0.0
 
-        def advance(fraction):
+        def advance(phase, fraction=None):
             nonlocal removed, last_series
             sim.step(every)
             removed += self._remove_fallen(sim, depth)
@@ -212,43 +201,46 @@ class ReposeScene(Scene):
                 if rec is not None:
                     rec.log_scalar("heap_height", sim.time, h)
                     rec.log_scalar("cylinder_rim_height", sim.time, z)
-            ctx.record(sim, fraction_done=min(fraction, 0.999))
+            ctx.record(sim, fraction_done=fraction, phase=phase)
 
-        def settle(max_s):
+        def settle(phase, max_s):
+            """Step until the mean kinetic energy per fruit is below the limit (no ETA: its length is unknown)."""
             t0 = sim.time
             while True:
-                advance((sim.time) / total_s)
+                advance(phase)
                 elapsed = sim.time - t0
-                if elapsed >= float(p("min_settle_s")) and self._ke_per_fruit(sim) < ke_limit:
+                if elapsed >= float(p["min_settle_s"]) and self._ke_per_fruit(sim) < ke_limit:
                     return True, elapsed
                 if elapsed >= max_s:
                     return False, elapsed
 
-        # 1. fill the cylinder
+        # 1. fill the cylinder. The work per simulated second grows with the fruit inserted (at a steady
+        # rate), so the work done is about (inserted / n)^2 of the phase's.
+        fill_s = self.n / float(p["generation_rate_per_s"]) + math.sqrt(2 * cyl_h / 9.81) + 0.5  # insert, fall, margin
         while not factory.done:
             factory.update(sim)
-            advance(sim.time / total_s)
+            advance("fill", (factory.inserted / self.n) ** 2)
             if sim.time > 10.0 * fill_s + 10.0:
                 return SceneResult({}, sim, complete=False,
                                    error=f"only {factory.inserted} of {self.n} fruit could be generated in the cylinder")
-        fill_settled, fill_settle_s = settle(float(p("max_fill_settle_s")))
+        fill_settled, fill_settle_s = settle("settle before the lift", float(p["max_fill_settle_s"]))
         fill_height = heap_height()
         t_lift = sim.time
 
-        # 2. lift until the rim clears the heap
+        # 2. lift until the rim clears the heap. The rim rises steadily towards the heap's current top, which
+        # only sinks as the fruit flow out: the fraction's ETA is an upper bound.
         sim.solver.set_wall_motion("cylinder", velocity=(0.0, 0.0, lift_speed))
-        clearance = float(p("lift_clearance_m"))
+        clearance = float(p["lift_clearance_m"])
         max_lift_s = (cyl_h + fill_height) / lift_speed + 1.0
         while rim_height() < heap_height() + clearance:
-            advance((fill_s + min(sim.time - t_lift, lift_s)) / total_s)
+            advance("lift", rim_height() / (heap_height() + clearance))
             if sim.time - t_lift > max_lift_s:
                 return SceneResult({}, sim, complete=False, error="the cylinder did not clear the heap")
         sim.solver.set_wall_motion("cylinder", velocity=(0.0, 0.0, 0.0))
         lift_s_done = sim.time - t_lift
 
         # 3. settle the heap
-        total_s = sim.time + settle_s
-        settled, final_settle_s = settle(float(p("max_final_settle_s")))
+        settled, final_settle_s = settle("settle the heap", float(p["max_final_settle_s"]))
 
         # fruit beyond the disc edge are falling off it: they are not part of the heap
         x = sim.body("position")
@@ -265,9 +257,9 @@ class ReposeScene(Scene):
             return SceneResult({"n_removed": removed}, sim, complete=False, error="every fruit fell off the disc: no heap")
         try:
             measure = angle_of_repose(
-                pos, rad, center_xy=(0.0, 0.0), floor_z=0.0, pixel_size_m=p("pixel_size_m"),
-                crest_fraction=float(p("crest_fraction")), toe_fraction=float(p("toe_fraction")),
-                views_deg=tuple(180.0 * k / int(p("views")) for k in range(int(p("views")))),
+                pos, rad, center_xy=(0.0, 0.0), floor_z=0.0, pixel_size_m=p["pixel_size_m"],
+                crest_fraction=float(p["crest_fraction"]), toe_fraction=float(p["toe_fraction"]),
+                views_deg=tuple(180.0 * k / int(p["views"]) for k in range(int(p["views"]))),
             )
         except ValueError as exc:
             return SceneResult({"n_on_disc": n_heap, "n_removed": removed}, sim, complete=False,

@@ -15,20 +15,20 @@ from __future__ import annotations
 import numpy as np
 
 from fjfsim import shapes
-from fjfsim.materials import check_range
+from fjfsim.checks import check_range
 from fjfsim.model import ModelBuilder, Wall
 from fjfsim.scenes import Scene, SceneResult
 
-from ._fruit import scene_defaults
 from ._geometry import fit_acceleration, inclined_plate
 
 
 class RollScene(Scene):
     name = "roll"
     observables = {"acceleration_m_s2": "m/s^2", "distance_m": "m"}
+    main_observable = "acceleration_m_s2"
+    summary_keys = ("stopped",)
 
     def validate(self):
-        self.params = {**scene_defaults(self.name), **self.params}
         p = self.params
         check_range("scene.incline_deg", p["incline_deg"], 0.0, 60.0)
         check_range("scene.initial_speed_m_s", p["initial_speed_m_s"], 0.0, 20.0)
@@ -53,7 +53,7 @@ class RollScene(Scene):
         for k in range(int(round(duration / sim.dt))):
             sim.step()
             if (k + 1) % every == 0:
-                ctx.record(sim, fraction_done=(k + 1) * sim.dt / duration)
+                ctx.record(sim, fraction_done=(k + 1) * sim.dt / duration, phase=self.name)
                 times.append(sim.time)
                 along.append(float((sim.body("position")[0] - start) @ downhill))
                 speed.append(float(sim.body("velocity")[0] @ downhill))

@@ -1,16 +1,18 @@
 # Outlet flow rate of the inclined jujube guide groove (Shi et al. 2022, section 3.2.2). SI units.
 # From the paper: a steel groove inclined 15-35 deg. ASSUMPTION (not in the paper, ERRATA item 8):
-# everything else below -- cross-section, length, reservoir and gate, batch, fruit sizes -- is a
-# config default, not measured data.
+# everything else below -- cross-section, length, reservoir and gate, batch, fruit sizes (the sizes group) --
+# is a config default, not measured data.
 #
 # A batch of fruit settles behind a gate at the top of the groove; the gate slides open and the
 # outlet mass flow rate is measured over the steady window of the discharge.  A batch (not a feed at
 # a set rate) because a fed chute passes its feed rate at any incline in steady state; the batch
 # discharges as fast as the incline lets it, which is how the flow rate depends on the incline.
 #   fjfsim +scene=groove scene.incline_deg=25
-#   fjfsim -m +scene=groove scene.incline_deg=15,20,25,30,35
-# Measured with these defaults (seed 0, CPU, timestep.rayleigh_fraction 0.11): 0.31, 0.88, 1.62, 2.39,
-# 3.32 kg/s at 15, 20, 25, 30, 35 deg; 13-37 s per run (the slow, thin stream at 15 deg takes longest).
+#   fjfsim -m +scene=groove scene.incline_deg=15,20,25,30,35     (what it measures: docs/scenes.md)
+defaults:
+  - /sizes@sizes: assumed   # fruit sizes (ASSUMPTION): configs/sizes/assumed.yaml; sizes@scene.sizes=<name> picks another
+  - _self_
+
 name: groove
 incline_deg: 25.0               # groove incline to the horizontal (paper: 15-35 deg; allowed 0-60)
 n_particles: 300                # ASSUMPTION: fruit in the batch (~1.8 kg)
@@ -31,11 +33,3 @@ stall_time_s: 1.0               # the discharge ends when no fruit has left for 
 max_discharge_s: 20.0           # ... or this long after the gate opened (results say timed_out)
 window_fractions: [0.1, 0.9]    # steady window: from 10 % to 90 % of the discharged mass (fjfsim.measure.flow)
 sub_window_count: 5             # sub-windows for the flow rate standard deviation
-sizes:                          # ASSUMPTION: fruit length and width, normal, truncated at truncate_sd SDs
-  length_mean_m: 0.030
-  length_sd_m: 0.002
-  width_mean_m: 0.022
-  width_sd_m: 0.0015
-  truncate_sd: 2.0
-  n_spheres: 5
-  mesh_file: null               # a closed STL/OBJ scan of a fruit [m]: each fruit is its fitted clump scaled to its length

@@ -1,14 +1,13 @@
 # Cylinder-lifting angle of repose test (Shi et al. 2022, sections 2.4 and 2.5.2). SI units.
 # From the paper: disc diameter, 2000 fruit, generation at 1000/s, lift at 20 mm/s.
-# ASSUMPTION (not in the paper, ERRATA item 8): the cylinder's size and the fruit size
-# distribution below; they are config defaults, not measured data.
-#
-# Quick variant for tests and demos (~22 s wall here; a flat heap from the fast lift, not comparable with 29.85 deg):
-#   fjfsim +scene=repose scene.n_particles=300 scene.cylinder_inner_diameter_m=0.12 \
-#          scene.cylinder_height_m=0.6 scene.lift_speed_m_s=0.1
-# Small real heap at the paper's lift speed (~62 s wall here, 26.8 deg with seed 0), for calibration trials:
-#   fjfsim +scene=repose scene.n_particles=400 scene.cylinder_inner_diameter_m=0.16 \
-#          scene.cylinder_height_m=0.6 scene.disc_diameter_m=0.3
+# ASSUMPTION (not in the paper, ERRATA item 8): the cylinder's size and the fruit size distribution
+# (the sizes group); they are config defaults, not measured data.
+# Smaller variants (a quick demo heap, a small real heap for calibration trials), with what they measure and
+# cost: docs/scenes.md.
+defaults:
+  - /sizes@sizes: assumed   # fruit sizes (ASSUMPTION): configs/sizes/assumed.yaml; sizes@scene.sizes=<name> picks another
+  - _self_
+
 name: repose
 n_particles: 2000               # fruit generated (paper: 2000)
 generation_rate_per_s: 1000.0   # fruit per second (paper: 1000/s)
@@ -31,11 +30,3 @@ views: 2                        # camera azimuths evenly over 180 deg: 2 is 0 an
 crest_fraction: 0.2             # top part of the heap height left out of the flank fits
 toe_fraction: 0.2               # bottom part left out
 pixel_size_m: null              # silhouette pixel; null: smallest sphere radius / 10
-sizes:                          # ASSUMPTION: fruit length and width, normal, truncated at truncate_sd SDs
-  length_mean_m: 0.030
-  length_sd_m: 0.002
-  width_mean_m: 0.022
-  width_sd_m: 0.0015
-  truncate_sd: 2.0
-  n_spheres: 5                  # sphere elements per fruit (on its long axis)
-  mesh_file: null               # a closed STL/OBJ scan of a fruit [m]: each fruit is its fitted clump scaled to its length
