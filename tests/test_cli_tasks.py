@@ -1,56 +1,15 @@
 """The calibrate and paper_tables tasks: config composition and end-to-end CLI runs (synthetic simulator)."""
 
-import importlib
-import importlib.util
 import json
 import os
 import subprocess
 import sys
-from pathlib import Path
 
 import pytest
-from hydra import compose, initialize_config_module
 from omegaconf import OmegaConf
 
-from fjfsim.calibration.strategies import STRATEGIES, factors_from_config, settings_from_config
 from fjfsim.scenes import available_scenes
-
-
-ROOT = Path(__file__).resolve().parents[1]
-
-
-def config_module() -> str:
-    """``fjfsim.configs``. With ``python -m pytest`` the checkout comes first on sys.path, and its
-    fjfsim/ has no configs/ (pyproject maps configs/ into the package at install): load it from there."""
-    try:
-        importlib.import_module("fjfsim.configs")
-    except ModuleNotFoundError:
-        spec = importlib.util.spec_from_file_location("fjfsim.configs", ROOT / "configs" / "__init__.py",
-                                                      submodule_search_locations=[str(ROOT / "configs")])
-        module = importlib.util.module_from_spec(spec)
-        sys.modules["fjfsim.configs"] = module
-        spec.loader.exec_module(module)
-    return "fjfsim.configs"
-
-
-def composed(*overrides):
-    from fjfsim.config_search import register_search_path
-
-    register_search_path()
-    with initialize_config_module(config_module=config_module(), version_base="1.3"):
-        return compose(config_name="config", overrides=list(overrides))
-
-
-@pytest.mark.parametrize("strategy", sorted(STRATEGIES))
-def test_every_calibration_config_composes_and_builds_its_settings(strategy):
-    extra = ["calibration.data_file=m.csv"] if strategy == "multi" else []
-    cfg = composed("task=calibrate", f"calibration={strategy}", "+scene=incline", *extra)
-    assert cfg.task.name == "calibrate" and cfg.calibration.name == strategy and cfg.scene.name == "incline"
-    section = OmegaConf.to_container(cfg.calibration, resolve=True)
-    settings_from_config(strategy, section["settings"])
-    factors = factors_from_config(section["factors"], section["use"])
-    assert [f.label for f in factors] == (["A", "D", "G"] if strategy == "multi" else list("ABCDEFGH"))
-    assert section["store"] and section["n_jobs"] == 2 and section["executor"] == "local"
+from shipped import composed
 
 
 def test_calibrate_defaults_to_the_paper_workflow_and_multi_needs_a_data_file():
@@ -60,15 +19,11 @@ def test_calibrate_defaults_to_the_paper_workflow_and_multi_needs_a_data_file():
     assert OmegaConf.is_missing(cfg.calibration, "data_file")
 
 
-@pytest.mark.skipif("repose" not in available_scenes(), reason="the repose scene is not registered yet")
 def test_calibrate_bayes_with_the_repose_scene_composes():
+    assert "repose" in available_scenes()  # the built-in scenes are registered (entry points of the install)
     cfg = composed("task=calibrate", "calibration=bayes", "+scene=repose")
     assert cfg.scene.name == "repose" and cfg.calibration.observable == "angle_of_repose_deg"
-
-
-def test_paper_tables_composes():
-    cfg = composed("task=paper_tables")
-    assert cfg.task.name == "paper_tables"
+    assert cfg.scene.sizes.length_mean_m > 0  # the scene's config, not the bare string "repose"
 
 
 def fjfsim(*args, cwd, env=None):

@@ -20,8 +20,10 @@ from fjfsim_extensions.cohesion import cohesion_force_reference
 from fjfsim_extensions.speed_restitution import restitution_reference
 from fjfsim_scenes._geometry import plate
 from plugin_package import fjfsim, plugin_package
+from shipped import default_material
 
-MATERIAL = yaml.safe_load((Path(__file__).parents[1] / "configs" / "material" / "paper_calibrated.yaml").read_text())
+MATERIAL = default_material()
+FJF_STEEL = MATERIAL["fjf_steel"]  # the shipped fruit-steel contact: restitution, static and rolling friction
 G = 9.81
 
 
@@ -76,32 +78,33 @@ def test_neutral_extension_leaves_a_colliding_clump_pile_bit_identical(name):
 
 
 def test_speed_dependent_restitution_follows_its_power_law(tmp_path):
-    """Measured e at 0.5, 2 and 4 m/s against e = e_0 (max(v, v_ref) / v_ref)^-alpha (e_0 = 0.35 fruit-steel)."""
+    """Measured e at 0.5, 2 and 4 m/s against e = e_0 (max(v, v_ref) / v_ref)^-alpha (e_0 the fruit-steel e)."""
     ext = {"speed_restitution": {"speed_exponent": 0.3, "reference_speed_m_s": 1.0}}
     for v in (0.5, 2.0, 4.0):  # a fine step (>= 40 steps a contact), as in the base law's restitution check
         r = run("impact", {"impact_speed_m_s": v}, ext, tmp_path / f"v{v}", rayleigh_fraction=0.03)
-        expected = restitution_reference(0.35, 0.3, 1.0, v)
+        expected = restitution_reference(FJF_STEEL["restitution"], 0.3, 1.0, v)
         assert r["restitution_measured"] == pytest.approx(expected, rel=0.025), v
 
 
 def test_kinetic_friction_sets_the_sliding_acceleration_and_keeps_the_static_threshold(tmp_path):
     """A flat clump sliding on steel: a = g (sin theta - mu_k cos theta) with mu_k = r mu_s once v >> v_c;
-    below the static friction angle (17.2 deg for mu_s = 0.309) it still does not slide."""
-    ratio, mu_s = 0.5, 0.309
+    below the static friction angle atan(mu_s) it still does not slide."""
+    ratio, mu_s = 0.5, FJF_STEEL["static_friction"]
     ext = {"kinetic_friction": {"kinetic_ratio": ratio, "decay_speed_m_s": 0.02}}
     theta = math.radians(25.0)
     r = run("incline", {"incline_deg": 25.0, "duration_s": 0.6}, ext, tmp_path / "slide")
     assert r["acceleration_m_s2"] == pytest.approx(G * (math.sin(theta) - ratio * mu_s * math.cos(theta)), rel=0.03)
     base = run("incline", {"incline_deg": 25.0, "duration_s": 0.6}, None, tmp_path / "base")
     assert base["acceleration_m_s2"] == pytest.approx(G * (math.sin(theta) - mu_s * math.cos(theta)), rel=0.03)
-    held = run("incline", {"incline_deg": 15.0, "duration_s": 0.4}, ext, tmp_path / "held")
+    held_deg = math.degrees(math.atan(mu_s)) - 2.0
+    held = run("incline", {"incline_deg": held_deg, "duration_s": 0.4}, ext, tmp_path / "held")
     assert not held["slid"]
 
 
 def test_epsd_rolling_at_its_plastic_limit_decelerates_like_the_constant_torque(tmp_path):
     """A sphere rolling down a steel incline: the EPSD spring saturates at mu_r R F_n, giving
     a = 5/7 g (sin theta - mu_r cos theta) (roll scene docstring), as the constant torque does."""
-    mu_r = 0.035
+    mu_r = FJF_STEEL["rolling_friction"]
     params = {"incline_deg": 0.0, "duration_s": 1.5}
     r = run("roll", params, {"epsd_rolling": {"compliance": 0.444, "damping_ratio": 0.3}}, tmp_path / "epsd")
     assert r["complete"], r["error"]
@@ -127,8 +130,9 @@ def test_epsd_rolling_spring_holds_a_sphere_against_a_small_torque_elastically()
     weight = model.bodies.mass.numpy()[0] * G
     overlap = (weight / (4.0 / 3.0 * E * math.sqrt(radius))) ** (2.0 / 3.0)
     k_n = 2.0 * E * math.sqrt(radius * overlap)
-    k_r = k_n * 0.035**2 * radius**2 / 2.0
-    torque = 0.5 * 0.035 * radius * weight  # half the plastic limit
+    mu_r = FJF_STEEL["rolling_friction"]
+    k_r = k_n * mu_r**2 * radius**2 / 2.0
+    torque = 0.5 * mu_r * radius * weight  # half the plastic limit
     # apply the torque about +y through the step's external torque: torque = k_r theta at rest
     omega = []
     q0 = model.bodies.orientation.numpy()[0].copy()
@@ -208,7 +212,8 @@ def test_extensions_are_switched_on_and_set_from_the_command_line(tmp_path):
     results = json.loads((out / "results.json").read_text())
     assert results["config"]["extension"]["speed_restitution"]["speed_exponent"] == 0.3
     assert results["config"]["extension"]["kinetic_friction"]["kinetic_ratio"] == 0.7  # the shipped default
-    assert results["restitution_measured"] == pytest.approx(restitution_reference(0.35, 0.3, 1.0, 3.0), rel=0.025)
+    assert results["restitution_measured"] == pytest.approx(restitution_reference(FJF_STEEL["restitution"], 0.3, 1.0, 3.0),
+                                                            rel=0.025)
     bad = fjfsim("+scene=impact", "+extension=cohesion", "extension.cohesion.energy_density=-5", f"hydra.run.dir={out}2",
                  cwd=tmp_path, check=False)
     assert bad.returncode == 2 and "extension.cohesion.energy_density = -5 is outside the allowed range" in bad.stderr
@@ -242,7 +247,8 @@ def test_third_party_extension_plugin_is_used_without_editing_fjfsim(tmp_path):
     fjfsim("+scene=impact", "+extension=damping_scale", "output.rerun=false", f"hydra.run.dir={out}", cwd=tmp_path,
            env=env)
     e = json.loads((out / "results.json").read_text())["restitution_measured"]
-    beta = 2.0 * math.log(0.35) / math.sqrt(math.log(0.35) ** 2 + math.pi**2)  # doubled damping ratio
+    log_e = math.log(FJF_STEEL["restitution"])
+    beta = 2.0 * log_e / math.sqrt(log_e**2 + math.pi**2)  # doubled damping ratio
     expected = math.exp(beta * math.pi / math.sqrt(1.0 - beta**2))  # e of the doubled -beta (linear-spring relation)
     assert e < 0.2 and e == pytest.approx(expected, abs=0.05)
 
@@ -276,9 +282,10 @@ def test_epsd_rolling_spring_rocks_a_sphere_with_the_period_of_its_stiffness():
     mass = float(model.bodies.mass.numpy()[0])
     weight = mass * G
     overlap = (weight / (4.0 / 3.0 * E * math.sqrt(radius))) ** (2.0 / 3.0)
-    k_r = 2.0 * E * math.sqrt(radius * overlap) * 0.035**2 * radius**2 / compliance
+    mu_r = FJF_STEEL["rolling_friction"]
+    k_r = 2.0 * E * math.sqrt(radius * overlap) * mu_r**2 * radius**2 / compliance
     period = 2.0 * math.pi * math.sqrt(1.4 * mass * radius**2 / k_r)
-    w0 = 0.5 * 0.035 * radius * weight / k_r * 2.0 * math.pi / period  # amplitude: half the plastic limit
+    w0 = 0.5 * mu_r * radius * weight / k_r * 2.0 * math.pi / period  # amplitude: half the plastic limit
     w, L, v = (getattr(model.bodies, k).numpy() for k in ("angular_velocity", "angular_momentum", "velocity"))
     w[0], L[0], v[0] = (0.0, w0, 0.0), (0.0, 0.4 * mass * radius**2 * w0, 0.0), (w0 * radius, 0.0, 0.0)
     for k, a in (("angular_velocity", w), ("angular_momentum", L), ("velocity", v)):

@@ -1,11 +1,12 @@
 """The repose and groove scenes on tiny CPU runs: they complete, measure sensibly, reproduce, and reject bad input.
 
 The tiny repose heap (100 fruit) is far smaller than the paper's (2000 fruit), so its angle is not the
-paper's 29.85 deg: with the paper-calibrated materials (rolling friction 0.045 / 0.035) a heap this small
-slumps to about two fruit layers and reads a few degrees to about 10 deg (a 600-fruit heap lifted at
-the paper's 20 mm/s reads 29 deg, see configs/scene/repose.yaml).  The tests check what must hold at
-any size: four finite flank angles of a heap (positive, well below a column's 90 deg), the same seed
-giving the same numbers, and a steeper heap when rolling is resisted more.
+paper's 29.85 deg: with the shipped material a heap this small slumps to about two fruit layers. The tests
+run one seed; their bounds are the seed-to-seed spread of this heap, about 4 SD either side of its mean
+(``python tools/tiny_heap_seeds.py --seeds 20``: mean angle 5.25 deg, SD 1.53; flank angles 5.25, SD 2.35;
+heap height 40.2 mm, SD 2.5; with rolling friction 0.2, ``--seeds 12 --rolling-friction 0.2``: 29.9 deg,
+SD 5.9, each seed 17-38 deg steeper than the same seed's base heap), so a correct change to the code stays
+inside them.
 """
 
 import math
@@ -13,8 +14,9 @@ import math
 import numpy as np
 import pytest
 
-from fjfsim.materials import ContactPair, paper_calibrated_materials
+from fjfsim.materials import ContactPair
 from fjfsim.scenes import RunContext, load_scene
+from shipped import default_materials
 
 TINY_REPOSE = {
     "n_particles": 100,
@@ -39,22 +41,27 @@ TINY_GROOVE = {
 }
 
 
-def run(scene, params, seed=0, materials=None):
-    ctx = RunContext(materials or paper_calibrated_materials(), seed=seed)
+def run(scene, params, seed=0, materials=None, progress=None):
+    ctx = RunContext(materials or default_materials(), seed=seed, progress=progress)
     return load_scene(scene)(params, ctx).run()
 
 
 def with_rolling_friction(mu_r):
-    table = paper_calibrated_materials()
-    table.set_pair("fjf", "fjf", ContactPair("fjf_fjf", 0.25, 0.480, mu_r))
-    table.set_pair("fjf", "steel", ContactPair("fjf_steel", 0.35, 0.309, mu_r))
+    """The shipped material with rolling friction ``mu_r`` for both fruit contacts."""
+    table = default_materials()
+    for a, b in (("fjf", "fjf"), ("fjf", "steel")):
+        old = table.pair(a, b)
+        table.set_pair(a, b, ContactPair(old.name, old.restitution, old.static_friction, mu_r))
     return table
+
+
+PROGRESS = []  # (phase, fraction done) of every progress report of the tiny heap
 
 
 @pytest.fixture(scope="module")
 def tiny_heap():
-    """The tiny repose run with the paper-calibrated materials, seed 7 (shared by the tests below)."""
-    return run("repose", TINY_REPOSE, seed=7)
+    """The tiny repose run with the shipped material, seed 7 (shared by the tests below)."""
+    return run("repose", TINY_REPOSE, seed=7, progress=lambda sim, fraction, phase: PROGRESS.append((phase, fraction)))
 
 
 def test_tiny_repose_heap_gives_four_angles_and_the_same_seed_reproduces_them_from_more_views(tiny_heap):
@@ -62,10 +69,11 @@ def test_tiny_repose_heap_gives_four_angles_and_the_same_seed_reproduces_them_fr
     m = tiny_heap.measurement
     angles = np.asarray(m["angles_deg"])
     assert angles.shape == (4,) and np.all(np.isfinite(angles))
-    assert np.all((angles > 0.5) & (angles < 60.0)), angles
+    assert np.all((angles > 0.0) & (angles < 15.0)), angles  # 5.25 +- 2.35 deg over seeds
     assert m["angle_of_repose_deg"] == pytest.approx(angles.mean())
+    assert 1.0 < m["angle_of_repose_deg"] < 11.0  # 5.25 +- 1.53 deg over seeds
     assert m["n_generated"] == 100 and m["n_on_disc"] + m["n_removed"] == 100
-    assert m["heap_height_m"] > 0.02 and m["settled"]
+    assert 0.030 < m["heap_height_m"] < 0.050 and m["settled"]  # 40.2 +- 2.5 mm over seeds: two fruit layers
     again = run("repose", {**TINY_REPOSE, "views": 4}, seed=7)  # the same heap, photographed from 4 azimuths
     assert again.simulation.steps == tiny_heap.simulation.steps
     labels = again.measurement["angle_labels"]
@@ -74,12 +82,23 @@ def test_tiny_repose_heap_gives_four_angles_and_the_same_seed_reproduces_them_fr
     assert same_views == m["angles_deg"]  # bit for bit on CPU
 
 
+def test_repose_reports_its_phases_in_order_with_fractions_only_where_the_work_left_is_known(tiny_heap):
+    phases = list(dict.fromkeys(phase for phase, _ in PROGRESS))
+    assert phases == ["fill", "settle before the lift", "lift", "settle the heap"]
+    fractions = {p: [f for q, f in PROGRESS if q == p] for p in phases}
+    assert fractions["settle before the lift"] == [None] * len(fractions["settle before the lift"])
+    assert fractions["settle the heap"] == [None] * len(fractions["settle the heap"])
+    fill, lift = np.array(fractions["fill"]), np.array(fractions["lift"])
+    assert np.all(np.diff(fill) >= 0) and fill[-1] == 1.0  # (fruit inserted / n)^2
+    assert lift[0] < 0.1 and 0.95 < lift[-1] < 1.0  # the rim's height over the heap top it must clear
+
+
 def test_repose_heap_is_steeper_when_rolling_is_resisted(tiny_heap):
     rough = run("repose", TINY_REPOSE, seed=7, materials=with_rolling_friction(0.2))
     assert rough.complete, rough.error
     angle = rough.measurement["angle_of_repose_deg"]
-    assert 15.0 < angle < 50.0  # 34 deg at the time of writing (27-34 deg over seeds 1, 2, 7)
-    assert angle > tiny_heap.measurement["angle_of_repose_deg"] + 5.0
+    assert 10.0 < angle < 50.0  # 29.9 +- 5.9 deg over seeds
+    assert angle > tiny_heap.measurement["angle_of_repose_deg"] + 7.0  # 17-38 deg steeper, seed for seed
 
 
 def test_tiny_groove_flow_rate_is_positive_and_grows_with_the_incline():
@@ -110,11 +129,13 @@ def test_tiny_groove_flow_rate_is_positive_and_grows_with_the_incline():
         ("repose", {"cylinder_inner_diameter_m": 0.5}, "smaller than scene.disc_diameter_m"),
         ("repose", {"n_particles": 5000}, "fill about"),
         ("repose", {"lift_speed_m_s": 0.0}, "scene.lift_speed_m_s"),
-        ("repose", {"sizes": {"length_mean_m": 0.03, "colour": 1}}, "unknown keys"),
+        ("repose", {"sizes": {"length_mean_m": 0.03, "colour": 1}}, "scene.sizes has no parameter(s) ['colour']"),
+        ("groove", {"sizes": 0.03}, "scene.sizes = 0.03 must be a mapping"),
+        ("repose", {"sizes": {"n_spheres": 2.5}}, "scene.sizes.n_spheres = 2.5 must be a whole number"),
     ],
 )
 def test_bad_scene_input_is_rejected_before_simulating(scene, params, message):
-    ctx = RunContext(paper_calibrated_materials())
+    ctx = RunContext(default_materials())
     with pytest.raises(ValueError) as err:
         load_scene(scene)(params, ctx)
     assert message in str(err.value)

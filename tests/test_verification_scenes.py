@@ -7,22 +7,23 @@ import math
 
 import pytest
 
-from fjfsim.materials import ContactPair, paper_calibrated_materials
+from fjfsim.materials import ContactPair
 from fjfsim.scenes import RunContext, load_scene
 from fjfsim.simulation import DEFAULT_RAYLEIGH_FRACTION
+from shipped import default_materials
 
 G = 9.81
 
 
 def run(scene, params, materials=None, rayleigh_fraction=DEFAULT_RAYLEIGH_FRACTION, **ctx):
-    mats = materials or paper_calibrated_materials()
+    mats = materials or default_materials()
     result = load_scene(scene)(params, RunContext(mats, rayleigh_fraction=rayleigh_fraction, **ctx)).run()
     assert result.complete, result.error
     return result.measurement
 
 
 def with_pairs(restitution=None, static_friction=None, rolling_friction=None):
-    mats = paper_calibrated_materials()
+    mats = default_materials()
     for a, b in (("fjf", "fjf"), ("fjf", "steel")):
         old = mats.pair(a, b)
         mats.set_pair(a, b, ContactPair(old.name,
@@ -76,7 +77,7 @@ def test_flat_clump_without_parallel_damping_correction_is_overdamped():
     assert m["restitution_measured"] < 0.5 * 0.85
 
 
-MU_S = 0.309  # FJF-steel static friction of the default material
+MU_S = default_materials().pair("fjf", "steel").static_friction  # of the shipped default material
 
 
 def test_clump_below_friction_angle_stays():
@@ -95,7 +96,7 @@ def test_clump_above_friction_angle_slides_with_coulomb_acceleration():
     assert m["acceleration_m_s2"] == pytest.approx(G * (math.sin(t) - MU_S * math.cos(t)), rel=0.03)
 
 
-MU_R = 0.035  # FJF-steel rolling friction of the default material
+MU_R = default_materials().pair("fjf", "steel").rolling_friction  # of the shipped default material
 
 
 def test_sphere_rolls_down_incline_with_rolling_resistance():
@@ -118,5 +119,5 @@ def test_rolling_sphere_stops_after_constant_torque_distance():
 
 def test_no_rolling_friction_means_no_deceleration():
     m = run("roll", {"incline_deg": 0.0, "initial_speed_m_s": 0.5, "duration_s": 1.0}, with_pairs(rolling_friction=0.0))
-    assert abs(m["acceleration_m_s2"]) < 0.002  # vs 0.24 m/s^2 with mu_r = 0.035
+    assert abs(m["acceleration_m_s2"]) < 0.01 * 5.0 / 7.0 * MU_R * G  # 1 % of the deceleration with the shipped mu_r
     assert not m["stopped"]
