@@ -124,7 +124,7 @@ class ParticleFactory:
         self.rate = check_range("factory.rate_per_s", rate_per_s, 0.0, low_open=True)
         self.total = int(total)
         if self.total < 1:
-            raise ValueError(f"factory.total = {total}: at least one particle is needed")
+            raise ValueError(f"factory.total = {total}: at least one body is needed")
         self.material = material
         self.rng = rng
         self.initial_velocity = np.asarray(initial_velocity, float)

@@ -77,7 +77,8 @@ class RunContext:
         return self.simulation
 
     def record(self, sim: Simulation, force: bool = False, fraction_done: float | None = None, phase: str | None = None):
-        """Log a frame (particles, wall poses, kinetic energy, particle count) every ``log_interval_s``; report progress.
+        """Log a frame (sphere elements, wall poses, kinetic energy, particle count) every ``log_interval_s``; report
+        progress.
 
         ``phase`` names the part of the run under way (``"fill"``, ``"lift"``, ...); ``fraction_done`` is the
         fraction of that phase's work done, given only where the rest of the phase costs in proportion

@@ -1,15 +1,15 @@
 """Verification: a normal impact, compared with Hertz theory.
 
-``target=wall``: one FJF particle hits a steel plate (the plane z = 0) at
-``impact_speed_m_s``; ``target=sphere``: two identical FJF particles approach
+``target=wall``: one FJF body hits a steel plate (the plane z = 0) at
+``impact_speed_m_s``; ``target=sphere``: two identical FJF bodies approach
 head-on with relative speed ``impact_speed_m_s``.  Gravity is off.
-``particle=sphere`` (radius ``radius_m``) or ``particle=triplet`` (three spheres
+``particle=sphere`` (one sphere of radius ``radius_m``) or ``particle=triplet`` (a clump of three spheres
 of radius ``radius_m`` in a flat triangle, landing flat: three contacts at once).
 
 Writes ``restitution_measured`` (separation over approach normal speed),
 ``contact_duration_s`` (first to last instant with overlap, interpolated between
 steps), ``max_overlap_m``, and the Hertz values of the elastic case for comparison.
-A particle still in contact at the time limit (20 Hertz contact times) (an attraction, e.g. the cohesion
+A body still in contact at the time limit (20 Hertz contact times) (an attraction, e.g. the cohesion
 extension) gives ``restitution_measured = 0`` and ``stuck: true``.
 """
 
@@ -123,4 +123,4 @@ class ImpactScene(Scene):
                 steps_in_contact=int(len(inside)),
             )
         return SceneResult(measurement, sim, complete=complete,
-                           error=None if complete else "the particles did not separate within the time limit")
+                           error=None if complete else "the bodies did not separate within the time limit")
