@@ -1,4 +1,5 @@
-# fjfsim primary config. Choose a scene with +scene=<name> (e.g. +scene=repose).
+# fjfsim primary config. Choose a scene with +scene=<name> (e.g. +scene=repose). Groups and overrides:
+# docs/configuration.md.
 defaults:
   - material: paper_calibrated
   - task: simulate
@@ -9,16 +10,14 @@ seed: 0            # controls every random choice of a run
 device: cpu        # or cuda / cuda:0 where a GPU is present
 
 timestep:
-  # dt = fraction x Rayleigh time step of the smallest sphere element. The paper used 0.22; fjfsim defaults to
-  # 0.11 from evidence (README "Time step"; python tools/timestep_study.py restitution|column):
-  # at 0.22 impacts are resolved by ~10 steps and restitution comes out up to 17 % low, and a settled column
-  # of 2000 clumps keeps jittering (spins up to 9 rad/s); at 0.11 restitution is within 1.2 % and the column is quiet.
+  # dt = fraction x Rayleigh time step of the smallest sphere element. The paper used 0.22; why fjfsim's default
+  # differs, with the evidence: docs/physics.md, "Time step".
   rayleigh_fraction: 0.11
 
 solver:
   skin_fraction: 0.25       # Verlet skin as a fraction of the largest sphere radius
   parallel_contact_damping: true
-  max_speed_m_s: 50.0       # a particle faster than this stops the run as blown up
+  max_speed_m_s: 50.0       # a body faster than this stops the run as blown up
 
 output:
   rerun: true               # write run.rrd
