@@ -35,6 +35,9 @@ def test_time_left_comes_from_the_phase_under_way_not_from_the_whole_run(clock):
         progress(sim, fraction, "fill")
     clock.now = 10.0
     progress(sim, 0.0, "lift")  # the expensive phase starts
+    clock.now, sim.steps = 12.0, 1200
+    progress(sim, 0.0, "lift")  # no progress yet: no estimate
+    assert out.getvalue().splitlines()[-1] == "[fjfsim] lift 0 %: t = 0.000 s simulated, 100 steps/s"
     clock.now, sim.time, sim.steps = 30.0, 2.0, 3000
     progress(sim, 0.25, "lift")  # a quarter of it in 20 s: 60 s more (the whole run's pace would say 90 s)
     assert out.getvalue().splitlines()[-1] == ("[fjfsim] lift 25 %: t = 2.000 s simulated, 100 steps/s, "
