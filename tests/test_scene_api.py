@@ -76,3 +76,19 @@ def test_collect_plots_the_scenes_main_observable_and_asks_for_a_value_when_a_sc
     with pytest.raises(ValueError, match=r"task\.value="):
         collect(tmp_path / "other")
     assert collect(tmp_path / "other", "height_m")[2] == "height_m"
+
+
+def test_scene_defaults_are_composed_inside_another_hydra_app_and_leave_it_running(tmp_path):
+    """A user's own Hydra app that runs fjfsim scenes: its search path has no fjfsim configs."""
+    from hydra import compose, initialize_config_dir
+    from hydra.core.global_hydra import GlobalHydra
+
+    from fjfsim.scenes import _composed_scene_config
+
+    (tmp_path / "app.yaml").write_text("answer: 42\n")
+    _composed_scene_config.cache_clear()
+    with initialize_config_dir(config_dir=str(tmp_path), version_base="1.3"):
+        inside = load_scene("groove").defaults()
+        assert GlobalHydra.instance().is_initialized() and compose(config_name="app").answer == 42
+    _composed_scene_config.cache_clear()
+    assert inside == load_scene("groove").defaults()

@@ -202,13 +202,28 @@ def _composed_scene_config(name: str) -> dict:
     from ..config_search import compose as fjfsim_compose
 
     overrides = [f"+scene={name}"]
-    try:
-        if GlobalHydra.instance().is_initialized():
+    missing = KeyError(f"scene {name!r} has no config scene/{name}.yaml in any registered config module")
+    running = GlobalHydra.instance()
+    cfg = None
+    if running.is_initialized():  # inside an app: its own search path (fjfsim's, with --config-dir and plugins)
+        try:
             cfg = compose(config_name=None, overrides=overrides)
-        else:
+        except MissingConfigException:
+            pass
+        if cfg is None or not OmegaConf.is_config(cfg.get("scene")):  # another app: compose fjfsim's, restore it
+            app = running.hydra
+            running.clear()
+            try:
+                cfg = fjfsim_compose(overrides, config_name=None)
+            except MissingConfigException:
+                raise missing from None
+            finally:
+                GlobalHydra.instance().initialize(app)
+    else:
+        try:
             cfg = fjfsim_compose(overrides, config_name=None)
-    except MissingConfigException:
-        raise KeyError(f"scene {name!r} has no config scene/{name}.yaml in any registered config module") from None
+        except MissingConfigException:
+            raise missing from None
     values = OmegaConf.to_container(cfg.scene, resolve=True)
     values.pop("name", None)
     return values
