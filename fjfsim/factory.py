@@ -12,8 +12,8 @@ from scipy.spatial import cKDTree
 from scipy.special import ndtr, ndtri
 
 from . import shapes
-from .materials import ParameterError, check_range
-from .rotations import rotate
+from .checks import ParameterError, check_range
+from .rotations import random_quaternions, rotate
 
 
 @dataclass(frozen=True)
@@ -124,13 +124,6 @@ class BoxRegion:
         return rng.uniform(lo, hi, (n, 3))
 
 
-def random_quaternions(rng, n):
-    """Uniformly random unit quaternions (x, y, z, w) (Shoemake)."""
-    u1, u2, u3 = rng.random((3, n))
-    a, b = np.sqrt(1 - u1), np.sqrt(u1)
-    return np.column_stack([a * np.sin(2 * np.pi * u2), a * np.cos(2 * np.pi * u2), b * np.sin(2 * np.pi * u3), b * np.cos(2 * np.pi * u3)])
-
-
 class ParticleFactory:
     """Inserts ``total`` clumps into ``region`` at ``rate_per_s`` with random orientations.
 
@@ -148,7 +141,7 @@ class ParticleFactory:
         self.rate = check_range("factory.rate_per_s", rate_per_s, 0.0, low_open=True)
         self.total = int(total)
         if self.total < 1:
-            raise ValueError(f"factory.total = {total}: at least one particle is needed")
+            raise ValueError(f"factory.total = {total}: at least one body is needed")
         self.material = material
         self.rng = rng
         self.initial_velocity = np.asarray(initial_velocity, float)

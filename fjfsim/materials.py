@@ -17,51 +17,10 @@ import numpy as np
 
 from .errors import UserError
 
-
-class ParameterError(UserError):
-    """A physical parameter is outside its allowed range (names the parameter and the range)."""
-
-
-def check_range(name: str, value, low=None, high=None, low_open=False, high_open=False) -> float:
-    """Return ``float(value)`` or raise :class:`ParameterError` naming ``name`` and the allowed range.
-
-    A number or a string that spells one (PyYAML reads ``4.65e5`` as text); not a bool, which
-    ``float`` would turn into 0 or 1."""
-    try:
-        if isinstance(value, (bool, np.bool_)):
-            raise TypeError
-        x = float(value)
-    except (TypeError, ValueError):
-        raise ParameterError(f"{name} = {value!r} is not a number") from None
-    ok = math.isfinite(x)
-    if ok and low is not None:
-        ok = x > low if low_open else x >= low
-    if ok and high is not None:
-        ok = x < high if high_open else x <= high
-    if not ok:
-        lo = "-inf" if low is None else f"{low:g}"
-        hi = "inf" if high is None else f"{high:g}"
-        interval = ("(" if low_open or low is None else "[") + f"{lo}, {hi}" + (")" if high_open or high is None else "]")
-        raise ParameterError(f"{name} = {value!r} is outside the allowed range {interval}")
-    return x
-
-
-def check_count(name: str, value, minimum: int = 1, error: type[Exception] = ParameterError) -> int:
-    """Return ``int(value)`` for a whole number (Python or NumPy integer, not bool) >= ``minimum``,
-    else raise ``error`` naming ``name``."""
-    import numbers
-
-    if isinstance(value, bool) or not isinstance(value, numbers.Integral) or value < minimum:
-        raise error(f"{name} = {value!r} must be a whole number >= {minimum}")
-    return int(value)
-
-
-def check_flag(name: str, value) -> bool:
-    """Return ``value`` if it is ``True`` or ``False``, else raise :class:`ParameterError` naming ``name``
-    (``bool("maybe")`` would be True)."""
-    if isinstance(value, (bool, np.bool_)):
-        return bool(value)
-    raise ParameterError(f"{name} = {value!r} must be true or false")
+# ParameterError and check_range are imported from here by the engine modules (simulation.py); their home is
+# fjfsim.checks.
+from .checks import ParameterError, check_flag, check_range  # noqa: F401 (re-exported: the engine imports them here)
+from .extensions import MATERIAL_KEY, ExtensionSetting, check_pair_names, extension_settings
 
 
 @dataclass(frozen=True)
@@ -139,7 +98,7 @@ class MaterialTable:
 
     materials: list[Material] = field(default_factory=list)
     pairs: dict[tuple[str, str], ContactPair] = field(default_factory=dict)
-    extensions: list = field(default_factory=list)  # fjfsim.extensions.ExtensionSetting, one per replaced slot
+    extensions: list[ExtensionSetting] = field(default_factory=list)  # one per replaced contact-law slot
 
     def add_material(self, material: Material) -> int:
         for i, m in enumerate(self.materials):
@@ -196,8 +155,6 @@ def materials_from_config(section) -> MaterialTable:
     (:func:`fjfsim.extensions.extension_settings`).  Every value is validated
     (see :class:`Material`, :class:`ContactPair`).
     """
-    from .extensions import MATERIAL_KEY, check_pair_names, extension_settings
-
     if not isinstance(section, Mapping):
         raise ParameterError(f"material = {section!r} must be a mapping of solids and contact pairs")
     section = dict(section)

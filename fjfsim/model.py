@@ -26,7 +26,7 @@ import warp as wp
 from .contact import PairParameters, damping_ratio, restitution_correction
 from .extensions import contact_law
 from .materials import MaterialTable, ParameterError, effective_shear, effective_young
-from .rotations import rotate
+from .rotations import rotate, rotate_inverse
 from .shapes import ClumpShape
 
 
@@ -329,7 +329,7 @@ class Model:
         radii = np.concatenate([s.radii for s in shapes])
         sphere_pos = np.concatenate([rotate(q[k], s.offsets) + positions[k] for k, s in enumerate(shapes)])
         # L = I_w omega = R I R^T omega
-        spin = np.array([rotate(q[k], inertias[k] * rotate(q[k] * [-1, -1, -1, 1], w[k])[0])[0] for k in range(n)])
+        spin = rotate(q, inertias * rotate_inverse(q, w))
         ids = np.arange(self.n_bodies, self.n_bodies + n)
         bs, ss = slice(b0, b0 + n), slice(s0, s0 + n_new_spheres)
         _write(self.body_mass, bs, masses)

@@ -60,8 +60,9 @@ from pathlib import Path
 import numpy as np
 
 from fjfsim.calibration.store import ResultStore, simulation_key, simulation_spec
+from fjfsim.checks import check_count
 from fjfsim.interrupts import worker_pool
-from fjfsim.materials import check_count, materials_from_config
+from fjfsim.materials import materials_from_config
 
 MAX_ATTEMPTS = 2
 """A crashed simulation is run at most twice (retried once)."""

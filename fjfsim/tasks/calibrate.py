@@ -26,7 +26,7 @@ from ..calibration.store import ResultStore
 from ..config_search import user_config_dir
 from ..errors import IncompleteResult, UserError, message_of
 from ..extensions import material_of_config
-from ..materials import check_count, check_flag
+from ..checks import ParameterError, check_count, check_flag
 from ..runner import check_writable
 from ..scenes import available_scenes, load_scene, scene_config
 

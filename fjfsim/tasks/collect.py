@@ -6,7 +6,7 @@ blow-up, an interruption, a run killed before it ended); ``failed`` (it left the
 e.g. a refused setting); ``missing`` (neither: it never started, or it was killed before its run
 began). The jobs that are not complete are listed on stderr. The swept parameters are the
 overrides Hydra recorded for each job; the plotted value is ``task.value`` or the scene's main
-measurement, over the complete jobs.
+observable (:attr:`fjfsim.scenes.Scene.main_observable`), over the complete jobs.
 """
 
 from __future__ import annotations
@@ -22,8 +22,7 @@ from omegaconf import OmegaConf
 
 from ..errors import JOB_ERROR_FILE, IncompleteResult, UserError
 
-MAIN_MEASUREMENT = {"repose": "angle_of_repose_deg", "groove": "mass_flow_rate_kg_s", "impact": "restitution_measured",
-                    "incline": "acceleration_m_s2", "roll": "acceleration_m_s2"}
+from ..scenes import load_scene
 
 
 def collect(directory: Path, value: str | None = None, exclude: Path | None = None):
@@ -50,7 +49,7 @@ def collect(directory: Path, value: str | None = None, exclude: Path | None = No
                     swept.append(key)
         rows.append({"job_dir": str(folder), **params, **_outcome(folder)})
     complete = [r for r in rows if r["status"] == "complete"]
-    value = value or MAIN_MEASUREMENT.get((complete or rows)[0].get("scene"), "sim_time_s")
+    value = value or main_observable((complete or rows)[0].get("scene"))
     numeric = sorted({k for r in complete for k, v in r.items()
                       if isinstance(v, Number) and not isinstance(v, bool) and k not in swept})
     if complete and value not in numeric:
@@ -88,6 +87,15 @@ def _outcome(folder: Path) -> dict:
         return {"status": "failed", "error": f"status {record.get('exit_status')}: {record.get('error')}"}
     except (OSError, ValueError, AttributeError):
         return {"status": "missing", "error": "no results.json: the job never ran, or was killed before it began"}
+def main_observable(scene: str | None) -> str:
+    """The scene's declared :attr:`~fjfsim.scenes.Scene.main_observable`; ValueError if it has none."""
+    try:
+        key = load_scene(str(scene)).main_observable
+    except (KeyError, TypeError) as exc:
+        raise UserError(f"{exc.args[0]}; name the value to plot with task.value=<results key>") from None
+    if key is None:
+        raise UserError(f"scene {scene!r} declares no observables; name the value to plot with task.value=<results key>")
+    return key
 
 
 def write_outputs(rows, swept, value, out: Path):

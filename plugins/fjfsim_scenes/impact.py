@@ -1,16 +1,16 @@
 """Verification: a normal impact, compared with Hertz theory.
 
-``target=wall``: one FJF particle hits a steel plate (the plane z = 0) at
-``impact_speed_m_s``; ``target=sphere``: two identical FJF particles approach
+``target=wall``: one FJF body hits a steel plate (the plane z = 0) at
+``impact_speed_m_s``; ``target=sphere``: two identical FJF bodies approach
 head-on with relative speed ``impact_speed_m_s``.  Gravity is off.
-``particle=sphere`` (radius ``radius_m``) or ``particle=triplet`` (three spheres
+``particle=sphere`` (one sphere of radius ``radius_m``) or ``particle=triplet`` (a clump of three spheres
 of radius ``radius_m`` in a flat triangle, landing flat: three contacts at once).
 
 Writes ``restitution_measured`` (separation over approach normal speed, once the contact's last impulse,
 which may fall in the step after the surfaces part, is applied),
 ``contact_duration_s`` (first to last instant with overlap, interpolated between
 steps), ``max_overlap_m``, and the Hertz values of the elastic case for comparison.
-A particle still in contact at the time limit (20 Hertz contact times) (an attraction, e.g. the cohesion
+A body still in contact at the time limit (20 Hertz contact times) (an attraction, e.g. the cohesion
 extension) gives ``restitution_measured = 0`` and ``stuck: true``.
 """
 
@@ -20,11 +20,11 @@ import numpy as np
 
 from fjfsim import shapes
 from fjfsim.contact import hertz_contact_duration, hertz_max_overlap
-from fjfsim.materials import check_range, effective_young
+from fjfsim.checks import check_range
+from fjfsim.materials import effective_young
 from fjfsim.model import ModelBuilder, Wall
 from fjfsim.scenes import Scene, SceneResult
 
-from ._fruit import scene_defaults
 from ._geometry import plate
 
 
@@ -42,9 +42,9 @@ def flat_triplet(radius: float) -> shapes.ClumpShape:
 class ImpactScene(Scene):
     name = "impact"
     observables = {"restitution_measured": "-", "contact_duration_s": "s", "max_overlap_m": "m"}
+    main_observable = "restitution_measured"
 
     def validate(self):
-        self.params = {**scene_defaults(self.name), **self.params}
         p = self.params
         if p["target"] not in ("wall", "sphere"):
             raise ValueError(f"scene.target = {p.get('target')!r}: choose 'wall' or 'sphere'")
@@ -126,4 +126,4 @@ class ImpactScene(Scene):
                 steps_in_contact=int(len(inside)),
             )
         return SceneResult(measurement, sim, complete=complete,
-                           error=None if complete else "the particles did not separate within the time limit")
+                           error=None if complete else "the bodies did not separate within the time limit")
