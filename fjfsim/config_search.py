@@ -35,6 +35,8 @@ USER_CONFIG_ENV = "FJFSIM_CONFIG_DIR"
 CONFIG_GROUP = "fjfsim.configs"
 PROVIDER_PREFIX = "fjfsim-"
 USER_GROUP = "material"
+USER_GROUPS = ("material", "sizes")
+"""The config groups the user config folder may hold; each file is read as data by its reader (:func:`_reader`)."""
 """The one config group of the user config folder."""
 
 
@@ -67,10 +69,22 @@ class FjfsimSearchPathPlugin(SearchPathPlugin):
             search_path.append(provider=f"{PROVIDER_PREFIX}user", path=f"{UserMaterialSource.scheme()}://{user}")
 
 
+def _reader(group: str):
+    """The data reader of a user config group (materials as task=calibrate writes them, size distributions)."""
+    if group == "material":
+        from .materials import read_material_file
+
+        return read_material_file
+    from .factory import read_sizes_file
+
+    return read_sizes_file
+
+
 class UserMaterialSource(ConfigSource):
-    """The user config folder as Hydra reads it: its ``material/<name>.yaml`` files only, each read
-    as data by :func:`fjfsim.materials.read_material_file` (only the keys a material may have,
-    numbers only) and placed at ``material``, whatever its ``# @package`` line says."""
+    """The user config folder as Hydra reads it: its ``material/<name>.yaml`` and ``sizes/<name>.yaml``
+    files only, each read as data (:func:`fjfsim.materials.read_material_file`: only the keys a material may
+    have, numbers only; :func:`fjfsim.factory.read_sizes_file`: a complete size distribution), whatever its
+    ``# @package`` line says."""
 
     @staticmethod
     def scheme() -> str:
@@ -78,39 +92,43 @@ class UserMaterialSource(ConfigSource):
 
     def _file(self, config_path: str) -> Path | None:
         parts = [p for p in config_path.split("/") if p]
-        if len(parts) != 2 or parts[0] != USER_GROUP:
+        if len(parts) != 2 or parts[0] not in USER_GROUPS:
             return None
-        path = Path(self.path) / USER_GROUP / self._normalize_file_name(parts[1])
+        path = Path(self.path) / parts[0] / self._normalize_file_name(parts[1])
         return path if path.is_file() else None
 
     def load_config(self, config_path: str) -> ConfigResult:
-        from .materials import ParameterError, read_material_file
+        from .checks import ParameterError
 
         path = self._file(config_path)
         if path is None:
             raise ConfigLoadError(f"Config not found : {config_path} in {self.path}")
         try:
-            material = read_material_file(path)
+            data = _reader(path.parent.name)(path)
         except ParameterError as exc:  # Hydra prints this kind on one line, without a traceback
             raise ConfigCompositionException(str(exc)) from None
-        return ConfigResult(config=OmegaConf.create(material), path=self.full_path(), provider=self.provider,
+        return ConfigResult(config=OmegaConf.create(data), path=self.full_path(), provider=self.provider,
                             header={"package": None})
 
     def available(self) -> bool:
         return Path(self.path).is_dir()
 
     def is_group(self, config_path: str) -> bool:
-        return config_path.strip("/") in ("", USER_GROUP) and (Path(self.path) / config_path.strip("/")).is_dir()
+        group = config_path.strip("/")
+        return (group == "" or group in USER_GROUPS) and (Path(self.path) / group).is_dir()
 
     def is_config(self, config_path: str) -> bool:
         return self._file(config_path) is not None
 
     def list(self, config_path: str, results_filter: ObjectType | None) -> list[str]:
-        if config_path.strip("/") == "" and self.is_group(USER_GROUP) and results_filter != ObjectType.CONFIG:
-            return [USER_GROUP]
-        if config_path.strip("/") != USER_GROUP or results_filter == ObjectType.GROUP:
+        group = config_path.strip("/")
+        if group == "":
+            if results_filter == ObjectType.CONFIG:
+                return []
+            return [g for g in USER_GROUPS if self.is_group(g)]
+        if group not in USER_GROUPS or results_filter == ObjectType.GROUP or not self.is_group(group):
             return []
-        return sorted(p.stem for p in (Path(self.path) / USER_GROUP).glob("*.yaml") if p.is_file())
+        return sorted(p.stem for p in (Path(self.path) / group).glob("*.yaml") if p.is_file())
 
 
 def register_search_path() -> None:

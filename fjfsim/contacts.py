@@ -22,7 +22,7 @@ import numpy as np
 import warp as wp
 
 from . import kernels as K
-from .materials import check_count, check_range
+from .checks import check_count, check_range
 from .model import Control, Model, State
 
 SKIN_FRACTION = 0.25

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping
 import os
 from dataclasses import dataclass
 from pathlib import Path
@@ -93,6 +94,40 @@ class JujubeSizes:
         Ws = [self.width_mean_m + s * t * self.width_sd_m for s in (-1, 1)]
         radii = [self.shape(max(L, W), min(L, W)).radii for L in Ls for W in Ws]
         return float(min(r.min() for r in radii)), float(max(r.max() for r in radii))
+
+
+SIZES_KEYS = ("length_mean_m", "length_sd_m", "width_mean_m", "width_sd_m", "truncate_sd", "n_spheres", "mesh_file")
+"""The keys of a ``sizes`` config section (configs/sizes/*.yaml)."""
+
+
+def sizes_from_config(section, name: str = "scene.sizes") -> JujubeSizes:
+    """:class:`JujubeSizes` from a complete ``sizes`` config section, each value checked and named ``name.<key>``."""
+    from .checks import check_count, check_keys
+
+    if not isinstance(section, Mapping):
+        raise ParameterError(f"{name} = {section!r} must be a mapping of {list(SIZES_KEYS)}")
+    values = dict(section)
+    check_keys(name, values, SIZES_KEYS)
+    missing = [k for k in SIZES_KEYS if k not in values]
+    if missing:
+        raise ParameterError(f"{name} is missing {missing}")
+    n_spheres = check_count(f"{name}.n_spheres", values.pop("n_spheres"), 1)
+    mesh_file = values.pop("mesh_file")
+    numbers = {k: check_range(f"{name}.{k}", v) for k, v in values.items()}  # each range: JujubeSizes
+    return JujubeSizes(**numbers, n_spheres=n_spheres, mesh_file=mesh_file)
+
+
+def read_sizes_file(path) -> dict:
+    """A ``sizes/<name>.yaml`` of the user config folder read as data (no code, no anchors) and validated
+    as a complete size distribution; :class:`ParameterError` names the file."""
+    from .materials import read_yaml_data
+
+    data = read_yaml_data(path, "sizes")
+    try:
+        sizes_from_config(data, "sizes")
+    except ParameterError as exc:
+        raise ParameterError(f"sizes file {path}: {exc}") from None
+    return dict(data)
 
 
 @dataclass

@@ -19,7 +19,7 @@ from .errors import UserError
 
 # ParameterError and check_range are imported from here by the engine modules (simulation.py); their home is
 # fjfsim.checks.
-from .checks import ParameterError, check_flag, check_range  # noqa: F401 (re-exported: the engine imports them here)
+from .checks import ParameterError, check_range
 from .extensions import MATERIAL_KEY, ExtensionSetting, check_pair_names, extension_settings
 
 
@@ -198,25 +198,32 @@ MAX_MATERIAL_FILE_BYTES = 1_000_000
 """A material file is a few hundred bytes; a larger one is refused unread."""
 
 
-def read_material_file(path) -> dict:
-    """A material file (``material/<name>.yaml`` of the user config folder, as ``task=calibrate``
-    writes it) read as data: YAML read with ``yaml.safe_load``, without anchors or aliases (an
-    alias bomb), holding only what a material may hold -- solids, contact pairs and
-    ``extensions``, each value a number -- and validated by :func:`materials_from_config`.
-    Decimal text (PyYAML reads ``4.65e5`` as a string) becomes a float. Raises
-    :class:`ParameterError` naming the file."""
+def read_yaml_data(path, what: str, max_bytes: int = None) -> object:
+    """A user's YAML file read as plain data: ``yaml.safe_load``, at most ``max_bytes``, without anchors or
+    aliases (an alias bomb). Raises :class:`ParameterError` naming the file (``what`` says what it is)."""
     import yaml
 
     path = Path(path)
+    limit = MAX_MATERIAL_FILE_BYTES if max_bytes is None else max_bytes
     try:
-        if path.stat().st_size > MAX_MATERIAL_FILE_BYTES:
-            raise ParameterError(f"material file {path} is larger than {MAX_MATERIAL_FILE_BYTES} bytes")
+        if path.stat().st_size > limit:
+            raise ParameterError(f"{what} file {path} is larger than {limit} bytes")
         text = path.read_text(encoding="utf-8")
         if any(isinstance(e, yaml.AliasEvent) or getattr(e, "anchor", None) for e in yaml.parse(text, Loader=yaml.SafeLoader)):
-            raise ParameterError(f"material file {path} uses YAML anchors or aliases (& and *); write each value out")
-        data = yaml.safe_load(text)
+            raise ParameterError(f"{what} file {path} uses YAML anchors or aliases (& and *); write each value out")
+        return yaml.safe_load(text)
     except (OSError, UnicodeDecodeError, yaml.YAMLError) as exc:
-        raise ParameterError(f"material file {path} cannot be read: {exc}") from None
+        raise ParameterError(f"{what} file {path} cannot be read: {exc}") from None
+
+
+def read_material_file(path) -> dict:
+    """A material file (``material/<name>.yaml`` of the user config folder, as ``task=calibrate``
+    writes it) read as data (:func:`read_yaml_data`), holding only what a material may hold -- solids,
+    contact pairs and ``extensions``, each value a number -- and validated by :func:`materials_from_config`.
+    Decimal text (PyYAML reads ``4.65e5`` as a string) becomes a float. Raises
+    :class:`ParameterError` naming the file."""
+    path = Path(path)
+    data = read_yaml_data(path, "material")
 
     def numbers(value, where):
         if isinstance(value, Mapping):

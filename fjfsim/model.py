@@ -25,7 +25,8 @@ import warp as wp
 
 from .contact import PairParameters, damping_ratio, restitution_correction
 from .extensions import contact_law
-from .materials import MaterialTable, ParameterError, effective_shear, effective_young
+from .checks import ParameterError
+from .materials import MaterialTable, effective_shear, effective_young
 from .rotations import rotate, rotate_inverse
 from .shapes import ClumpShape
 

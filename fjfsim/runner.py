@@ -21,7 +21,8 @@ from . import __version__
 from .errors import Interrupted, OutputError, UserError, message_of
 from .interrupts import stop_on_signals
 from .io.jsonable import json_ready
-from .materials import check_count, check_flag, check_range, materials_from_config
+from .checks import check_count, check_flag, check_range
+from .materials import materials_from_config
 from .scenes import RunContext, SceneResult, load_scene
 from .simulation import DEFAULT_RAYLEIGH_FRACTION, SimulationBlowUp, validate_rayleigh_fraction
 

@@ -22,7 +22,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from .contacts import Contacts, collide
-from .materials import check_range, rayleigh_time_step
+from .checks import check_range
+from .materials import rayleigh_time_step
 from .model import Model
 from .rotations import rotate, rotate_inverse
 from .solver import Solver

@@ -18,7 +18,8 @@ from fjfsim.calibration.simulator import local_executor
 from fjfsim.errors import Interrupted, OutputError, UserError
 from fjfsim.factory import JujubeSizes
 from fjfsim.interrupts import stop_on_signals
-from fjfsim.materials import ParameterError, materials_from_config, paper_calibrated_materials
+from fjfsim.checks import ParameterError
+from fjfsim.materials import materials_from_config, paper_calibrated_materials
 from fjfsim.model import ModelBuilder
 from fjfsim.runner import run_scene
 from fjfsim.scenes import Scene, SceneResult

@@ -135,7 +135,7 @@ def test_bad_points_raise_before_any_simulation(tmp_path):
         sim(["fjf_fjf.friction"], [[0.5]])
     with pytest.raises(ValueError, match="shape"):
         sim(FACTORS, [[0.5, 0.5, 0.5]])
-    from fjfsim.materials import ParameterError
+    from fjfsim.checks import ParameterError
 
     with pytest.raises(ParameterError, match="restitution"):
         sim.check(["fjf_fjf.restitution"], [[1.5]])

@@ -17,7 +17,7 @@ from fjfsim.calibration.strategies import (
     paper,
 )
 from fjfsim.calibration.synthetic import TABLE2, QuadraticModel, SyntheticSimulator
-from fjfsim.materials import ParameterError
+from fjfsim.checks import ParameterError
 
 MATERIAL = {
     "fjf": {"density": 807.87, "poisson": 0.248, "shear_modulus": 4.65e5},

@@ -11,7 +11,8 @@ from scipy.optimize import brentq
 
 from fjfsim import rotations, shapes
 from fjfsim.extensions import available_extensions, extension_settings, load_extension, material_with_extensions
-from fjfsim.materials import ParameterError, effective_young, materials_from_config
+from fjfsim.checks import ParameterError
+from fjfsim.materials import effective_young, materials_from_config
 from fjfsim.model import ModelBuilder, Wall
 from fjfsim.runner import run_scene
 from fjfsim.simulation import Simulation, time_step
