@@ -39,6 +39,7 @@ clump-level data: the clump arrays of the result have N = 0.
 """
 
 import json
+import zipfile
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -49,6 +50,7 @@ FORMAT_VERSION = 1
 
 _CSV_REQUIRED_COLUMNS = ("x", "y", "z", "radius")
 _QUATERNION_NORM_TOLERANCE = 1e-4
+_ZIP_MAGIC = b"PK\x03\x04"  # a zip archive starts with a local file header
 
 
 @dataclass(frozen=True)
@@ -146,23 +148,49 @@ def read_final_state(path, *, length_unit_m: float = 1.0) -> FinalState:
 
 
 def _read_npz(path: Path) -> FinalState:
-    with np.load(path, allow_pickle=False) as archive:
-        keys = set(archive.files)
-        if "format" not in keys or str(archive["format"]) != FORMAT_NAME:
-            raise ValueError(f"{path} is not an fjfsim final-state file (no 'format' entry)")
-        version = int(archive["format_version"])
-        if version != FORMAT_VERSION:
-            raise ValueError(f"{path}: unsupported format_version {version}")
-        names = (
-            "sphere_position", "sphere_radius", "sphere_clump_id", "clump_id", "clump_position",
-            "clump_orientation", "clump_velocity", "clump_angular_velocity", "metadata",
+    """Read a final-state archive; a file that is not one gets a ValueError saying so (never
+    NumPy's advice to unpickle it: the format holds no pickled objects and none are loaded)."""
+    with path.open("rb") as stream:
+        magic = stream.read(len(_ZIP_MAGIC))
+    if magic != _ZIP_MAGIC:
+        raise ValueError(
+            f"{path} is not an fjfsim final-state file: it is not a zip archive, as every .npz file "
+            f"(final_state.npz of a run) is"
         )
-        missing = [name for name in names if name not in keys]
-        if missing:
-            raise ValueError(f"{path}: missing field(s) {', '.join(missing)}")
-        arrays = {name: archive[name] for name in names}
-    metadata = json.loads(str(arrays.pop("metadata")))
+    try:
+        with np.load(path, allow_pickle=False) as archive:
+            keys = set(archive.files)
+            if "format" not in keys or str(archive["format"]) != FORMAT_NAME:
+                raise ValueError(f"{path} is not an fjfsim final-state file (no 'format' entry)")
+            version = int(archive["format_version"])
+            if version != FORMAT_VERSION:
+                raise ValueError(f"{path}: unsupported format_version {version}")
+            names = (
+                "sphere_position", "sphere_radius", "sphere_clump_id", "clump_id", "clump_position",
+                "clump_orientation", "clump_velocity", "clump_angular_velocity", "metadata",
+            )
+            missing = [name for name in names if name not in keys]
+            if missing:
+                raise ValueError(f"{path}: missing field(s) {', '.join(missing)}")
+            arrays = {name: _entry(archive, name, path) for name in names}
+    except (zipfile.BadZipFile, EOFError) as error:
+        raise ValueError(f"{path} is not a readable fjfsim final-state file (a damaged zip archive: {error})") from None
+    try:
+        metadata = json.loads(str(arrays.pop("metadata")))
+    except json.JSONDecodeError as error:
+        raise ValueError(f"{path}: metadata is not JSON ({error})") from None
     return _validated_state(metadata=metadata, **arrays)
+
+
+def _entry(archive, name: str, path: Path) -> np.ndarray:
+    """One array of an open archive; an object (pickled) array is refused, not unpickled."""
+    try:
+        return archive[name]
+    except ValueError:
+        raise ValueError(
+            f"{path}: field {name} holds Python objects (pickled data), which a final-state file "
+            f"never holds and fjfsim does not load"
+        ) from None
 
 
 def _read_sphere_csv(path: Path, length_unit_m: float) -> FinalState:
