@@ -341,3 +341,111 @@ def test_final_state_rejects_bad_files(tmp_path):
         read_final_state(fractional_id)
     with pytest.raises(ValueError, match="unknown state-file type"):
         read_final_state(tmp_path / "heap.txt")
+
+
+def test_summary_reports_the_paper_angle_its_windows_and_uncertainty(heap_30):
+    positions, radii = heap_30
+    result = angle_of_repose(positions, radii, center_xy=(0.0, 0.0), views=4)
+    summary = result.summary()
+    assert summary["angle_of_repose_deg"] == pytest.approx(np.mean(summary["angles_deg"]))
+    assert [flank["label"] for flank in summary["flanks"]] == list(summary["angle_labels"])
+    for flank, fit in zip(summary["flanks"], (f for view in result.views for f in view.flanks)):
+        assert (flank["u_min_m"], flank["z_min_m"], flank["n_points"]) == (fit.u_m.min(), fit.z_m.min(), fit.u_m.size)
+    # views 4: the pairs (0, 90) and (45, 135); the first is the headline
+    assert summary["view_pairs_deg"] == [0.0, 45.0]
+    assert summary["view_pair_angles_deg"][0] == summary["angle_of_repose_deg"]
+    pairs = np.array(summary["view_pair_angles_deg"])
+    band = np.array(summary["band_angles_deg"])
+    assert band.shape == (5, 5) and band[2, 2] == pytest.approx(summary["angle_of_repose_deg"])
+    u = summary["uncertainty_deg"]
+    assert u["azimuth"] == pytest.approx(abs(pairs[1] - pairs[0]) / 2)  # population SD of two
+    assert u["band"] == pytest.approx(band.std())
+    assert u["total"] == pytest.approx(np.hypot(u["azimuth"], u["band"]))
+    assert (summary["crest_fraction"], summary["toe_fraction"], summary["views"]) == (0.2, 0.2, 4)
+    single_pair = angle_of_repose(positions, radii, center_xy=(0.0, 0.0), views=2).summary()
+    assert single_pair["uncertainty_deg"]["azimuth"] != single_pair["uncertainty_deg"]["azimuth"]  # NaN: one pair
+
+
+@pytest.mark.parametrize(
+    "settings, message",
+    [
+        (dict(views=3), "views = 3 must be even"),
+        (dict(views=0), "views = 0 must be a whole number >= 2"),
+        (dict(crest_fraction=-0.1), "crest_fraction = -0.1 is outside the allowed range [0, 0.9]"),
+        (dict(crest_fraction=0.5, toe_fraction=0.45), "crest_fraction + toe_fraction = 0.5 + 0.45"),
+        (dict(pixel_size_m=0.0), "pixel_size_m = 0.0 is outside the allowed range (0, inf)"),
+        (dict(pixel_size_m=0.009), "pixel_size_m = 0.009 m is coarser than the smallest sphere radius 0.008 m"),
+    ],
+)
+def test_measurement_settings_are_refused_naming_the_setting(settings, message):
+    positions = np.array([[0.0, 0.0, 0.01], [0.02, 0.0, 0.01]])
+    with pytest.raises(ValueError) as error:
+        angle_of_repose(positions, np.array([0.008, 0.01]), **settings)
+    assert message in str(error.value)
+
+
+@pytest.mark.parametrize("odd_radius_m", [1e-4, 30.0])
+def test_an_image_too_large_is_refused_before_it_is_allocated(heap_30, odd_radius_m):
+    # One 0.1 mm sphere sets a 0.01 mm pixel (the heap: 4e9 pixels); one 30 m sphere a 60 m image.
+    positions, radii = heap_30
+    with pytest.raises(ValueError, match=r"pixel_size_m = .* is too fine .* limit of 1e\+07; choose pixel_size_m >="):
+        angle_of_repose(np.vstack([positions, [[0.0, 0.0, 0.01]]]), np.append(radii, odd_radius_m), views=2)
+
+
+def test_a_npz_that_is_not_a_final_state_archive_gets_fjfsims_message(tmp_path):
+    not_zip = tmp_path / "text.npz"
+    not_zip.write_text("x,y,z,radius\n0,0,0,0.01\n")
+    np.save(tmp_path / "array.npy", np.zeros(3))
+    single_array = tmp_path / "array.npz"
+    single_array.write_bytes((tmp_path / "array.npy").read_bytes())
+    fields = _spheres_as_single_fruit(np.zeros((1, 3)), np.array([0.01]))
+    truncated = tmp_path / "truncated.npz"
+    truncated.write_bytes(write_final_state(tmp_path / "whole.npz", **fields, metadata={}).read_bytes()[:200])
+    for path, message in ((not_zip, "is not a zip archive"), (single_array, "is not a zip archive"),
+                          (truncated, "a damaged zip archive")):
+        with pytest.raises(ValueError) as error:
+            read_final_state(path)
+        assert message in str(error.value) and "pickle" not in str(error.value), str(error.value)
+    with_objects = tmp_path / "objects.npz"
+    np.savez(with_objects, format=np.array("fjfsim-final-state"), format_version=np.array(1),
+             **{name: np.array([None], dtype=object) for name in fields}, metadata=np.array("{}"))
+    with pytest.raises(ValueError, match="holds Python objects .* does not load"):
+        read_final_state(with_objects)
+
+
+@pytest.mark.parametrize(
+    "overrides, message",
+    [
+        ((), "error: task=measure needs a heap file: add task.file="),
+        (("task.file={csv}", "task.pixel_size_m=1e-6"), "error: pixel_size_m = 1e-06 m is too fine for a heap"),
+    ],
+)
+def test_measure_task_refuses_bad_input_in_one_line(tmp_path, overrides, message):
+    from plugin_package import fjfsim
+
+    csv = tmp_path / "heap.csv"
+    csv.write_text("x,y,z,radius\n0,0,0.01,0.01\n0.05,0,0.01,0.01\n0.02,0,0.03,0.01\n")
+    proc = fjfsim("task=measure", *(o.format(csv=csv) for o in overrides), f"hydra.run.dir={tmp_path / 'm'}",
+                  cwd=tmp_path, check=False)
+    assert proc.returncode == 2
+    assert proc.stderr.strip().startswith(message) and "\n" not in proc.stderr.strip(), proc.stderr
+    assert not (tmp_path / "m" / "measurement.json").exists()
+
+
+@pytest.mark.parametrize(
+    "params, message",
+    [
+        ({"crest_fraction": 0.6, "toe_fraction": 0.4}, "scene.crest_fraction + scene.toe_fraction = 0.6 + 0.4"),
+        ({"toe_fraction": "low"}, "scene.toe_fraction = 'low' is not a number"),
+        ({"views": 3}, "scene.views = 3 must be even"),
+        ({"pixel_size_m": 0.02}, "scene.pixel_size_m = 0.02 m is coarser than the smallest sphere radius"),
+        ({"pixel_size_m": 1e-5}, "scene.pixel_size_m = 1e-05 m is too fine for a heap 0.475 m wide and 0.85 m tall"),
+    ],
+)
+def test_repose_scene_refuses_measurement_settings_before_simulating(params, message):
+    from fjfsim.materials import paper_calibrated_materials
+    from fjfsim.scenes import RunContext, load_scene
+
+    with pytest.raises(ValueError) as error:
+        load_scene("repose")(params, RunContext(paper_calibrated_materials()))  # validates; simulates nothing
+    assert message in str(error.value)
