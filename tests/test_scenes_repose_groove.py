@@ -57,7 +57,7 @@ def tiny_heap():
     return run("repose", TINY_REPOSE, seed=7)
 
 
-def test_tiny_repose_heap_gives_four_angles_and_the_same_seed_reproduces_them_from_more_views(tiny_heap):
+def test_tiny_repose_heap_gives_four_angles_and_the_same_seed_reproduces_them_with_fewer_view_pairs(tiny_heap):
     assert tiny_heap.complete, tiny_heap.error
     m = tiny_heap.measurement
     angles = np.asarray(m["angles_deg"])
@@ -66,12 +66,12 @@ def test_tiny_repose_heap_gives_four_angles_and_the_same_seed_reproduces_them_fr
     assert m["angle_of_repose_deg"] == pytest.approx(angles.mean())
     assert m["n_generated"] == 100 and m["n_on_disc"] + m["n_removed"] == 100
     assert m["heap_height_m"] > 0.02 and m["settled"]
-    again = run("repose", {**TINY_REPOSE, "views": 4}, seed=7)  # the same heap, photographed from 4 azimuths
+    assert m["angle_labels"] == ["view0-left", "view0-right", "view90-left", "view90-right"]
+    again = run("repose", {**TINY_REPOSE, "views": 4}, seed=7)  # the same heap, 2 view pairs instead of 18
     assert again.simulation.steps == tiny_heap.simulation.steps
-    labels = again.measurement["angle_labels"]
-    assert len(labels) == 8 and labels[2:4] == ["view45-left", "view45-right"]
-    same_views = [a for a, label in zip(again.measurement["angles_deg"], labels) if label.split("-")[0] in ("view0", "view90")]
-    assert same_views == m["angles_deg"]  # bit for bit on CPU
+    assert again.measurement["angles_deg"] == m["angles_deg"]  # the paper's pair, bit for bit on CPU
+    assert again.measurement["view_pairs_deg"] == [0.0, 45.0]
+    assert again.measurement["view_pair_angles_deg"][1] == m["view_pair_angles_deg"][9]  # 45 deg
 
 
 def test_repose_heap_is_steeper_when_rolling_is_resisted(tiny_heap):

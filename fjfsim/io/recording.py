@@ -133,7 +133,9 @@ class Recorder(ABC):
         Args:
             name: measurement name, one path segment (``view_0``).
             lines2d: named polylines in the view plane, (u horizontal, v up) [m], each of
-                shape (K, 2); e.g. ``boundary``, ``fit_left``, ``fit_right``.
+                shape (K, 2), coloured in the order given; the repose measurement logs
+                ``boundary``, ``fit_left``, ``fit_right``, ``window_left``, ``window_right``,
+                ``toe_cut`` and ``crest_cut`` (:func:`fjfsim.measure.repose_figures.view_lines`).
             text: Markdown report of the measurement (angles, fit quality).
         """
 

@@ -8,10 +8,11 @@ with random orientations and fall in.  Once they have settled, the cylinder is l
 the highest fruit; the fruit flow out and form a heap, and fruit that fall off the disc edge
 are removed.  When the mean kinetic energy per fruit has dropped below
 ``settle_ke_per_fruit_j``, the heap is measured as the paper measures its photographs
-(:func:`fjfsim.measure.repose.angle_of_repose`): two orthographic side views 90 degrees apart,
-boundary extraction, a straight-line fit of both flanks without crest and toe; four angles and
-their mean. ``views`` (default 2) sets more camera azimuths, evenly over 180 degrees: a simulated
-heap can be photographed from more sides than a lab's, which lowers the flank-to-flank scatter.
+(:func:`fjfsim.measure.repose.angle_of_repose`): two orthographic side views at 0 and 90
+degrees, boundary extraction, a straight-line fit of both flanks without crest and toe; four
+angles and their mean, ``angle_of_repose_deg``. Its uncertainty, ``uncertainty_deg``, is the
+spread over the camera azimuth (``views`` azimuths evenly over 180 degrees, in pairs 90 degrees
+apart) and over the crest and toe fractions (docs/measurement.md).
 
 Not in the paper (ERRATA item 8), so documented config defaults, not measured data: the
 cylinder's inner diameter and height and the fruit size distribution (see
@@ -34,7 +35,8 @@ import trimesh
 
 from fjfsim.factory import CylinderRegion, ParticleFactory
 from fjfsim.materials import check_range
-from fjfsim.measure.repose import angle_of_repose
+from fjfsim.measure.repose import angle_of_repose, check_settings
+from fjfsim.measure.repose_figures import log_measurement
 from fjfsim.model import ModelBuilder, Wall
 from fjfsim.scenes import Scene, SceneResult
 
@@ -117,9 +119,13 @@ class ReposeScene(Scene):
         check_range("scene.max_final_settle_s", p("max_final_settle_s"), 0.0, 1000.0)
         check_range("scene.removal_depth_m", p("removal_depth_m"), 0.0, 10.0, low_open=True)
         check_range("scene.update_interval_s", p("update_interval_s"), 0.0, 1.0, low_open=True)
-        if p("pixel_size_m") is not None:
-            check_range("scene.pixel_size_m", p("pixel_size_m"), 0.0, 0.1, low_open=True)
-        int_param("scene.views", p("views"), 1)
+        # the measurement's settings, before anything is simulated: the heap stays on the disc
+        # (fruit beyond its edge are removed) and below the cylinder's height
+        r_min, r_max = self.sizes.extreme_radii()
+        check_settings(
+            p("crest_fraction"), p("toe_fraction"), p("views"), p("pixel_size_m"),
+            smallest_radius_m=r_min, extent_m=(disc_d + 2.0 * r_max, cyl_h), prefix="scene.",
+        )
 
         longest = self.sizes.length_mean_m + self.sizes.truncate_sd * self.sizes.length_sd_m
         if cyl_d <= longest:
@@ -266,18 +272,13 @@ class ReposeScene(Scene):
         try:
             measure = angle_of_repose(
                 pos, rad, center_xy=(0.0, 0.0), floor_z=0.0, pixel_size_m=p("pixel_size_m"),
-                crest_fraction=float(p("crest_fraction")), toe_fraction=float(p("toe_fraction")),
-                views_deg=tuple(180.0 * k / int(p("views")) for k in range(int(p("views")))),
+                crest_fraction=p("crest_fraction"), toe_fraction=p("toe_fraction"), views=p("views"),
             )
         except ValueError as exc:
             return SceneResult({"n_on_disc": n_heap, "n_removed": removed}, sim, complete=False,
                                error=f"the heap of {n_heap} fruit could not be measured: {exc}")
         measurement = {
-            "angle_of_repose_deg": measure.angle_of_repose_deg,
-            "angles_deg": [float(a) for a in measure.angles_deg],
-            "angle_labels": list(measure.labels),
-            "angle_sd_deg": float(np.std(measure.angles_deg, ddof=1)),
-            "heap_height_m": heap_height(),
+            **measure.summary(),
             "n_generated": int(factory.inserted),
             "n_on_disc": n_heap,
             "n_removed": removed,
@@ -291,19 +292,7 @@ class ReposeScene(Scene):
             "time_step_s": sim.dt,
             "cylinder_inner_diameter_m": 2 * cyl_r,
             "cylinder_height_m": cyl_h,
-            "pixel_size_m": measure.pixel_size_m,
         }
         if rec is not None:
-            for view in measure.views:
-                ok = np.isfinite(view.boundary_z_m)
-                lines = {"boundary": np.column_stack([view.u_m[ok], view.boundary_z_m[ok]])}
-                for fit in (view.left, view.right):
-                    u = np.array([fit.u_m.min(), fit.u_m.max()])
-                    lines[f"fit_{fit.side}"] = np.column_stack([u, fit.slope * u + fit.intercept_m])
-                rec.log_measurement(
-                    f"view_{view.view_deg:g}", lines,
-                    f"**View {view.view_deg:g} deg**: left flank {view.left.angle_deg:.2f} deg, "
-                    f"right flank {view.right.angle_deg:.2f} deg; angle of repose (4 flanks) "
-                    f"{measure.angle_of_repose_deg:.2f} deg",
-                )
+            log_measurement(rec, measure)
         return SceneResult(measurement, sim)

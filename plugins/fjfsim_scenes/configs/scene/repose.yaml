@@ -26,11 +26,13 @@ max_fill_settle_s: 3.0          # longest settling before the lift (then it lift
 max_final_settle_s: 8.0         # longest settling of the heap (then it is measured anyway; results say settled)
 removal_depth_m: 0.02           # fruit this far below the disc top fell off its edge and are removed
 update_interval_s: 0.005        # simulated time between particle generation / removal checks
-# measurement (fjfsim.measure.repose.angle_of_repose): side views, both flanks of each
-views: 2                        # camera azimuths evenly over 180 deg: 2 is 0 and 90 deg, as the paper photographs
+# measurement (fjfsim.measure.repose.angle_of_repose, docs/measurement.md): angle_of_repose_deg is the
+# paper's, views 0 and 90 deg with both flanks; uncertainty_deg its spread over azimuth and fit band
+views: 36                       # camera azimuths evenly over 180 deg, even: views/2 pairs 90 deg apart for the
+                                # azimuth uncertainty (2: the paper's pair alone, no azimuth uncertainty)
 crest_fraction: 0.2             # top part of the heap height left out of the flank fits
-toe_fraction: 0.2               # bottom part left out
-pixel_size_m: null              # silhouette pixel; null: smallest sphere radius / 10
+toe_fraction: 0.2               # bottom part left out (crest + toe at most 0.9)
+pixel_size_m: null              # silhouette pixel, at most the smallest sphere radius; null: that radius / 10
 sizes:                          # ASSUMPTION: fruit length and width, normal, truncated at truncate_sd SDs
   length_mean_m: 0.030
   length_sd_m: 0.002
