@@ -161,8 +161,10 @@ def test_measure_task_reads_a_heap_exported_by_another_code(tmp_path):
     path.write_text("x,y,z,radius\n" + "\n".join(",".join(f"{v:.4f}" for v in row) for row in rows))
     fjfsim("task=measure", f"task.file={path}", "task.length_unit_m=0.001", f"hydra.run.dir={tmp_path / 'm'}", cwd=tmp_path)
     result = json.loads((tmp_path / "m" / "measurement.json").read_text())
-    assert len(result["angles_deg"]) == 4
+    assert len(result["angles_deg"]) == 4 and len(result["flanks"]) == 4
     assert 20.0 < result["angle_of_repose_deg"] < 32.0  # a rough synthetic heap; accuracy is tested in test_measure_repose
+    assert result["uncertainty_deg"]["total"] > 0.0 and result["views"] == 36
+    assert (tmp_path / "m" / "silhouette.png").stat().st_size > 0 and (tmp_path / "m" / "uncertainty.png").exists()
 
 
 def test_multirun_launchers_compose_local_joblib_by_default_and_slurm_on_request(tmp_path):
