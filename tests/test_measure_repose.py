@@ -122,7 +122,7 @@ def heap_30():
 @pytest.mark.parametrize("angle_deg, seed", [(25.0, 1), (30.0, 2), (35.0, 3)])
 def test_cone_angle_recovered(angle_deg, seed):
     positions, radii = cone_heap(seed, angle_deg)
-    result = angle_of_repose(positions, radii)
+    result = angle_of_repose(positions, radii, views=2)
     assert result.labels == ("view0-left", "view0-right", "view90-left", "view90-right")
     assert result.pixel_size_m == pytest.approx(radii.min() / 10)
     assert abs(result.angle_of_repose_deg - angle_deg) < 0.3
@@ -134,7 +134,7 @@ def test_asymmetric_heap_gives_each_side():
     # flank the y >= 0 one (35 deg). View 90: camera on +y, u = -x; in each column the shallower
     # half stands higher, so both flanks show 25 deg.
     positions, radii = cone_heap(seed=4, left_angle_deg=25.0, right_angle_deg=35.0)
-    result = angle_of_repose(positions, radii, center_xy=(0.0, 0.0))
+    result = angle_of_repose(positions, radii, center_xy=(0.0, 0.0), views=2)
     np.testing.assert_allclose(result.angles_deg, [25.0, 35.0, 25.0, 25.0], atol=0.5)
 
 
@@ -154,11 +154,11 @@ def test_stray_fruit_do_not_change_the_result(heap_30):
     stray_radii = np.array([0.010, 0.010, 0.011, 0.011, 0.009, 0.010])
     with_stray = (np.vstack([positions, stray]), np.concatenate([radii, stray_radii]))
 
-    alone = angle_of_repose(positions, radii, center_xy=(0.0, 0.0))
-    together = angle_of_repose(*with_stray, center_xy=(0.0, 0.0))
+    alone = angle_of_repose(positions, radii, center_xy=(0.0, 0.0), views=2)
+    together = angle_of_repose(*with_stray, center_xy=(0.0, 0.0), views=2)
     np.testing.assert_array_equal(together.angles_deg, alone.angles_deg)
     # Default axis: the median of the centres, which the strays shift by a fraction of a pixel.
-    shifted = angle_of_repose(*with_stray)
+    shifted = angle_of_repose(*with_stray, views=2)
     np.testing.assert_allclose(shifted.angles_deg, alone.angles_deg, atol=0.1)
 
 
@@ -167,7 +167,7 @@ def test_pixel_pipeline_matches_the_exact_silhouette():
     # triangle. Reference: the exact top of the union of discs, max_i z_i + sqrt(r_i^2 - du^2),
     # at the column centres, fitted with the same rule.
     positions, radii = cone_heap(seed=5, left_angle_deg=30.0, outer_layer_spacing=1.0)
-    result = angle_of_repose(positions, radii, center_xy=(0.0, 0.0))
+    result = angle_of_repose(positions, radii, center_xy=(0.0, 0.0), views=2)
     for view in result.views:
         azimuth = np.radians(view.view_deg)
         u_sphere = positions[:, :2] @ np.array([-np.sin(azimuth), np.cos(azimuth)])
@@ -230,16 +230,16 @@ def test_fit_flank_on_an_exact_triangle():
 
 def test_angle_of_repose_from_npz_and_csv(tmp_path, heap_30):
     positions, radii = heap_30
-    direct = angle_of_repose(positions, radii)
+    direct = angle_of_repose(positions, radii, views=2)
     fields = _spheres_as_single_fruit(positions, radii)
     npz = write_final_state(tmp_path / "heap.npz", **fields, metadata={"scene": "repose"})
-    np.testing.assert_array_equal(angle_of_repose_from_file(npz).angles_deg, direct.angles_deg)
+    np.testing.assert_array_equal(angle_of_repose_from_file(npz, views=2).angles_deg, direct.angles_deg)
 
     csv = tmp_path / "heap_mm.csv"
     table_mm = np.column_stack([positions, radii]) * 1e3
     rows = "\n".join(",".join(f"{value:.17g}" for value in row) for row in table_mm)
     csv.write_text("# heap exported in millimetres\nX,Y,Z,Radius\n" + rows + "\n")
-    from_csv = angle_of_repose_from_file(csv, length_unit_m=1e-3)
+    from_csv = angle_of_repose_from_file(csv, length_unit_m=1e-3, views=2)
     np.testing.assert_allclose(from_csv.angles_deg, direct.angles_deg, atol=1e-9)
 
 

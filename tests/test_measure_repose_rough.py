@@ -1,11 +1,11 @@
 """The angle-of-repose fit window and its uncertainty on rough synthetic heaps (fjfsim.measure.repose).
 
 Heaps: fjfsim.measure.synthetic.rough_heap, dense layers of 8-12 mm spheres under a rough surface
-whose trend is known; the outline has 3.8 mm RMS roughness about its fitted line, as the issue's
+whose trend is known; the outline has 4.1 mm RMS roughness about its fitted line, as the issue's
 DEM heaps (4 mm). Each flank is checked against the fit over its *true band*: the columns where the
-trend lies between the cut heights, a window that does not depend on the roughness (over 300 cones
-it reads the trend's angle within its standard error; docs/measurement.md). Compared flank by flank,
-the roughness they share cancels, so a few heaps resolve a rule's bias to about 0.1 deg.
+trend lies between the cut heights, a window that does not depend on the roughness (over 600 cones
+it reads 29.90 +- 0.05 deg on a 30 deg cone; docs/measurement.md). Compared flank by flank,
+the roughness they share cancels: 16 heaps resolve a rule's bias to about 0.15 deg.
 """
 
 import math
@@ -14,7 +14,16 @@ import numpy as np
 import pytest
 
 from fjfsim.measure.repose import BAND_FRACTIONS, angle_of_repose, fit_flank
-from fjfsim.measure.synthetic import cone, dome, rough_heap, smooth_elliptic_cone
+from fjfsim.measure.synthetic import (
+    RIM_FOOT_RADIUS_M,
+    RIM_FRUIT_RADIUS_RANGE_M,
+    RIM_HEAP_HEIGHT_M,
+    cone,
+    dome,
+    heap_with_rim_fruit,
+    rough_heap,
+    smooth_elliptic_cone,
+)
 
 ANGLE_DEG = 30.0
 BASE_RADIUS_M = 0.2  # the reference heap: 2000 fruit on a 450 mm disc
@@ -60,52 +69,33 @@ def rough_cones():
 
 def test_rough_cone_reads_its_true_angle_inside_the_cuts(rough_cones):
     # 16 heaps, 64 flanks of 2 deg SD each: the mean angle has a standard error of 0.25 deg, its
-    # difference from the true band 0.07 deg. Fitting every point between the cut heights reads
-    # -0.8 deg; the two-pass rule before this one +0.3 deg and leaves the cuts.
+    # difference from the true band 0.15 deg. Over 600 heaps (tools/repose_fit_rules.py) this rule
+    # reads +0.03 +- 0.06 deg (+0.13 from the true band), every point between the cut heights
+    # -1.1 deg, the two-pass rule before this one +0.5 deg, and that one leaves the toe cut.
     trend, heaps = rough_cones
     headline = np.array([result.angle_of_repose_deg for result in heaps])
     assert abs(headline.mean() - ANGLE_DEG) <= 0.3, headline.mean()
     minus_true_band = np.concatenate([result.angles_deg - true_band_angles(result, trend) for result in heaps])
-    assert abs(minus_true_band.mean()) <= 0.2, minus_true_band.mean()
+    assert abs(minus_true_band.mean()) <= 0.3, minus_true_band.mean()
     for result in heaps:
         assert_windows_inside_the_cuts(result)
-
-
-RIM_DISC_RADIUS_M = 0.225
-RIM_FOOT_M = 0.201  # the heap's spheres stand inside this radius; rim fruit lie beyond it
-RIM_HEIGHT_M = 0.153  # the flank meets its foot about 6 mm above the toe cut (0.2 H)
-RIM_FRUIT_TOP_M = 0.024  # fruit of radius up to 12 mm lying on the disc
-
-
-def rim_heap(seed):
-    """A rough 30 deg cone cut off at RIM_FOOT_M, its foot about 36 mm high, and a ring of fruit
-    lying on the disc between the foot and the disc edge (tops at 16-24 mm, below the toe cut)."""
-    centres, radii = rough_heap(seed, cone(ANGLE_DEG, RIM_HEIGHT_M / math.tan(math.radians(ANGLE_DEG))), RIM_FOOT_M)
-    rng = np.random.default_rng(10_000 + seed)
-    gaps = rng.uniform(0.018, 0.030, 80)  # centre to centre along the ring [m]
-    phi = np.cumsum(gaps) / (RIM_DISC_RADIUS_M - 0.012)
-    phi = phi[phi < 2 * np.pi]
-    ring_radii = rng.uniform(0.008, RIM_FRUIT_TOP_M / 2, phi.size)
-    rho = RIM_DISC_RADIUS_M - ring_radii * rng.uniform(0.3, 1.0, phi.size)
-    ring = np.column_stack([rho * np.cos(phi), rho * np.sin(phi), ring_radii])
-    return np.vstack([centres, ring]), np.concatenate([radii, ring_radii])
 
 
 def test_heap_cut_off_at_the_disc_edge_never_fits_the_rim_fruit():
     # The line through the flank reaches the toe cut about 10 mm beyond the heap's foot, over the
     # rim fruit: a window taken from the line alone fits their outline (16-24 mm, below the toe cut).
-    trend = cone(ANGLE_DEG, RIM_HEIGHT_M / math.tan(math.radians(ANGLE_DEG)))
-    heaps = [angle_of_repose(*rim_heap(seed), center_xy=(0, 0), views=2) for seed in range(8)]
+    trend = cone(ANGLE_DEG, RIM_HEAP_HEIGHT_M / math.tan(math.radians(ANGLE_DEG)))
+    heaps = [angle_of_repose(*heap_with_rim_fruit(seed), center_xy=(0, 0), views=2) for seed in range(8)]
     line_over_the_rim = []
     for result in heaps:
         assert_windows_inside_the_cuts(result)
         for fit in flank_fits(result):
-            assert fit.toe_cut_m > RIM_FRUIT_TOP_M  # the rim fruit lie wholly below the toe cut
-            line_over_the_rim.append(abs((fit.toe_cut_m - fit.intercept_m) / fit.slope) > RIM_FOOT_M)
+            assert fit.toe_cut_m > 2 * RIM_FRUIT_RADIUS_RANGE_M[1]  # the rim fruit lie wholly below the toe cut
+            line_over_the_rim.append(abs((fit.toe_cut_m - fit.intercept_m) / fit.slope) > RIM_FOOT_RADIUS_M)
     assert np.mean(line_over_the_rim) >= 0.75  # and mostly under the line's range of u
     # the true band ends where the flank's outline rounds off over its last spheres
     def flank(rho):
-        return np.where(rho < RIM_FOOT_M - 0.012, trend(rho), -np.inf)
+        return np.where(rho < RIM_FOOT_RADIUS_M - RIM_FRUIT_RADIUS_RANGE_M[1], trend(rho), -np.inf)
 
     minus_true_band = np.concatenate([result.angles_deg - true_band_angles(result, flank) for result in heaps])
     assert abs(minus_true_band.mean()) <= 0.3, minus_true_band.mean()

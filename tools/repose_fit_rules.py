@@ -13,8 +13,11 @@ Each heap is a rough 30 deg cone of 8-12 mm spheres, base radius 0.2 m; its two 
 
 Prints and writes a JSON summary: per rule the mean bias of the heap angle (mean of 4 flanks) against
 30 deg, its standard error over heaps, and the mean difference from ``true_band`` (paired) with its.
+``--rim-figure`` draws the right flank of a heap cut off at the disc edge with rim fruit beyond its
+foot (fjfsim.measure.synthetic.heap_with_rim_fruit), fitted by ``fjfsim`` and by ``two_pass``.
 
-    python tools/repose_fit_rules.py --heaps 300 --out docs/measurement/fit_rules.json
+    python tools/repose_fit_rules.py --heaps 600 --seed 1000 --out docs/measurement/fit_rules.json
+    python tools/repose_fit_rules.py --heaps 0 --rim-figure docs/measurement/rim_fruit.png
 """
 
 from __future__ import annotations
@@ -26,7 +29,7 @@ from pathlib import Path
 import numpy as np
 
 from fjfsim.measure.repose import fit_flank, heap_boundary, silhouette
-from fjfsim.measure.synthetic import DEFAULT_ROUGHNESS_M, cone, rough_heap
+from fjfsim.measure.synthetic import DEFAULT_ROUGHNESS_M, cone, heap_with_rim_fruit, rough_heap
 
 ANGLE_DEG, BASE_RADIUS_M, RHO_MAX_M = 30.0, 0.2, 0.22
 CREST = TOE = 0.2
@@ -84,7 +87,12 @@ def main():
     parser.add_argument("--roughness-m", type=float, default=DEFAULT_ROUGHNESS_M,
                         help="SD of the surface roughness profile [m]")
     parser.add_argument("--out", type=Path, default=None)
+    parser.add_argument("--rim-figure", type=Path, default=None, help="PNG of a heap with rim fruit, both rules")
     args = parser.parse_args()
+    if args.rim_figure is not None:
+        rim_figure(args.rim_figure)
+    if args.heaps < 1:
+        return
 
     trend = cone(ANGLE_DEG, BASE_RADIUS_M)
     angles = {rule: [] for rule in RULES}  # per heap: mean of its four flanks
@@ -131,6 +139,50 @@ def main():
     if args.out is not None:
         args.out.parent.mkdir(parents=True, exist_ok=True)
         args.out.write_text(json.dumps(summary, indent=2) + "\n")
+
+
+def rim_figure(path: Path, seed: int = 4):
+    """The right flank of view 0 of ``heap_with_rim_fruit(seed)``: its profile, the cut heights, and
+    the points and line of ``fjfsim`` and of ``two_pass``."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    centres, radii = heap_with_rim_fruit(seed)
+    image, u, z = silhouette(centres, radii, 0.0, radii.min() / 10)
+    top = heap_boundary(image, u, z)
+    fit = fit_flank(u, top, "right", CREST, TOE)
+    between_heights = (u > 0) & (top >= fit.toe_cut_m) & (top <= fit.crest_cut_m)
+    slope, intercept = np.polyfit(u[between_heights], top[between_heights], 1)
+    low, high = sorted(((fit.toe_cut_m - intercept) / slope, (fit.crest_cut_m - intercept) / slope))
+    old = (u > 0) & (u >= low) & (u <= high) & np.isfinite(top)
+    old_slope, old_intercept = np.polyfit(u[old], top[old], 1)
+
+    fig, ax = plt.subplots(figsize=(8, 5.2))
+    ax.imshow(image, origin="lower", extent=(u[0], u[-1], z[0], z[-1]), cmap="Greys", vmax=3.0, interpolation="nearest")
+    ax.plot(u, top, color="black", lw=0.8, label="heap profile")
+    for height, style, name in ((fit.toe_cut_m, ":", "toe cut"), (fit.crest_cut_m, "--", "crest cut")):
+        ax.axhline(height, color="grey", ls=style, lw=0.8, label=name)
+    for rule, points, line, colour in (
+        ("two-pass (before)", old, (old_slope, old_intercept), "tab:red"),
+        ("fjfsim", np.isin(u, fit.u_m), (fit.slope, fit.intercept_m), "tab:blue"),
+    ):
+        angle = np.degrees(np.arctan(-line[0]))
+        ax.plot(u[points], top[points], ".", ms=2, color=colour)
+        span = np.array([u[points].min(), u[points].max()])
+        ax.plot(span, line[0] * span + line[1], color=colour, lw=1.4, label=f"{rule}: {angle:.2f} deg")
+    ax.set_xlim(0.0, 0.235)
+    ax.set_ylim(0.0, 0.17)
+    ax.set_aspect("equal")
+    ax.set_xlabel("u [m]")
+    ax.set_ylabel("z [m]")
+    ax.set_title(f"heap_with_rim_fruit({seed}), view 0: a 30 deg rough cone cut off at 0.201 m, "
+                 "fruit lying on the disc rim beyond its foot", fontsize=9)
+    ax.legend(fontsize=7, loc="upper right")
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
 
 
 if __name__ == "__main__":

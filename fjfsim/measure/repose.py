@@ -423,10 +423,10 @@ def fit_flank(
        fitted again to the profile points of the window;
     3. step 2 repeats until a window repeats. The same window twice in a row is the fixed
        point. A window seen earlier closes a cycle of windows: the line is then fitted to
-       their union. Cycles of windows one column apart at either end
-       are common (about one flank in seven on rough heaps; angles within 0.25 deg): a cut
-       falls inside that column, which the line then takes in and out by turns. They count as
-       converged, ``cycle_windows`` says how many windows; a wider cycle, or no repeat within
+       their union. Cycles of windows one column apart at either end are common (one flank in
+       seven on rough synthetic heaps, their angles within 0.25 deg): a cut falls inside that
+       column, which the line then takes in and out by turns. They count as converged, and
+       ``cycle_windows`` says how many windows; a wider cycle, or no repeat within
        :data:`MAX_FIT_PASSES`, sets ``converged`` False.
 
     Both cuts hold in every pass. The toe cut is a boundary of the flank: below it lie the
@@ -435,10 +435,11 @@ def fit_flank(
     boundary within the outline, where the straight flank turns into the rounded crest: it
     holds for the fitted line, and a fruit top just above it at the window's upper end may be
     fitted. Selecting by u (the regressor) from the line rather than every point between the
-    heights (selection on the response, z) keeps the fit from flattening. On synthetic cones of
-    8-12 mm spheres with 3.8 mm RMS roughness (docs/measurement.md) this rule reads the true
-    angle within 0.05 deg; every point between the heights reads 0.8 deg flat, the crest cut
-    applied to the profile as well 0.3 deg flat, no profile cut (the line only) 0.4 deg steep.
+    heights (selection on the response, z) keeps the fit from flattening. On 600 synthetic cones
+    of 8-12 mm spheres with 4.1 mm RMS roughness (tools/repose_fit_rules.py, docs/measurement.md)
+    this rule reads the true angle within 0.03 +- 0.06 deg; every point between the heights
+    reads 1.1 deg flat, the crest cut applied to the profile as well 0.5 deg flat, the line alone
+    (no profile cut) 0.4 deg steep.
 
     Args:
         u: column positions [m], shape (columns,), increasing.

@@ -9,7 +9,7 @@ roughness is a Gaussian-filtered random profile in rho (SD ``roughness_m``, filt
 +x, +y, -x and -y axes, blended smoothly between them), so that the four flanks of the views at
 0 and 90 deg are independent. Inside a sector the surface does not depend on the azimuth, so its
 silhouette is ``max over rho >= |u|`` of the sector's profile: a shift-invariant operation, which
-keeps the trend's angle with a constant offset. The defaults give an outline of 3.8 mm RMS
+keeps the trend's angle with a constant offset. The defaults give an outline of 4.1 mm RMS
 roughness about its fitted line (the issue's DEM heaps: 4 mm).
 
 That the silhouette keeps the trend's angle is checked, not assumed: ``tools/repose_fit_rules.py``
@@ -25,7 +25,7 @@ SECTORS = 4
 """Independent roughness profiles around the heap: one per flank of the views at 0 and 90 deg."""
 
 DEFAULT_ROUGHNESS_M = 0.0065
-"""SD of the surface roughness profile [m]: an outline of 3.8 mm RMS about its fitted line."""
+"""SD of the surface roughness profile [m]: an outline of 4.1 mm RMS about its fitted line."""
 
 _PROFILE_STEP_M = 0.0005  # grid of the roughness profiles [m]
 
@@ -118,3 +118,36 @@ def smooth_elliptic_cone(semi_axes_m, height_m: float, radius_m: float = 0.01, s
     centres = np.vstack(rows)
     centres = centres[centres[:, 2] + radius_m > 0.0]
     return centres, np.full(centres.shape[0], radius_m)
+
+
+RIM_HEAP_HEIGHT_M = 0.153
+"""Apex of :func:`heap_with_rim_fruit`'s cone [m]: its foot 6 mm above a toe cut of 0.2 H."""
+RIM_FOOT_RADIUS_M = 0.201
+"""Radius [m] inside which :func:`heap_with_rim_fruit`'s flank spheres stand; rim fruit lie beyond."""
+RIM_FRUIT_RADIUS_RANGE_M = (0.008, 0.012)
+
+
+def heap_with_rim_fruit(
+    seed: int,
+    angle_deg: float = 30.0,
+    height_m: float = RIM_HEAP_HEIGHT_M,
+    foot_radius_m: float = RIM_FOOT_RADIUS_M,
+    disc_radius_m: float = 0.225,
+    fruit_radius_range_m=RIM_FRUIT_RADIUS_RANGE_M,
+):
+    """A rough cone (:func:`rough_heap`, apex ``height_m``) cut off at ``foot_radius_m``, where its
+    flank ends about a fruit above the disc, and a ring of fruit lying on the disc between the
+    foot and the disc edge (``disc_radius_m``), as a heap that has spread to the edge of its
+    support. With the defaults the foot is 36 mm high, 6 mm above a toe cut of 0.2 H, and the
+    ring's fruit (tops at 16-24 mm) lie wholly below it. Returns centres (M, 3) and radii (M,) [m].
+    """
+    trend = cone(angle_deg, height_m / np.tan(np.radians(angle_deg)))
+    centres, radii = rough_heap(seed, trend, foot_radius_m)
+    rng = np.random.default_rng(10_000 + seed)
+    ring_radius = disc_radius_m - fruit_radius_range_m[1]
+    phi = np.cumsum(rng.uniform(0.018, 0.030, int(2 * np.pi * ring_radius / 0.018) + 1)) / ring_radius
+    phi = phi[phi < 2 * np.pi]
+    fruit_radii = rng.uniform(*fruit_radius_range_m, phi.size)
+    rho = disc_radius_m - fruit_radii * rng.uniform(0.3, 1.0, phi.size)  # partly over the edge
+    ring = np.column_stack([rho * np.cos(phi), rho * np.sin(phi), fruit_radii])
+    return np.vstack([centres, ring]), np.concatenate([radii, fruit_radii])
