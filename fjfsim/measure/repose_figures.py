@@ -117,7 +117,8 @@ def write_figures(result: AngleOfRepose, directory) -> list[Path]:
     band_ax.set_yticks(ticks, [f"{f:g}" for f in BAND_FRACTIONS])
     for i in ticks:
         for j in ticks:
-            band_ax.text(j, i, f"{result.band_angles_deg[i, j]:.1f}", ha="center", va="center", fontsize=7, color="white")
+            band_ax.text(j, i, f"{result.band_angles_deg[i, j]:.1f}", ha="center", va="center", fontsize=7,
+                         color="white")
     band_ax.set_xlabel("toe fraction")
     band_ax.set_ylabel("crest fraction")
     band_ax.set_title(f"band: SD {result.band_sd_deg:.2f} deg", fontsize=10)
