@@ -64,7 +64,7 @@ def tiny_heap():
     return run("repose", TINY_REPOSE, seed=7, progress=lambda sim, fraction, phase: PROGRESS.append((phase, fraction)))
 
 
-def test_tiny_repose_heap_gives_four_angles_and_the_same_seed_reproduces_them_from_more_views(tiny_heap):
+def test_tiny_repose_heap_gives_four_angles_and_the_same_seed_reproduces_them_with_fewer_view_pairs(tiny_heap):
     assert tiny_heap.complete, tiny_heap.error
     m = tiny_heap.measurement
     angles = np.asarray(m["angles_deg"])
@@ -74,12 +74,12 @@ def test_tiny_repose_heap_gives_four_angles_and_the_same_seed_reproduces_them_fr
     assert 1.0 < m["angle_of_repose_deg"] < 11.0  # 5.25 +- 1.53 deg over seeds
     assert m["n_generated"] == 100 and m["n_on_disc"] + m["n_removed"] == 100
     assert 0.030 < m["heap_height_m"] < 0.050 and m["settled"]  # 40.2 +- 2.5 mm over seeds: two fruit layers
-    again = run("repose", {**TINY_REPOSE, "views": 4}, seed=7)  # the same heap, photographed from 4 azimuths
+    assert m["angle_labels"] == ["view0-left", "view0-right", "view90-left", "view90-right"]
+    again = run("repose", {**TINY_REPOSE, "views": 4}, seed=7)  # the same heap, 2 view pairs instead of 18
     assert again.simulation.steps == tiny_heap.simulation.steps
-    labels = again.measurement["angle_labels"]
-    assert len(labels) == 8 and labels[2:4] == ["view45-left", "view45-right"]
-    same_views = [a for a, label in zip(again.measurement["angles_deg"], labels) if label.split("-")[0] in ("view0", "view90")]
-    assert same_views == m["angles_deg"]  # bit for bit on CPU
+    assert again.measurement["angles_deg"] == m["angles_deg"]  # the paper's pair, bit for bit on CPU
+    assert again.measurement["view_pairs_deg"] == [0.0, 45.0]
+    assert again.measurement["view_pair_angles_deg"][1] == m["view_pair_angles_deg"][9]  # 45 deg
 
 
 def test_repose_reports_its_phases_in_order_with_fractions_only_where_the_work_left_is_known(tiny_heap):
