@@ -57,8 +57,8 @@ REDUCED = {"n_particles": 300, "cylinder_inner_diameter_m": 0.12, "cylinder_heig
 """``--reduced``: the quick variant of configs/scene/repose.yaml (a flat heap from the fast lift)."""
 
 RAYLEIGH_FRACTION = 0.11
-"""Time step of the comparison, a fraction of the Rayleigh step of the smallest sphere: LIGGGHTS' multisphere
-integration of these clumps blows up above about 0.11 (README.md here)."""
+"""Time step of the comparison, a fraction of the Rayleigh step of the smallest sphere: LIGGGHTS' multisphere runs
+of these clumps blow up at 0.22 and 0.18 (README.md here)."""
 
 EPSD_VISCOUS_DAMPING = 0.3
 """ASSUMPTION for ``--rolling epsd`` only: LIGGGHTS' coefficientRollingViscousDamping eta_r (Ai et al. 2011 use
@@ -168,6 +168,8 @@ class Setup:
 
         fill_s = n / rate + math.sqrt(2 * cyl_h / 9.81) + 0.5  # the scene's rough fill duration
         min_chunks = chunks(float(s["min_settle_s"]))
+        # the box: 50 mm beyond the disc edge (a clump out there is falling), its floor at the removal depth, its top
+        # above the cylinder's highest position (a mesh leaving the box is an error in LIGGGHTS)
         return {
             "half_box": disc_r + 0.05, "removal_depth": float(s["removal_depth_m"]), "z_top": 2 * cyl_h + lift + 0.1,
             "skin": self.skin, "dt": self.dt, "every": self.every,
@@ -186,14 +188,14 @@ class Setup:
             "max_insert_chunks": chunks(10.0 * fill_s + 10.0),
             "max_fill_chunks": max(min_chunks, chunks(float(s["max_fill_settle_s"]))),
             "max_final_chunks": max(min_chunks, chunks(float(s["max_final_settle_s"]))),
-            "max_lift_chunks": chunks(cyl_h / lift + 1.0),
+            "max_lift_chunks": chunks(cyl_h / lift + 1.0),  # a rim above cyl_h has cleared any column
             "lift": lift, "clearance": float(s["lift_clearance_m"]), "dump": work / "heap.dump",
             "seed": liggghts_seed(self.seed),
         }
 
 
 def liggghts_seed(seed: int) -> int:
-    """LIGGGHTS' insertion seed for fjfsim's ``seed``: the first prime from 32452843 + 1000 seed (it wants primes > 10000)."""
+    """LIGGGHTS' insertion seed for ``seed``: the first prime from 32452843 + 1000 seed (LIGGGHTS wants primes)."""
     p = 32452843 + 1000 * int(seed)
     while any(p % d == 0 for d in range(2, math.isqrt(p) + 1)):
         p += 1
@@ -286,7 +288,8 @@ def main(argv=None):
                          "(LIGGGHTS EPSD, eta_r %g; fjfsim type A)" % EPSD_VISCOUS_DAMPING)
     ap.add_argument("--rayleigh-fraction", type=float, default=RAYLEIGH_FRACTION,
                     help="time step as a fraction of the Rayleigh step of the smallest sphere (default %(default)s)")
-    ap.add_argument("--reduced", action="store_true", help="the quick scene: " + ", ".join(f"{k}={v}" for k, v in REDUCED.items()))
+    ap.add_argument("--reduced", action="store_true",
+                    help="the quick scene: " + ", ".join(f"{k}={v}" for k, v in REDUCED.items()))
     ap.add_argument("--scene", action="append", default=[], metavar="KEY=VALUE",
                     help="a further scene key for both codes, e.g. n_particles=500 (repeatable)")
     ap.add_argument("--fjfsim-arg", action="append", default=[], metavar="OVERRIDE",
