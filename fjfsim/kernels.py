@@ -423,9 +423,11 @@ def force_kernel(law: ContactLaw, parallel: bool, device=None):
                     xj = sphere_position_in[j]
                     rj = sphere_radius[j]
                     d = xj - x
-                    dist = wp.length(d)
-                    if dist - r - rj > margin or dist < MIN_CONTACT_DISTANCE:
+                    dist2 = wp.dot(d, d)
+                    reach = r + rj + margin
+                    if dist2 > reach * reach or dist2 < MIN_CONTACT_DISTANCE * MIN_CONTACT_DISTANCE:
                         continue
+                    dist = wp.sqrt(dist2)
                     bj = sphere_body[j]
                     n, overlap, arm_i, arm_j = pair_point(x, r, d, dist, rj, xb, body_position_in[bj])
                     vi, dvi = point_velocity(vb, wb, dvb, dwb, arm_i)
@@ -533,12 +535,14 @@ def force_kernel(law: ContactLaw, parallel: bool, device=None):
                 xj = sphere_position_in[j]
                 rj = sphere_radius[j]
                 d = xj - x
-                dist = wp.length(d)
-                if dist - r - rj > margin or dist < MIN_CONTACT_DISTANCE:
+                dist2 = wp.dot(d, d)
+                reach = r + rj + margin
+                if dist2 > reach * reach or dist2 < MIN_CONTACT_DISTANCE * MIN_CONTACT_DISTANCE:
                     old = pair_history[s, k]
                     if old[HISTORY_IMPACT_SPEED] != 0.0:
                         pair_history[s, k] = hist_t()
                     continue
+                dist = wp.sqrt(dist2)
                 bj = sphere_body[j]
                 n, overlap, arm_i, arm_j = pair_point(x, r, d, dist, rj, xb, body_position_in[bj])
                 wj = body_angular_velocity_in[bj]

@@ -242,6 +242,10 @@ class ProbeScene(Scene):
 
     name = "probe"
 
+    @classmethod
+    def defaults(cls) -> dict:
+        return {"then": "finish"}  # a scene without a config file
+
     def run(self):
         ctx = self.context
         seen = json.loads((ctx.output_dir / "results.json").read_text())

@@ -225,16 +225,17 @@ from fjfsim.contact import SubModel
 from fjfsim.extensions import Extension, ExtensionParameter
 
 @wp.func
-def doubled_restitution_damping(params: wp.vec4, damping_ratio: float, impact_speed: float) -> float:
-    return damping_ratio * params[0]
+def doubled_restitution_damping(params: wp.array2d(dtype=float), pair: int, damping_ratio: float,
+                                impact_speed: float) -> float:
+    return damping_ratio * params[pair, 0]
 
 class DampingScale(Extension):
     slot = "restitution"
-    sub_model = SubModel("scaled_damping", doubled_restitution_damping)
+    sub_model = SubModel("scaled_damping", doubled_restitution_damping, n_params=1)
     parameters = (ExtensionParameter("factor", "-", neutral=1.0, default=2.0, low=0.0, high=10.0),)
 
     def pack(self, values, pair):
-        return (values["factor"], 0.0, 0.0, 0.0)
+        return (values["factor"],)
 '''
 
 
@@ -249,8 +250,8 @@ def test_third_party_extension_plugin_is_used_without_editing_fjfsim(tmp_path):
     e = json.loads((out / "results.json").read_text())["restitution_measured"]
     log_e = math.log(FJF_STEEL["restitution"])
     beta = 2.0 * log_e / math.sqrt(log_e**2 + math.pi**2)  # doubled damping ratio
-    expected = math.exp(beta * math.pi / math.sqrt(1.0 - beta**2))  # e of the doubled -beta (linear-spring relation)
-    assert e < 0.2 and e == pytest.approx(expected, abs=0.05)
+    expected = math.exp(beta * math.pi / math.sqrt(1.0 - beta**2))  # e of the doubled -beta (paper Eq. 7 inverted)
+    assert e < 0.2 and e == pytest.approx(expected, rel=0.01)
 
 
 def test_shipped_extension_configs_switch_on_the_declared_defaults():

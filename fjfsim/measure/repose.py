@@ -35,7 +35,7 @@ import numpy as np
 from scipy import ndimage
 
 from fjfsim.io.state_file import read_final_state
-from fjfsim.materials import ParameterError, check_count, check_range
+from fjfsim.checks import ParameterError, check_count, check_range
 
 DEFAULT_CREST_FRACTION = 0.2
 """Top part of the heap height left out of the flank fit: the rounded crest."""

@@ -49,7 +49,9 @@ def collect(directory: Path, value: str | None = None, exclude: Path | None = No
                     swept.append(key)
         rows.append({"job_dir": str(folder), **params, **_outcome(folder)})
     complete = [r for r in rows if r["status"] == "complete"]
-    value = value or main_observable((complete or rows)[0].get("scene"))
+    scene = next((r["scene"] for r in complete or rows if r.get("scene")), None)
+    if not value and scene is not None:
+        value = main_observable(scene)
     numeric = sorted({k for r in complete for k, v in r.items()
                       if isinstance(v, Number) and not isinstance(v, bool) and k not in swept})
     if complete and value not in numeric:
@@ -104,6 +106,8 @@ def write_outputs(rows, swept, value, out: Path):
         w = csv.DictWriter(f, fieldnames=keys)
         w.writeheader()
         w.writerows(rows)
+    if value is None:  # no job measured anything to plot
+        return
     import matplotlib
 
     matplotlib.use("Agg")
@@ -143,8 +147,8 @@ def run(cfg):
     out.mkdir(parents=True, exist_ok=True)
     write_outputs(rows, swept, value, out)
     complete = sum(r["status"] == "complete" for r in rows)
-    print(f"collected {len(rows)} jobs ({complete} complete), swept {swept}: {out / 'results.csv'}, "
-          f"{out / (value + '.png')}")
+    plot = f", {out / (value + '.png')}" if value is not None else ""
+    print(f"collected {len(rows)} jobs ({complete} complete), swept {swept}: {out / 'results.csv'}{plot}")
     for r in rows:
         if r["status"] != "complete":
             print(f"  {r['status']}: {r['job_dir']}: {r.get('error')}", file=sys.stderr)
