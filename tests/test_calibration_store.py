@@ -7,7 +7,8 @@ import textwrap
 import numpy as np
 import pytest
 
-from fjfsim.calibration.simulator import Observable, Simulator
+from fjfsim.batch import Observable
+from fjfsim.calibration.simulator import Simulator
 from fjfsim.calibration.store import ResultStore, simulation_key, simulation_spec
 from fjfsim.calibration.synthetic import SyntheticSimulator
 

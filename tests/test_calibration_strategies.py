@@ -2,7 +2,8 @@
 
 import pytest
 
-from fjfsim.calibration.simulator import Observable, Simulator, material_at
+from fjfsim.batch import Observable
+from fjfsim.calibration.simulator import Simulator, material_at
 from fjfsim.calibration.strategies import (
     BayesSettings,
     CalibrationError,

@@ -58,7 +58,8 @@ def base_material() -> dict:
 
 def run(strategy: str, rep: int, args) -> dict:
     from fjfsim.calibration import report
-    from fjfsim.calibration.simulator import Observable, Simulator
+    from fjfsim.batch import Observable
+    from fjfsim.calibration.simulator import Simulator
     from fjfsim.calibration.store import ResultStore
     from fjfsim.calibration.strategies import BayesSettings, TargetUnreachable, bayes, paper
     from fjfsim.calibration.synthetic import SyntheticSimulator

@@ -6,203 +6,34 @@ paths such as ``"fjf_fjf.static_friction"``) to an (n, replicates) matrix of one
 
     responses = simulator(["fjf.poisson", "fjf_fjf.static_friction"], values, replicates=5)
 
-Seeds. Replicate r of a point runs with seed ``base_seed + r``; rows repeated within one call
-(a design's centre points) are further replicates, the m-th copy of a row using seeds
-``base_seed + m * replicates + r``. Every point therefore sees the same seed sequence (common
-random numbers), and a verification run at a point reuses the runs already made there.
+Seeds (common random numbers). Replicate r of a point runs with seed ``base_seed + r``; rows
+repeated within one call (a design's centre points) are further replicates
+(:func:`fjfsim.batch.replicate_seeds`). Every point therefore sees the same seed sequence, and a
+verification run at a point reuses the runs already made there.
 
-Deduplication. Each simulation's spec (scene, resolved scene parameters, material dict, Rayleigh
-fraction, solver options, seed, fjfsim version) is looked up in the :class:`ResultStore` first and
-in this simulator's memory; only missing ones run. A run that raises or returns
-``complete: false`` (or lacks the observable) is retried once; a second failure is stored as
-``failed`` with its error, gives NaN in the responses and is listed in :attr:`Simulator.failures`,
-so it is reported, never dropped. A spec stored as failed is not run again unless
-``retry_failed=True``.
-
-Parallelism. Missing simulations of one call run concurrently on an executor: by default a
-``concurrent.futures.ProcessPoolExecutor`` with ``n_jobs`` (2) spawned workers, kept for the
-simulator's life; ``n_jobs=1`` runs them in this process. Any object with
-``submit(fn, *args) -> future`` (``future.result()``) can be passed as ``executor``:
-
-* SLURM, with submitit (the library behind ``hydra-submitit-launcher``)::
-
-      import submitit
-      executor = submitit.AutoExecutor(folder="outputs/slurm")
-      executor.update_parameters(slurm_partition="gpu", gpus_per_node=1, timeout_min=60)
-      Simulator(..., executor=executor)          # each simulation is one SLURM job
-
-* Ray (the runtime behind ``hydra-ray-launcher``), through :class:`RayExecutor`.
+The runs themselves -- dedup against the result store, retry once, failures as NaN, the executor
+(a pool of ``n_jobs`` local processes, SLURM or Ray) -- are those of the run layer,
+:class:`fjfsim.batch.SimulationBatch`; a simulator makes its own batch or shares one (``batch=``).
+Its time step defaults to the engine's, :data:`fjfsim.simulation.DEFAULT_RAYLEIGH_FRACTION`.
 
 A Hydra launcher (``hydra/launcher=submitit_slurm`` or ``ray``) parallelises the *jobs of a
 multirun*, e.g. ``fjfsim -m task=calibrate calibration=paper,bayes hydra/launcher=submitit_slurm``
 runs each calibration as its own job. A calibration itself is sequential (each phase needs the
-last one's responses), so its design points go through ``executor`` inside the job; the driver
-process alone writes the store. Jobs of one multirun may share a store only on a local disk of one
-host (SQLite WAL, see :mod:`fjfsim.calibration.store`); otherwise give each its own.
-
-The function that runs one simulation is injectable (``run_fn``): by default
-:class:`SceneRunner`, which calls :func:`fjfsim.runner.run_scene` without recording; tests and
-benchmarks pass a cheap synthetic one (:mod:`fjfsim.calibration.synthetic`). It is called as
-``run_fn(scene, scene_params, material, output_dir, seed=..., rayleigh_fraction=..., solver=...,
-device=...)`` and returns a results dict; it must be picklable for the process pool. If it has a
-``check(scene, scene_params)`` method, strategies call it before any simulation.
+last one's responses), so its design points go through the batch's executor inside the job.
 """
 
 from __future__ import annotations
 
 import copy
-import multiprocessing
-import traceback
 from collections.abc import Callable, Mapping, Sequence
-from concurrent.futures import Future, ProcessPoolExecutor
-from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 
-from fjfsim.calibration.store import ResultStore, simulation_key, simulation_spec
+from fjfsim.batch import Observable, SimulationBatch, replicate_seeds
+from fjfsim.calibration.store import ResultStore
 from fjfsim.materials import check_count, materials_from_config
-
-MAX_ATTEMPTS = 2
-"""A crashed simulation is run at most twice (retried once)."""
-
-
-@dataclass(frozen=True)
-class Observable:
-    """What a simulation measures: ``key`` of the results dict of ``scene`` run with ``scene_params``."""
-
-    scene: str
-    key: str
-    scene_params: Mapping = field(default_factory=dict)
-    name: str = ""
-
-    @property
-    def label(self) -> str:
-        return self.name or self.key
-
-
-class SceneRunner:
-    """Runs one simulation with :func:`fjfsim.runner.run_scene` (no recording, no final state)."""
-
-    def __call__(self, scene, scene_params, material, output_dir, *, seed, rayleigh_fraction, solver, device):
-        from fjfsim.runner import run_scene
-
-        return run_scene(scene, dict(scene_params), dict(material), Path(output_dir), seed=seed, device=device,
-                         rayleigh_fraction=rayleigh_fraction, solver=dict(solver or {}), rerun=False,
-                         final_state=False, progress_interval_s=0.0)
-
-    def check(self, scene: str, scene_params: Mapping) -> None:
-        """Raise KeyError for an unregistered scene (its parameters are checked when it is built)."""
-        from fjfsim.scenes import load_scene
-
-        load_scene(scene)
-
-
-class _DeferredFuture(Future):
-    """A future whose call runs in this process when its result is first asked for."""
-
-    def __init__(self, fn, args, kwargs):
-        super().__init__()
-        self._call = (fn, args, kwargs)
-
-    def result(self, timeout=None):
-        if self._call is not None:
-            fn, args, kwargs = self._call
-            self._call = None
-            try:
-                self.set_result(fn(*args, **kwargs))
-            except BaseException as exc:  # noqa: BLE001 - handed to the caller through the future
-                self.set_exception(exc)
-        return super().result(timeout)
-
-
-class InlineExecutor:
-    """Runs each submitted call in this process (``n_jobs=1``), when its result is asked for: a batch's
-    simulations then run one by one and each is stored as soon as it is done, so an interrupted batch
-    keeps the finished ones."""
-
-    def submit(self, fn, *args, **kwargs) -> Future:
-        return _DeferredFuture(fn, args, kwargs)
-
-    def shutdown(self, wait: bool = True) -> None:
-        pass
-
-
-class RayExecutor:
-    """``submit`` as a Ray remote task; its ObjectRef's ``future()`` is a concurrent.futures.Future.
-
-    Connects with ``ray.init(address)`` (None: a local Ray, "auto": the running cluster)."""
-
-    def __init__(self, address: str | None = "auto", **remote_options):
-        import ray
-
-        if not ray.is_initialized():
-            ray.init(address=address)
-        self._ray, self._options = ray, remote_options
-
-    def submit(self, fn, *args, **kwargs) -> Future:
-        task = self._ray.remote(**self._options)(fn) if self._options else self._ray.remote(fn)
-        return task.remote(*args, **kwargs).future()
-
-    def shutdown(self, wait: bool = True) -> None:
-        pass
-
-
-def local_executor(n_jobs: int):
-    """This process for ``n_jobs = 1`` (:class:`InlineExecutor`), else a pool of ``n_jobs`` spawned processes."""
-    if n_jobs == 1:
-        return InlineExecutor()
-    return ProcessPoolExecutor(n_jobs, mp_context=multiprocessing.get_context("spawn"))
-
-
-def make_executor(kind: str, n_jobs: int = 2, options: Mapping | None = None):
-    """An executor by name: "local" (None: the simulator makes a process pool of ``n_jobs``),
-    "submitit" (SLURM; ``options`` go to ``AutoExecutor.update_parameters``, ``folder`` to its
-    constructor) or "ray" (``options``: ``address`` and ``ray.remote`` options)."""
-    options = dict(options or {})
-    if kind == "local":
-        if options:
-            raise ValueError(f"the local executor takes no options, got {sorted(options)}")
-        return None
-    if kind == "submitit":
-        import submitit
-
-        executor = submitit.AutoExecutor(folder=options.pop("folder", "outputs/submitit"))
-        executor.update_parameters(**options)
-        return executor
-    if kind == "ray":
-        return RayExecutor(options.pop("address", "auto"), **options)
-    raise ValueError(f"executor must be 'local', 'submitit' or 'ray', got {kind!r}")
-
-
-@dataclass(frozen=True)
-class Failure:
-    """A simulation that failed twice: which point, which seed, why."""
-
-    key: str
-    point: dict
-    seed: int
-    observable: str
-    error: str
-    attempts: int
-
-
-def _attempt(run_fn, scene, scene_params, material, output_dir, seed, rayleigh_fraction, solver, device,
-             response_key) -> tuple[str, dict | None, str | None]:
-    """One attempt in a worker: ("ok", results, None) or ("failed", None, error)."""
-    try:
-        results = run_fn(scene, scene_params, material, output_dir, seed=seed, rayleigh_fraction=rayleigh_fraction,
-                         solver=solver, device=device)
-    except Exception as exc:  # noqa: BLE001 - a crashed simulation is data, reported by the caller
-        return "failed", None, f"{type(exc).__name__}: {exc}\n{traceback.format_exc(limit=3)}"
-    if not isinstance(results, Mapping):
-        return "failed", None, f"the simulation returned {type(results).__name__}, not a results dict"
-    if results.get("complete") is False:
-        return "failed", None, f"incomplete simulation: {results.get('error')}"
-    value = results.get(response_key)
-    if not isinstance(value, (int, float)) or isinstance(value, bool) or not np.isfinite(value):
-        return "failed", None, f"results have no finite {response_key!r} (got {value!r})"
-    return "ok", dict(results), None
+from fjfsim.simulation import DEFAULT_RAYLEIGH_FRACTION
 
 
 def set_path(material: dict, path: str, value: float) -> None:
@@ -235,10 +66,11 @@ def material_at(base: Mapping, factors: Sequence[str], values: Sequence[float]) 
 
 
 class Simulator:
-    """Responses of one or more observables at design points, with dedup, retry and parallel runs.
+    """Responses of one or more observables at design points (see the module docstring).
 
     ``base_material`` is a material dict in the shape of ``configs/material/*.yaml``;
-    ``observables`` the observables by name (the first is the default).
+    ``observables`` the observables by name (the first is the default). The counters
+    (``used_keys``, ``new_simulations``, ``store_hits``, ``failures``) are the batch's.
     """
 
     def __init__(
@@ -250,12 +82,13 @@ class Simulator:
         run_fn: Callable | None = None,
         output_dir: str | Path = "outputs/simulations",
         base_seed: int = 0,
-        rayleigh_fraction: float = 0.22,
+        rayleigh_fraction: float = DEFAULT_RAYLEIGH_FRACTION,
         solver: Mapping | None = None,
         device: str = "cpu",
         n_jobs: int = 2,
         executor=None,
         retry_failed: bool = False,
+        batch: SimulationBatch | None = None,
     ):
         self.base_material = copy.deepcopy(dict(base_material))
         materials_from_config(self.base_material)  # a bad base material fails here, before any run
@@ -265,31 +98,15 @@ class Simulator:
         self.observables = {o.label: o for o in observables}
         if len(self.observables) != len(observables):
             raise ValueError(f"observable names must be unique, got {[o.label for o in observables]}")
-        self.store = store
-        self.run_fn = SceneRunner() if run_fn is None else run_fn
-        self.output_dir = Path(output_dir)
         if isinstance(base_seed, bool) or not isinstance(base_seed, (int, np.integer)):
             raise TypeError(f"base_seed must be an integer, got {base_seed!r}")
         self.base_seed = int(base_seed)
-        self.rayleigh_fraction = float(rayleigh_fraction)
-        self.solver = dict(solver or {})
-        self.device = device
-        self.n_jobs = check_count("n_jobs", n_jobs)
-        self._executor = executor
-        self._owns_executor = executor is None
-        self.retry_failed = bool(retry_failed)
-        self._memory: dict[str, tuple[str, dict | None, str | None, int]] = {}
-        self.used_keys: set[str] = set()
-        """Distinct simulations this simulator's callers have asked for (run, stored or remembered)."""
-        self.new_simulations = 0
-        """Simulations run to completion or to their last failure by this simulator (retries not counted)."""
-        self.attempts = 0
-        """Attempts made, retries included."""
-        self.store_hits = 0
-        self.failures: list[Failure] = []
-        self.calls = 0
+        self._owns_batch = batch is None
+        self.batch = batch if batch is not None else SimulationBatch(
+            store=store, run_fn=run_fn, output_dir=output_dir, rayleigh_fraction=rayleigh_fraction, solver=solver,
+            device=device, n_jobs=n_jobs, executor=executor, retry_failed=retry_failed)
 
-    # -- lifecycle -----------------------------------------------------------------------------
+    # -- life cycle and counters (the batch's) -------------------------------------------------
 
     def __enter__(self):
         return self
@@ -298,15 +115,32 @@ class Simulator:
         self.close()
 
     def close(self) -> None:
-        if self._owns_executor and self._executor is not None:
-            self._executor.shutdown(wait=True)
-            self._executor = None
+        if self._owns_batch:
+            self.batch.close()
 
     @property
-    def executor(self):
-        if self._executor is None:
-            self._executor = local_executor(self.n_jobs)
-        return self._executor
+    def rayleigh_fraction(self) -> float:
+        return self.batch.rayleigh_fraction
+
+    @property
+    def n_jobs(self) -> int:
+        return self.batch.n_jobs
+
+    @property
+    def used_keys(self) -> set[str]:
+        return self.batch.used_keys
+
+    @property
+    def new_simulations(self) -> int:
+        return self.batch.new_simulations
+
+    @property
+    def store_hits(self) -> int:
+        return self.batch.store_hits
+
+    @property
+    def failures(self) -> list:
+        return self.batch.failures
 
     # -- checks --------------------------------------------------------------------------------
 
@@ -323,13 +157,8 @@ class Simulator:
         values = self._matrix(factors, values)
         for row in values:
             materials_from_config(material_at(self.base_material, factors, row))
-        check = getattr(self.run_fn, "check", None)
-        if check is not None:
-            for o in self.observables.values():
-                check(o.scene, o.scene_params)
-
-    def seeds(self, replicates: int) -> list[int]:
-        return [self.base_seed + r for r in range(replicates)]
+        for o in self.observables.values():
+            self.batch.check(o)
 
     # -- the callback --------------------------------------------------------------------------
 
@@ -343,40 +172,13 @@ class Simulator:
         """Like ``__call__``, also returning the seeds (n, replicates), the simulation keys and the
         failures of this call: {"responses", "seeds", "keys", "failures"}. ``seed_offset`` shifts
         the seeds (more replicates at points already run: offset = replicates run there so far)."""
-        self.calls += 1
         obs = self.observable(observable)
         values = self._matrix(factors, values)
         check_count("replicates", replicates)
-        n = len(values)
-        seen: dict[bytes, int] = {}
-        seeds = np.zeros((n, replicates), dtype=int)
-        for i, row in enumerate(values):
-            copy_index = seen.get(row.tobytes(), 0)
-            seen[row.tobytes()] = copy_index + 1
-            seeds[i] = self.base_seed + int(seed_offset) + copy_index * replicates + np.arange(replicates)
-        jobs: dict[str, dict] = {}
-        keys = np.empty((n, replicates), dtype=object)
-        for i, row in enumerate(values):
-            material = material_at(self.base_material, factors, row)
-            for r in range(replicates):
-                spec = simulation_spec(obs.scene, obs.scene_params, material, seed=int(seeds[i, r]),
-                                       rayleigh_fraction=self.rayleigh_fraction, solver=self.solver)
-                key = simulation_key(spec)
-                keys[i, r] = key
-                jobs.setdefault(key, {"spec": spec, "material": material, "point": dict(zip(factors, map(float, row)))})
-        self.used_keys.update(jobs)
-        self._resolve(jobs, obs)
-        responses = np.full((n, replicates), np.nan)
-        failures: dict[str, Failure] = {}
-        for (i, r), key in np.ndenumerate(keys):
-            status, results, error, attempts = self._memory[key]
-            if status == "ok":
-                responses[i, r] = float(results[obs.key])
-            else:
-                failures[key] = Failure(key, jobs[key]["point"], int(seeds[i, r]), obs.label, error, attempts)
-        known = {f.key for f in self.failures}
-        self.failures.extend(f for k, f in failures.items() if k not in known)
-        return {"responses": responses, "seeds": seeds, "keys": keys, "failures": list(failures.values())}
+        seeds = replicate_seeds(values, replicates, self.base_seed, seed_offset)
+        materials = [material_at(self.base_material, factors, row) for row in values]
+        points = [dict(zip(factors, map(float, row))) for row in values]
+        return self.batch.run(obs, materials, seeds, points)
 
     # -- internals -----------------------------------------------------------------------------
 
@@ -392,44 +194,3 @@ class Simulator:
         if not np.all(np.isfinite(values)):
             raise ValueError("factor values must be finite")
         return values
-
-    def _resolve(self, jobs: dict[str, dict], obs: Observable) -> None:
-        """Fill self._memory for every key of ``jobs``: memory, then store, then simulation."""
-        missing = [k for k in jobs if k not in self._memory
-                   or self._memory[k][0] == "ok" and obs.key not in self._memory[k][1]]
-        stored = self.store.get_many(missing) if self.store is not None and missing else {}
-        pending = []
-        for key in missing:
-            row = stored.get(key)
-            usable = row is not None and (row.ok and obs.key in (row.results or {}) or
-                                          not row.ok and not self.retry_failed)
-            if usable:
-                self.store_hits += 1
-                self._memory[key] = (row.status, row.results, row.error, row.attempts)
-            else:
-                pending.append(key)
-        attempts = {key: 0 for key in pending}
-        while pending:
-            futures = {key: self._submit(key, jobs[key], obs) for key in pending}
-            pending = []
-            for key, future in futures.items():
-                attempts[key] += 1
-                self.attempts += 1
-                try:
-                    status, results, error = future.result()
-                except Exception as exc:  # noqa: BLE001 - a worker that died: the same as a crash
-                    status, results, error = "failed", None, f"{type(exc).__name__}: {exc}"
-                if status == "failed" and attempts[key] < MAX_ATTEMPTS:
-                    pending.append(key)
-                    continue
-                self.new_simulations += 1
-                self._memory[key] = (status, results, error, attempts[key])
-                if self.store is not None:
-                    self.store.put(jobs[key]["spec"], status, results=results, error=error, attempts=attempts[key])
-
-    def _submit(self, key: str, job: dict, obs: Observable):
-        spec = job["spec"]
-        return self.executor.submit(
-            _attempt, self.run_fn, spec["scene"], dict(obs.scene_params), job["material"],
-            str(self.output_dir / key[:16]), spec["seed"], self.rayleigh_fraction, self.solver, self.device, obs.key,
-        )

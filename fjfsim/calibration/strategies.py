@@ -59,7 +59,8 @@ from fjfsim.calibration.design import (
 )
 from fjfsim.calibration.gp import GaussianProcess
 from fjfsim.io.jsonable import json_ready as plain
-from fjfsim.calibration.simulator import Observable, Simulator, material_at
+from fjfsim.batch import Observable
+from fjfsim.calibration.simulator import Simulator, material_at
 from fjfsim.materials import ParameterError, check_count, check_range, materials_from_config
 
 OBSERVABLE_DOMAINS = {

@@ -21,7 +21,8 @@ from ..config_search import user_config_dir
 from omegaconf import OmegaConf
 
 from ..calibration import report, strategies
-from ..calibration.simulator import Observable, Simulator, make_executor
+from ..batch import Observable, make_executor
+from ..calibration.simulator import Simulator
 from ..calibration.store import ResultStore
 from ..extensions import material_of_config
 from ..scenes import available_scenes, scene_config
