@@ -1,40 +1,31 @@
 """Calibration strategies on cheap synthetic simulators with known answers."""
 
 import pytest
+import yaml
 
 from fjfsim.batch import Observable
+from fjfsim.calibration.bayesian import BayesSettings, Fidelity, bayes
+from fjfsim.calibration.factors import FactorSpec, shipped_factors
+from fjfsim.calibration.multi_measurement import MultiSettings, multi, observables_for
+from fjfsim.calibration.paper_workflow import PaperSettings, paper
+from fjfsim.calibration.runs import CalibrationError, TargetUnreachable
 from fjfsim.calibration.simulator import Simulator, material_at
-from fjfsim.calibration.strategies import (
-    BayesSettings,
-    CalibrationError,
-    FactorSpec,
-    MultiSettings,
-    PaperSettings,
-    TargetUnreachable,
-    bayes,
-    load_measurements,
-    multi,
-    observables_for,
-    paper,
-)
-from fjfsim.calibration.synthetic import TABLE2, QuadraticModel, SyntheticSimulator
+from fjfsim.calibration.synthetic import QuadraticModel, SyntheticSimulator, table2_coding
+from fjfsim.calibration.target import Target, load_targets
 from fjfsim.materials import ParameterError
+from fjfsim.shipped import shipped_config
+from fjfsim.simulation import DEFAULT_RAYLEIGH_FRACTION
 
-MATERIAL = {
-    "fjf": {"density": 807.87, "poisson": 0.248, "shear_modulus": 4.65e5},
-    "steel": {"density": 7850.0, "poisson": 0.3, "shear_modulus": 7.94e10},
-    "fjf_fjf": {"restitution": 0.25, "static_friction": 0.48, "rolling_friction": 0.045},
-    "fjf_steel": {"restitution": 0.35, "static_friction": 0.309, "rolling_friction": 0.035},
-}
-# The paper's Table 2, with Poisson's ratio kept below the incompressible limit 0.5 (configs/calibration/factors).
-FACTORS = [FactorSpec(label, path, low, 0.49 if label == "A" else high, 0.35 if label == "A" else None)
-           for label, (path, low, high) in TABLE2.items()]
+MATERIAL = shipped_config("material/paper_calibrated")
+FACTORS = shipped_factors("table2")
 ANGLE = Observable("repose", "angle_of_repose_deg")
-TARGET = 29.85
+# The paper's rule (|5-seed mean - 29.85| <= 0.5) and the measured SD the shipped paper_repose assumes.
+TARGET = Target("angle_of_repose_deg", 29.85, 0.5, sd=1.0, n=3, confidence=0.0)
+CODING = table2_coding()
 
 # Only A, D and G matter (coded Table 2 units); a curved, noisy response.
 KNOWN = SyntheticSimulator(
-    angle=QuadraticModel(TABLE2, 33.0, {"A": -1.0, "D": 2.5, "G": 3.0}, {("D", "D"): -0.8, ("A", "D"): 0.4}),
+    angle=QuadraticModel(CODING, 33.0, {"A": -1.0, "D": 2.5, "G": 3.0}, {("D", "D"): -0.8, ("A", "D"): 0.4}),
     angle_noise_sd_deg=0.3,
 )
 
@@ -57,8 +48,16 @@ def simulator(run_fn, observables=ANGLE, base_seed=0):
     return Simulator(MATERIAL, observables, run_fn=run_fn, n_jobs=1, base_seed=base_seed)
 
 
-def true_angle(synthetic, result):
-    return synthetic.mean("repose", {}, result["material"])
+def true_angle(synthetic, result, params=None):
+    return synthetic.mean("repose", params or {}, result["material"])
+
+
+def target(value=29.85, tolerance=0.5, confidence=0.0):
+    return Target("angle_of_repose_deg", value, tolerance, sd=1.0, n=3, confidence=confidence)
+
+
+def test_the_simulator_runs_at_the_engines_default_time_step():
+    assert simulator(KNOWN).rayleigh_fraction == DEFAULT_RAYLEIGH_FRACTION
 
 
 def test_paper_workflow_finds_the_factors_and_a_setting_on_the_target():
@@ -68,7 +67,7 @@ def test_paper_workflow_finds_the_factors_and_a_setting_on_the_target():
     assert screening["chosen"] == ["A", "D", "G"] and set(screening["significant"]) == {"A", "D", "G"}
     assert result["phases"]["steepest_ascent"]["direction"] == "descent"  # the centre (33 deg) is above 29.85
     # The optimum lies on the target's level set of the true surface, the screened-out factors at their centres.
-    assert true_angle(KNOWN, result) == pytest.approx(TARGET, abs=0.3)
+    assert true_angle(KNOWN, result) == pytest.approx(TARGET.value, abs=0.3)
     for spec in FACTORS:
         if spec.label not in "ADG":
             assert result["optimum"]["by_label"][spec.label] == pytest.approx(spec.factor().center)
@@ -79,6 +78,10 @@ def test_paper_workflow_finds_the_factors_and_a_setting_on_the_target():
     assert result["model"]["summary"]["r2"] > 0.9
     material = result["material"]
     assert material["fjf_fjf"]["static_friction"] == pytest.approx(result["optimum"]["actual"]["fjf_fjf.static_friction"])
+    assert result["rayleigh_fraction"] == DEFAULT_RAYLEIGH_FRACTION
+    # D and G both raise the angle: along the target's level set one is traded for the other.
+    trade = next(t for t in result["identifiability"]["trade_offs"] if t["factors"] == ["D", "G"])
+    assert trade["iso_slope"] < 0
 
 
 def test_bayes_hits_the_target_in_fewer_simulations_than_the_paper():
@@ -87,8 +90,8 @@ def test_bayes_hits_the_target_in_fewer_simulations_than_the_paper():
     for rep in range(3):
         result = bayes(simulator(synthetic, base_seed=1000 * rep), FACTORS, TARGET, settings=BayesSettings(seed=rep))
         assert result["verification"]["met"]
-        assert abs(result["verification"]["mean"] - TARGET) <= 0.5
-        assert true_angle(synthetic, result) == pytest.approx(TARGET, abs=1.0)
+        assert abs(result["verification"]["mean"] - TARGET.value) <= 0.5
+        assert true_angle(synthetic, result) == pytest.approx(TARGET.value, abs=1.0)
         used["bayes"] += result["simulations"]["used"]
         used["paper"] += paper(simulator(synthetic, base_seed=1000 * rep), FACTORS, TARGET)["simulations"]["used"]
     assert used["bayes"] < used["paper"] / 2, used
@@ -109,6 +112,31 @@ def test_bayes_judges_each_point_once_on_its_first_seeds():
         assert result["simulations"]["used"] == 3 + sum(len(it["new_responses"]) for it in steps)
 
 
+def test_small_heaps_shape_the_response_and_the_full_heap_is_run_near_the_optimum():
+    """Two fidelities: a small heap 3 deg low and 2.5x as noisy at a fifth of the cost. The offset is
+    learnt from runs at both, the full heap runs near the optimum, and the verification is at full scale."""
+    synthetic = SyntheticSimulator(small_heap_offset_deg=-3.0, small_heap_noise_factor=2.5)
+    small, full = Observable("repose", "angle_of_repose_deg", {"n_particles": 300}, "small"), \
+        Observable("repose", "angle_of_repose_deg", {"n_particles": 2000}, "full")
+    fidelities = [Fidelity("small", 0.2), Fidelity("full", 1.0)]
+    full_runs, single_runs = [], []
+    for rep in range(2):
+        sim = simulator(synthetic, [small, full], base_seed=1000 * rep)
+        result = bayes(sim, FACTORS, TARGET, fidelities=fidelities, settings=BayesSettings(seed=rep, n_init=10))
+        assert result["verification"]["met"] and true_angle(synthetic, result, {"n_particles": 2000}) == \
+            pytest.approx(TARGET.value, abs=1.0)
+        by = result["simulations"]["by_observable"]
+        assert by["small"] >= 10 and by["full"] >= 5
+        offset = result["offsets"]["full"]
+        assert abs(offset["fitted"] - 3.0) < 3 * offset["fitted_sd"] + 0.5
+        assert result["model"]["noise_sd"]["small"] > result["model"]["noise_sd"]["full"]
+        full_runs.append(by["full"])
+        single = bayes(simulator(synthetic, full, base_seed=1000 * rep), FACTORS, TARGET,
+                       settings=BayesSettings(seed=rep, n_init=10))
+        single_runs.append(single["simulations"]["used"])
+    assert sum(full_runs) < sum(single_runs), (full_runs, single_runs)
+
+
 def test_a_second_strategy_reuses_the_first_ones_simulations(tmp_path):
     from fjfsim.calibration.store import ResultStore
 
@@ -122,21 +150,24 @@ def test_a_second_strategy_reuses_the_first_ones_simulations(tmp_path):
     assert second["simulations"]["from_store"] >= 1  # the centre run (seed 0) is the screening's centre run
 
 
-def measured(truth: dict, inclines=(25, 30, 35)) -> list[str]:
-    material = material_at(MATERIAL, [TABLE2[k][0] for k in truth], list(truth.values()))
-    angle = KNOWN.mean("repose", {}, material)
-    rows = ["name,scene,observable,scene.incline_deg,value,tolerance",
-            f"angle,repose,angle_of_repose_deg,,{angle},0.5"]
-    rows += [f"flow_{a},groove,mass_flow_rate_kg_s,{a},{KNOWN.mean('groove', {'incline_deg': a}, material)},0.02"
-             for a in inclines]
-    return rows
+def measured_file(tmp_path, truth: dict, inclines=(25, 30, 35), angle=None) -> str:
+    """A measured-data file (the diagnosis' format) made from the known synthetic surface at ``truth``."""
+    material = material_at(MATERIAL, [CODING[k][0] for k in truth], list(truth.values()))
+    rows = [{"name": "angle", "scene": "repose", "observable": "angle_of_repose_deg",
+             "mean": KNOWN.mean("repose", {}, material) if angle is None else angle, "sd": 1.0, "n": 4}]
+    rows += [{"name": f"flow_{a}", "scene": "groove", "conditions": {"incline_deg": a},
+              "observable": "mass_flow_rate_kg_s", "mean": KNOWN.mean("groove", {"incline_deg": a}, material),
+              "sd": 0.02, "n": 4} for a in inclines]
+    path = tmp_path / "measured.yaml"
+    path.write_text(yaml.safe_dump({"dataset": "synthetic test", "synthetic": True,
+                                    "provenance": "the known synthetic surface of this test", "measurements": rows}))
+    return str(path)
 
 
 def test_a_second_measurement_narrows_the_settings_that_fit(tmp_path):
     truth = {"A": 0.3, "D": 0.5, "G": 0.45}
-    path = tmp_path / "measured.csv"
-    path.write_text("# synthetic measurements\n" + "\n".join(measured(truth)) + "\n")
-    measurements = load_measurements(path)
+    measurements = load_targets(measured_file(tmp_path, truth), {"angle": 0.5, "flow_25": 0.02, "flow_30": 0.02,
+                                                                "flow_35": 0.02}, 0.0)
     sim = simulator(KNOWN, observables_for(measurements, lambda scene: {}))
     factors = [f for f in FACTORS if f.label in truth]
     result = multi(sim, factors, measurements)
@@ -153,6 +184,11 @@ def test_a_second_measurement_narrows_the_settings_that_fit(tmp_path):
     assert result["optimum"]["by_label"]["G"] == pytest.approx(truth["G"], abs=0.03)
     assert set(result["verification"]) == {m.name for m in measurements}
     assert result["simulations"]["used"] == 4 * 20 + 4 * 5
+
+
+def test_without_a_tolerance_each_measurement_is_held_to_its_standard_error(tmp_path):
+    rows = load_targets(measured_file(tmp_path, {"A": 0.3, "D": 0.5, "G": 0.45}), None, 0.9)
+    assert [t.tolerance for t in rows] == pytest.approx([1.0 / 2, 0.02 / 2, 0.02 / 2, 0.02 / 2])
 
 
 # -- bad input: a clear message before any simulation ----------------------------------------------
@@ -172,9 +208,7 @@ def test_factor_range_outside_physical_limits():
 
 def test_design_with_fewer_runs_than_model_terms(tmp_path):
     run = Recording()
-    path = tmp_path / "m.csv"
-    path.write_text("\n".join(measured({"A": 0.3, "D": 0.5, "G": 0.45})) + "\n")
-    measurements = load_measurements(path)
+    measurements = load_targets(measured_file(tmp_path, {"A": 0.3, "D": 0.5, "G": 0.45}), None, 0.0)
     sim = simulator(run, observables_for(measurements, lambda scene: {}))
     with pytest.raises(CalibrationError, match="8 runs cannot fit the model .* needs at least 11 runs"):
         multi(sim, FACTORS[:1] + FACTORS[3:4] + FACTORS[6:7], measurements,
@@ -187,43 +221,40 @@ def test_design_with_fewer_runs_than_model_terms(tmp_path):
 def test_target_outside_the_observable_domain_and_bad_settings():
     run = Recording()
     with pytest.raises(ParameterError, match=r"target for angle_of_repose_deg = 95 is outside the allowed range \(0, 90\)"):
-        paper(simulator(run), FACTORS, 95)
+        target(95)
     with pytest.raises(ParameterError, match="tolerance"):
-        bayes(simulator(run), FACTORS, TARGET, tolerance=0)
+        target(tolerance=0)
+    with pytest.raises(ParameterError, match="confidence"):
+        target(confidence=1.0)
     with pytest.raises(CalibrationError, match="verify_ratio"):
         bayes(simulator(run), FACTORS, TARGET, settings=BayesSettings(verify_ratio=2))
+    with pytest.raises(CalibrationError, match="the target is a mass_flow_rate_kg_s"):
+        paper(simulator(run), FACTORS, Target("mass_flow_rate_kg_s", 1.0, 0.1))
+    with pytest.raises(CalibrationError, match="cost must be 1"):
+        bayes(simulator(run), FACTORS, TARGET, fidelities=[Fidelity("angle_of_repose_deg", 0.5)])
     with pytest.raises(KeyError, match="unknown scene 'heap'"):
         bayes(simulator(run, Observable("heap", "angle_of_repose_deg")), FACTORS, TARGET)
     assert run.calls == 0
 
 
-@pytest.mark.parametrize("text, message", [
-    ("", "is empty"),
-    ("# only a comment\n", "is empty"),
-    ("scene,observable,value,tolerance\n", "has a header but no measurements"),
-    ("scene,observable,value\nrepose,angle_of_repose_deg,29.85\n", r"missing column\(s\) \['tolerance'\]"),
-    ("scene,observable,value,tolerance\nrepose,angle_of_repose_deg,thirty,0.5\n", "row 2, column value: 'thirty' is not a number"),
-    ("scene,observable,value,tolerance\nrepose,angle_of_repose_deg,29.85,-1\n", "tolerance must be > 0"),
-    ("scene,observable,value,tolerance\nrepose,angle_of_repose_deg,120,0.5\n", r"outside the allowed range \(0, 90\)"),
-    ("scene,observable,value,tolerance,colour\nrepose,angle_of_repose_deg,29.85,0.5,red\n", "unknown column"),
-    ("scene,observable,value,tolerance\nrepose,angle_of_repose_deg,29.85,0.5,7\n", "more cells than columns"),
-])
-def test_empty_or_malformed_data_file(tmp_path, text, message):
-    path = tmp_path / "m.csv"
-    path.write_text(text)
-    with pytest.raises(CalibrationError, match=message):
-        load_measurements(path)
+def test_a_measurement_not_in_the_data_file_is_named(tmp_path):
+    path = measured_file(tmp_path, {"A": 0.3})
+    with pytest.raises(KeyError, match=r"has no measurement\(s\) \['angle_of_repos'\]; it holds \['angle', 'flow_25'"):
+        load_targets(path, 0.5, 0.9, ["angle_of_repos"])
+    with pytest.raises(KeyError, match=r"no tolerance for measurement\(s\) \['flow_25'"):
+        load_targets(path, {"angle": 0.5}, 0.9)
 
 
-def test_missing_data_file(tmp_path):
-    with pytest.raises(CalibrationError, match="cannot be read"):
-        load_measurements(tmp_path / "nope.csv")
+def test_the_shipped_paper_measurement_is_the_default_target_and_its_sd_is_labelled_assumed():
+    (shipped,) = load_targets("paper_repose", 0.5, 0.9)
+    assert (shipped.value, shipped.n, shipped.scene) == (29.85, 3, "repose")
+    assert "assumed" in shipped.notes and "assumed" in shipped.describe()
 
 
 def test_unreachable_target_stops_before_the_central_composite_design():
     run = Recording()
     with pytest.raises(TargetUnreachable, match=r"not reached along the steepest-ascent path .* span \[") as info:
-        paper(simulator(run), FACTORS, 60.0)
+        paper(simulator(run), FACTORS, target(60.0))
     low, high = info.value.reachable
     assert 20 < low < high < 45
     assert run.calls == 17  # screening and path only
@@ -233,16 +264,13 @@ def test_unreachable_target_stops_before_the_central_composite_design():
 def test_bayes_gives_up_on_an_unreachable_target():
     run = Recording()
     with pytest.raises(TargetUnreachable, match="looks unreachable") as info:
-        bayes(simulator(run), FACTORS, 60.0)
+        bayes(simulator(run), FACTORS, target(60.0))
     assert info.value.reachable[1] < 55 and run.calls <= 25
 
 
 def test_multi_names_the_unreachable_measurement_and_its_interval(tmp_path):
-    path = tmp_path / "m.csv"
-    rows = measured({"A": 0.3, "D": 0.5, "G": 0.45})
-    rows[1] = "angle,repose,angle_of_repose_deg,,60,0.5"  # far above anything the ranges give
-    path.write_text("\n".join(rows) + "\n")
-    measurements = load_measurements(path)
+    measurements = load_targets(measured_file(tmp_path, {"A": 0.3, "D": 0.5, "G": 0.45}, angle=60.0),
+                                {"angle": 0.5, "flow_25": 0.02, "flow_30": 0.02, "flow_35": 0.02}, 0.0)
     run = Recording()
     with pytest.raises(TargetUnreachable, match=r"measurement angle = 60 is unreachable .* spans \[") as info:
         multi(simulator(run, observables_for(measurements, lambda scene: {})), FACTORS[:1] + FACTORS[3:4] + FACTORS[6:7],

@@ -12,8 +12,8 @@ import pytest
 from hydra import compose, initialize_config_module
 from omegaconf import OmegaConf
 
-from fjfsim.calibration.strategies import STRATEGIES, factors_from_config, settings_from_config
-from fjfsim.scenes import available_scenes
+from fjfsim.calibration.factors import factors_from_config
+from fjfsim.calibration.strategies import STRATEGIES, settings_from_config
 
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -43,7 +43,7 @@ def composed(*overrides):
 
 @pytest.mark.parametrize("strategy", sorted(STRATEGIES))
 def test_every_calibration_config_composes_and_builds_its_settings(strategy):
-    extra = ["calibration.data_file=m.csv"] if strategy == "multi" else []
+    extra = ["calibration.data=m.yaml"] if strategy == "multi" else []
     cfg = composed("task=calibrate", f"calibration={strategy}", "+scene=incline", *extra)
     assert cfg.task.name == "calibrate" and cfg.calibration.name == strategy and cfg.scene.name == "incline"
     section = OmegaConf.to_container(cfg.calibration, resolve=True)
@@ -51,19 +51,25 @@ def test_every_calibration_config_composes_and_builds_its_settings(strategy):
     factors = factors_from_config(section["factors"], section["use"])
     assert [f.label for f in factors] == (["A", "D", "G"] if strategy == "multi" else list("ABCDEFGH"))
     assert section["store"] and section["n_jobs"] == 2 and section["executor"] == "local"
+    assert section["data"] == ("m.yaml" if strategy == "multi" else "paper_repose")
+    if strategy != "multi":
+        assert list(section["fidelities"]) == ["full"]
 
 
 def test_calibrate_defaults_to_the_paper_workflow_and_multi_needs_a_data_file():
     assert composed("task=calibrate").calibration.name == "paper"
     assert "calibration" not in composed()  # task=simulate has no calibration section
     cfg = composed("task=calibrate", "calibration=multi")
-    assert OmegaConf.is_missing(cfg.calibration, "data_file")
+    assert cfg.calibration.data is None
 
 
-@pytest.mark.skipif("repose" not in available_scenes(), reason="the repose scene is not registered yet")
-def test_calibrate_bayes_with_the_repose_scene_composes():
-    cfg = composed("task=calibrate", "calibration=bayes", "+scene=repose")
-    assert cfg.scene.name == "repose" and cfg.calibration.observable == "angle_of_repose_deg"
+def test_bayes_on_two_heap_sizes_composes_with_a_step_per_core():
+    cfg = composed("task=calibrate", "calibration=bayes", "calibration/fidelities=repose_small_full", "+scene=repose",
+                   "calibration.n_jobs=2")
+    fidelities = OmegaConf.to_container(cfg.calibration.fidelities, resolve=True)
+    assert list(fidelities) == ["small", "full"] and fidelities["full"] == {"scene": {}, "cost": 1.0}
+    assert fidelities["small"]["scene"]["n_particles"] < cfg.scene.n_particles
+    assert cfg.calibration.settings.batch == 2 and cfg.calibration.verification_seeds == "auto"
 
 
 def test_paper_tables_composes():
@@ -94,15 +100,26 @@ def test_cli_calibrate_writes_report_and_a_material_config_that_material_selects
     result = json.loads((out / "calibration.json").read_text())
     assert result["strategy"] == "paper" and result["synthetic"] and result["simulations"]["used"] > 30
     assert {"screening", "steepest_ascent", "ccd"} <= set(result["phases"]) and result["verification"]["completed"] == 5
-    assert {"screening_effects.png", "steepest_ascent.png", "ccd_response_surface.png"} <= set(result["figures"])
+    assert {"screening_effects.png", "steepest_ascent.png", "ccd_response_surface.png",
+            "identifiability.png"} <= set(result["figures"])
     report = (out / "calibration.md").read_text()
     assert "## 1. Plackett-Burman screening" in report and "## Verification at the optimum" in report
-    assert (out / "calibrated_paper.yaml").exists()
+    assert "SD not reported by the paper; 1.0 deg assumed" in report  # the target's SD is labelled as assumed
+    # The material states the time step it was calibrated at: the run's, the engine's default.
+    from fjfsim.simulation import DEFAULT_RAYLEIGH_FRACTION
+
+    written = (out / "calibrated_paper.yaml").read_text()
+    assert f"timestep.rayleigh_fraction={DEFAULT_RAYLEIGH_FRACTION}" in written
+    assert result["rayleigh_fraction"] == DEFAULT_RAYLEIGH_FRACTION
     # The written material is a config that material=<name> selects.
     shown = fjfsim("--config-dir", str(configs), "material=calibrated_paper", "--cfg", "job", cwd=tmp_path)
     assert shown.returncode == 0, shown.stderr
     poisson = OmegaConf.create(shown.stdout).material.fjf.poisson
     assert poisson == pytest.approx(result["optimum"]["actual"]["fjf.poisson"])
+
+
+QUICK_BAYES = ("calibration.confidence=0", "calibration.verification_seeds=5", "calibration.settings.max_simulations=20")
+"""The paper's verification rule and a small budget: these tests are about where the material goes."""
 
 
 def test_a_calibrated_material_is_selected_by_name_without_config_dir(tmp_path, monkeypatch):
@@ -114,7 +131,7 @@ def test_a_calibrated_material_is_selected_by_name_without_config_dir(tmp_path, 
     monkeypatch.setenv("XDG_CONFIG_HOME", str(xdg))
     out = tmp_path / "run"
     done = fjfsim("task=calibrate", "calibration=bayes", "+scene.name=repose", "calibration.simulator=synthetic",
-                  "calibration.n_jobs=1", "calibration.store=null", "calibration.material_name=my_fjf",
+                  "calibration.n_jobs=1", "calibration.store=null", "calibration.material_name=my_fjf", *QUICK_BAYES,
                   f"hydra.run.dir={out}", cwd=tmp_path, env=env)
     assert done.returncode == 0, done.stderr
     written = xdg / "fjfsim" / "material" / "my_fjf.yaml"  # the default user config folder, per user
@@ -128,7 +145,7 @@ def test_a_calibrated_material_is_selected_by_name_without_config_dir(tmp_path, 
     # $FJFSIM_CONFIG_DIR names another user folder
     elsewhere = tmp_path / "elsewhere"
     done = fjfsim("task=calibrate", "calibration=bayes", "+scene.name=repose", "calibration.simulator=synthetic",
-                  "calibration.n_jobs=1", "calibration.store=null", "calibration.material_name=their_fjf",
+                  "calibration.n_jobs=1", "calibration.store=null", "calibration.material_name=their_fjf", *QUICK_BAYES,
                   f"hydra.run.dir={out}", cwd=tmp_path, env=env | {USER_CONFIG_ENV: str(elsewhere)})
     assert done.returncode == 0, done.stderr
     assert (elsewhere / "material" / "their_fjf.yaml").exists()

@@ -1,17 +1,17 @@
 # Calibration against several measurements at once with an identifiability report:
-#   fjfsim task=calibrate calibration=multi calibration.data_file=<measurements.csv>
-# The CSV (see fjfsim/data/example_measurements.csv) has columns scene, observable, value, tolerance,
-# optional name and scene.<param> (e.g. scene.incline_deg). Each scene's parameters are its config
-# (scene/<name>.yaml; for the scene chosen with +scene=..., that config with its overrides) updated
-# with the row's scene.<param> values.
+#   fjfsim task=calibrate calibration=multi calibration.data=<measurements.yaml|.csv>
+# The data file is in the diagnosis' measured-data format (fjfsim/diagnosis/data.py); every row is one measurement:
+# its scene's config (scene/<name>.yaml; for the scene chosen with +scene=..., that config with its overrides) with
+# the row's conditions (e.g. incline_deg: 25 for a groove flow rate).
 defaults:
   - factors: table2
   - shared@_here_: common
   - _self_
 
 name: multi
-data_file: ???            # required
+data: null                # required: calibration.data=<measured-data file>
 use: [A, D, G]            # the paper's significant factors; a quadratic design in all 8 would need 90 runs
+tolerance: null           # each measurement's standard error (sd / sqrt(n)); or a number, or {row name: number}
 material_name: calibrated_multi
 settings:
   design: ccd             # ccd (rotatable), box_behnken or lhs (Latin hypercube of n_runs points)

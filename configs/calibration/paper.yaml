@@ -1,16 +1,15 @@
 # The paper's workflow (Shi et al. 2022): Plackett-Burman screening of the factors -> ANOVA ->
 # steepest ascent along the significant ones -> rotatable central composite design in the bracket of the
-# target -> quadratic response surface -> setting that hits the target -> verification runs.
+# target -> quadratic response surface -> setting that hits the target -> verification runs (5 seeds, as the paper).
+# Every run at the top fidelity of calibration.fidelities (default: the scene as configured).
 #   fjfsim task=calibrate calibration=paper +scene=repose
 defaults:
   - factors: table2
+  - fidelities: single
   - shared@_here_: common
   - _self_
 
 name: paper
-observable: angle_of_repose_deg
-target: 29.85             # deg, the physical test's angle of repose (paper 2.4)
-tolerance: 0.5            # deg, |verified mean - target| accepted
 material_name: calibrated_paper
 settings:
   n_dummy: 3              # dummy columns of the 12-run Plackett-Burman design (the paper: I, J, K)

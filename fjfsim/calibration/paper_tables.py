@@ -8,16 +8,14 @@ only ever appear under keys named ``reported``.
 
 from __future__ import annotations
 
-import csv
-import io
 import json
 import math
 import pathlib
-from importlib import resources
 
 import numpy as np
 
 from fjfsim.io.jsonable import json_ready
+from fjfsim.shipped import paper_reported, paper_table
 from fjfsim.calibration.analysis import (
     CodedRegion,
     ResponseSurface,
@@ -51,7 +49,7 @@ def run(output_dir: pathlib.Path) -> dict:
     to `output_dir`; return the JSON content."""
     output_dir = pathlib.Path(output_dir)
     output_dir.mkdir(parents=True, exist_ok=True)
-    reported = {row["quantity"]: row["value"] for row in _read("reported_results.csv")}
+    reported = paper_reported()
     target = float(reported["physical_angle_of_repose"])
     optimum = [float(reported[f"calibrated_{name}"]) for name in
                ("poisson_fjf", "static_friction_fjf_fjf", "static_friction_fjf_steel")]
@@ -77,12 +75,6 @@ def run(output_dir: pathlib.Path) -> dict:
 # -- data ----------------------------------------------------------------------------------------
 
 
-def _read(name: str) -> list[dict[str, str]]:
-    text = resources.files("fjfsim.data").joinpath("paper", name).read_text()
-    lines = [line for line in text.splitlines() if line.strip() and not line.lstrip().startswith("#")]
-    return list(csv.DictReader(io.StringIO("\n".join(lines))))
-
-
 def _columns(rows: list[dict[str, str]], names: tuple[str, ...]) -> np.ndarray:
     return np.array([[float(row[n]) for n in names] for row in rows])
 
@@ -97,18 +89,18 @@ def _number(text: str) -> float | str | None:
 
 
 def _reported_rows(name: str) -> list[dict]:
-    return [{key: (value if key == "source" else _number(value)) for key, value in row.items()} for row in _read(name)]
+    return [{key: (value if key == "source" else _number(value)) for key, value in row.items()} for row in paper_table(name)]
 
 
 # -- (a) Plackett-Burman -------------------------------------------------------------------------
 
 
 def _plackett_burman() -> dict:
-    levels = _read("table2_pb_factors.csv")
+    levels = paper_table("table2_pb_factors")
     space = FactorSpace(tuple(
         Factor(row["factor"], float(row["low"]), float(row["high"]), float(row["center"])) for row in levels
     ))
-    runs = _read("table3_pb_runs.csv")
+    runs = paper_table("table3_pb_runs")
     actual = _columns(runs, PB_FACTORS)
     actual[:, PB_FACTORS.index("B")] *= 1e6  # Table 3 prints the shear modulus in MPa, Table 2 (CSV) in Pa
     coded = np.column_stack([space.to_coded(actual), _columns(runs, PB_DUMMIES)])
@@ -127,8 +119,8 @@ def _plackett_burman() -> dict:
         "standard_run_of_each_paper_run": [None if i is None else i + 1 for i in standard_index],
         "main_effects": main_effects(coded, response, labels),
         "anova": rows,
-        "reported": {"table4": _reported_rows("table4_pb_anova_reported.csv")},
-        "comparison": _compare(rows, _reported_rows("table4_pb_anova_reported.csv"), anova, response),
+        "reported": {"table4": _reported_rows("table4_pb_anova_reported")},
+        "comparison": _compare(rows, _reported_rows("table4_pb_anova_reported"), anova, response),
     }
 
 
@@ -141,7 +133,7 @@ def _row_index(matrix: np.ndarray, row: np.ndarray) -> int | None:
 
 
 def _steepest_ascent(target: float, pb: dict) -> dict:
-    rows = _read("table5_steepest_ascent.csv")
+    rows = paper_table("table5_steepest_ascent")
     settings = _columns(rows, CCD_FACTORS)
     response = _columns(rows, (RESPONSE,))[:, 0]
     printed_error = _columns(rows, ("relative_error_pct",))[:, 0]
@@ -150,7 +142,7 @@ def _steepest_ascent(target: float, pb: dict) -> dict:
     best = int(np.argmin(np.abs(error)))
     crossing = int(np.flatnonzero(np.diff(np.sign(response - target)))[0])
     path = steepest_ascent_path(settings[0], settings[1] - settings[0], n_steps=len(rows) - 1)
-    levels = {row["factor"]: row for row in _read("table2_pb_factors.csv")}
+    levels = {row["factor"]: row for row in paper_table("table2_pb_factors")}
     half_range = np.array([(float(levels[f]["high"]) - float(levels[f]["low"])) / 2 for f in CCD_FACTORS])
     coded_step = (settings[1] - settings[0]) / half_range
     effect_direction = np.array([pb["main_effects"][f] for f in CCD_FACTORS])
@@ -186,7 +178,7 @@ def _spread(values: np.ndarray) -> dict:
 
 
 def _central_composite(target: float, optimum: list[float]) -> tuple[dict, dict]:
-    runs = _read("table7_ccd_runs.csv")
+    runs = paper_table("table7_ccd_runs")
     coded = _columns(runs, CCD_FACTORS)
     response = _columns(runs, (RESPONSE,))[:, 0]
     space = _ccd_space()
@@ -218,7 +210,7 @@ def _central_composite(target: float, optimum: list[float]) -> tuple[dict, dict]
             "rotatable_alpha": float(rotatable[:, 0].max()),
         },
         "full_quadratic": _surface_summary(full, space),
-        "comparison_with_table8": _compare(full.anova, _reported_rows("table8_ccd_anova_reported.csv"), fit, response),
+        "comparison_with_table8": _compare(full.anova, _reported_rows("table8_ccd_anova_reported"), fit, response),
         "backward_elimination_alpha_0_05": {
             "terms": list(reduced.term_names),
             "anova": reduced.anova,
@@ -247,7 +239,7 @@ def _central_composite(target: float, optimum: list[float]) -> tuple[dict, dict]
             for region in (CodedRegion("box", 1.0), CodedRegion("box", float(rotatable.max())))
         ],
         "reported": {
-            "table8": _reported_rows("table8_ccd_anova_reported.csv"),
+            "table8": _reported_rows("table8_ccd_anova_reported"),
             "fit_statistics": TABLE8_FIT_REPORTED,
             "eq14_actual_units": EQ14_REPORTED,
             "optimum_actual": dict(zip(CCD_FACTORS, optimum)),
@@ -257,7 +249,7 @@ def _central_composite(target: float, optimum: list[float]) -> tuple[dict, dict]
 
 
 def _ccd_space() -> FactorSpace:
-    rows = {float(row["coded"]): row for row in _read("table6_ccd_levels.csv")}
+    rows = {float(row["coded"]): row for row in paper_table("table6_ccd_levels")}
     return FactorSpace(tuple(
         Factor(f, float(rows[-1.0][f]), float(rows[1.0][f]), float(rows[0.0][f]),
                levels={coded: float(row[f]) for coded, row in rows.items()})

@@ -39,27 +39,47 @@ def write(result: dict, output_dir: str | Path, material_name: str, material_dir
 def write_material(result: dict, path: Path) -> Path:
     """The calibrated material as a config file that ``material=<name>`` selects from a folder on
     the config search path whose ``material/`` holds it: the user config folder (see
-    :mod:`fjfsim.config_search`) or ``--config-dir <dir>``."""
+    :mod:`fjfsim.config_search`) or ``--config-dir <dir>``. Its header states the time step it was
+    calibrated at (a different step changes the response: run it at the same)."""
     path.parent.mkdir(parents=True, exist_ok=True)
     verification = result.get("verification") or {}
     if result["strategy"] == "multi":
         met = result.get("verification_met")
-        summary = ", ".join(f"{name}: {v['mean']:.4g} (target {v['target']:.4g})" for name, v in verification.items())
+        summary = "; ".join(f"{name}: {v['statement']}" for name, v in verification.items())
     else:
         met = verification.get("met")
-        summary = (f"{result['observable']['key']} {verification['mean']:.4g} +/- {verification['sd']:.3g} over "
-                   f"{verification['completed']} seeds, target {result['target']:g} +/- {result['tolerance']:g}"
-                   if verification.get("sd") is not None else "no verification")
+        summary = verification.get("statement", "no verification")
     calibrated = ", ".join(f"{path} = {value:.6g}" for path, value in result["optimum"]["actual"].items())
+    step = _time_step_text(result)
     header = "\n".join([
         f"# Calibrated by fjfsim task=calibrate, strategy '{result['strategy']}'"
         + (" on a SYNTHETIC simulator (a demo, not a physical calibration)" if result.get("synthetic") else "") + ".",
         f"# Set: {calibrated}; other values from the base material.",
-        f"# Verification: {summary}; {'met' if met else 'NOT met'}.",
-        f"# {result['simulations']['used']} simulations. Details: calibration.json of the run.",
+        f"# Calibrated at {step}: run it at the same (timestep.rayleigh_fraction={result.get('rayleigh_fraction')}).",
+        *_wrap_comment(f"Target: {result['target']['observable']} = {result['target']['value']:g}"
+                       + (f" ({result['target']['notes']})" if result.get("target", {}).get("notes") else "")
+                       if "target" in result else "Targets: " + ", ".join(m["name"] for m in result["measurements"])),
+        *_wrap_comment(f"Verification: {summary}."),
+        f"# {'Met' if met else 'NOT met'}; {result['simulations']['used']} simulations. Details: calibration.json of "
+        "the run.",
     ])
     path.write_text(header + "\n" + yaml.safe_dump(result["material"], sort_keys=False))
     return path
+
+
+def _time_step_text(result: dict) -> str:
+    verification = result.get("verification") or {}
+    steps = ([v.get("time_step_s") for v in verification.values()] if result["strategy"] == "multi"
+             else [verification.get("time_step_s")])
+    steps = sorted({s for s in steps if s is not None})
+    dt = f" (dt = {', '.join(f'{s:.3g}' for s in steps)} s in the verification runs)" if steps else ""
+    return f"{result.get('rayleigh_fraction')} x the Rayleigh time step{dt}"
+
+
+def _wrap_comment(text: str, width: int = 116) -> list[str]:
+    import textwrap
+
+    return ["# " + line for line in textwrap.wrap(text, width)]
 
 
 # -- markdown --------------------------------------------------------------------------------------
@@ -74,8 +94,9 @@ def markdown(result: dict, title: str = "") -> str:
     lines += [f"Strategy `{result['strategy']}`; simulations used: {sims['used']} ({sims['new']} run now, "
               f"{sims['from_store']} from the result store, {sims['failed']} failed twice).", ""]
     if "target" in result:
-        lines += [f"Target {result['observable']['key']} = {result['target']:g} +/- {result['tolerance']:g} "
-                  f"(scene `{result['observable']['scene']}`).", ""]
+        lines += _target_section(result)
+    if result.get("rayleigh_fraction") is not None:
+        lines += [f"Time step: {_time_step_text(result)}.", ""]
     lines += ["## Factors", "", table(["Label", "Material path", "Low", "Centre", "High"],
                                       [[f["label"], f["path"], f["low"], f["center"], f["high"]]
                                        for f in result["factors"]]), ""]
@@ -87,6 +108,7 @@ def markdown(result: dict, title: str = "") -> str:
                                           [[label, opt["by_label"][label], opt["coded"].get(label)]
                                            for label in opt["by_label"]]), ""]
     lines += _verification_section(result)
+    lines += _identifiability_section(result)
     if result.get("failures"):
         lines += ["## Failed simulations (each tried twice)", "",
                   table(["Seed", "Observable", "Point", "Error"],
@@ -157,39 +179,77 @@ def _surface_section(surface: dict, title: str) -> list[str]:
             f"Coded coefficients: {coefficients}.", ""]
 
 
+def _target_section(result: dict) -> list[str]:
+    t = result["target"]
+    spread = "no SD given" if t.get("sd") is None else f"SD of one repeat {t['sd']:g}, n = {t['n']}"
+    rule = (f"|mean of the seeds - {t['value']:g}| <= {t['tolerance']:g} (the paper's rule)" if t["confidence"] == 0
+            else f"the simulated mean within {t['value']:g} +/- {t['tolerance']:g} with {100 * t['confidence']:g} % "
+                 "confidence (two one-sided t tests)")
+    out = [f"Target: `{t['observable']}` = {t['value']:g} ({spread}) of measurement `{t['name']}`, scene "
+           f"`{t['scene']}`" + (f", conditions {t['conditions']}" if t.get("conditions") else "") + ".", ""]
+    if t.get("notes"):
+        out += [f"**Note on the measurement:** {t['notes']}.", ""]
+    if t.get("provenance"):
+        out += [f"Provenance: {t['provenance']}", ""]
+    return out + [f"Verified when {rule}.", ""]
+
+
 def _bayes_sections(result: dict) -> list[str]:
     phases = result["phases"]
     labels = [f["label"] for f in result["factors"]]
-    out = ["## 1. Initial design", "", phases["initial_design"]["design"] + ".", "",
-           _design_table(phases["initial_design"], labels), "", "## 2. Iterations", ""]
-    rows = [[i + 1, it["kind"], it["simulations_before"], it["point"], it["runs_at_point"],
+    out = []
+    if len(result.get("fidelities", [])) > 1:
+        out += ["## Fidelities", "", "Cheapest first; the last is the one calibrated and verified at.", "",
+                table(["Fidelity", "Cost", "Scene parameters"],
+                      [[f["observable"], f["cost"], ", ".join(f"{k}={v}" for k, v in f["scene_params"].items()
+                                                            if k in ("n_particles", "cylinder_inner_diameter_m",
+                                                                     "disc_diameter_m", "cylinder_height_m"))]
+                       for f in result["fidelities"]]), ""]
+    out += ["## 1. Initial design", "", f"{phases['initial_design']['design']}, at fidelity "
+            f"`{phases['initial_design'].get('fidelity', '')}`.", "",
+            _design_table(phases["initial_design"], labels), "", "## 2. Iterations", ""]
+    rows = [[i + 1, it["kind"], it.get("fidelity", ""), it["simulations_before"], it["point"], it["runs_at_point"],
              ", ".join(f"{v:+.2f}" for v in it["coded"].values()), it["gp_mean"], it["gp_sd"], it["p_pass"],
-             " ".join(fmt(v, 4) for v in it["responses"]),
+             " ".join(fmt(v, 4) for v in it["new_responses"]),
              "" if "met" not in it else f"{it['verification_mean']:.4g}: {'met' if it['met'] else 'failed'}"]
             for i, it in enumerate(phases["iterations"])]
-    out += ["Each point's runs use the seeds base + 0, 1, ...; its first runs up to the verification count are its "
-            "verification, judged once (last column) when they are all done.", "",
-            table(["Step", "Kind", "Sims before", "Point", "Runs there", "Coded point (" + ",".join(labels) + ")",
-                   "GP mean", "GP SD", "P(pass)", "Responses", "Verification"], rows), ""]
+    out += ["Each point's runs use the seeds base + 0, 1, ... (common random numbers); its first runs at the top "
+            "fidelity, up to its verification count, are its verification, judged once (last column) when they are "
+            "all done. Runs at top fidelity there: column 'Runs there'.", "",
+            table(["Step", "Kind", "Fidelity", "Sims before", "Point", "Runs there",
+                   "Coded point (" + ",".join(labels) + ")", "GP mean", "GP SD", "P(pass)", "Responses",
+                   "Verification"], rows), ""]
     model = result.get("model")
     if model:
-        out += ["## 3. Surrogate", "", f"{model['kernel']}; noise SD {model['noise_sd']:.3g}; "
+        noise = ", ".join(f"{k} {v:.3g}" for k, v in model["noise_sd"].items())
+        out += ["## 3. Surrogate", "", f"{model['kernel']}; fitted noise SD per fidelity: {noise}; "
                 f"{model['training_simulations']} simulations.", "",
                 table(["Factor", "Matern length scale (coded)", "Linear weight"],
                       [[lab, model["length_scales_coded"][lab], model["linear_weights"][lab]] for lab in labels]), ""]
-        near = model["near_optimal_set"]
-        out += [f"Near-optimal set (GP mean within the tolerance): {100 * near['volume_fraction']:.1f} % of the box "
-                "of ranges" + (": " + ", ".join(f"{lab} {near['actual_min'][lab]:.4g}-{near['actual_max'][lab]:.4g}"
-                                                for lab in labels) if near["sample_count"] else "") +
-                ". One measured angle does not identify one parameter set.", ""]
+    if result.get("noise"):
+        rows = [[name, n["fitted_sd"], n.get("pooled_sd"), n["dof"],
+                 "" if "interval" not in n else f"{n['interval'][0]:.3g}-{n['interval'][1]:.3g}",
+                 n.get("consistent", "no replicates")] for name, n in result["noise"].items()]
+        out += ["### Noise: the surrogate against the seed scatter", "",
+                "Pooled SD of the replicates (points run with several seeds) with its 95 % chi-square interval, beside "
+                "the surrogate's fitted noise SD.", "",
+                table(["Fidelity", "Fitted SD", "Pooled replicate SD", "dof", "95 % interval", "Consistent"], rows), ""]
+    if result.get("offsets"):
+        rows = [[name, o["against"], o["fitted"], o["fitted_sd"], o["paired_points"], o.get("paired_mean"),
+                 o.get("paired_se")] for name, o in result["offsets"].items()]
+        out += ["### Fidelity offsets", "",
+                "The surrogate's constant offset of each fidelity against the cheapest, beside the direct estimate from "
+                "the points run at both (mean difference of their means).", "",
+                table(["Fidelity", "Against", "Offset", "SD", "Paired points", "Paired mean difference", "SE"], rows), ""]
     return out
 
 
 def _multi_sections(result: dict) -> list[str]:
     labels = [f["label"] for f in result["factors"]]
-    out = ["## Measurements", "", table(["Name", "Scene", "Observable", "Scene overrides", "Value", "Tolerance"], [
-        [m["name"], m["scene"], m["observable"], ", ".join(f"{k}={v:g}" for k, v in m["scene_params"].items()),
-         m["value"], m["tolerance"]] for m in result["measurements"]]), ""]
+    out = ["## Measurements", "", table(["Name", "Scene", "Observable", "Conditions", "Mean", "SD", "n", "Tolerance",
+                                         "Notes"], [
+        [m["name"], m["scene"], m["observable"], ", ".join(f"{k}={v}" for k, v in m["conditions"].items()),
+         m["value"], m["sd"], m["n"], m["tolerance"], m["notes"]] for m in result["measurements"]]), ""]
     design = result["phases"].get("design")
     if design:
         out += [f"## 1. Design ({design['design']}, {len(design['coded'])} runs per measurement)", ""]
@@ -221,9 +281,62 @@ def _verification_section(result: dict) -> list[str]:
         return []
     items = verification.items() if result["strategy"] == "multi" else [(result["observable"]["key"], verification)]
     rows = [[name, v["completed"], " ".join(fmt(x, 4) for x in v["responses"]), v["mean"], v["sd"], v["target"],
-             v["error"], v["relative_error_pct"], v["met"]] for name, v in items]
-    return ["## Verification at the optimum", "",
-            table(["Observable", "Seeds", "Responses", "Mean", "SD", "Target", "Error", "Error %", "Met"], rows), ""]
+             v["error"], f"{v['interval'][0]:.4g}-{v['interval'][1]:.4g}", v["p_within"], v["tolerance_allowed"],
+             v["met"]] for name, v in items]
+    out = ["## Verification at the optimum", "",
+           table(["Observable", "Seeds", "Responses", "Mean", "SD", "Target", "Error",
+                  f"{100 * items[0][1]['interval_confidence']:g} % interval of the mean", "P(within tolerance)",
+                  "Tolerance allowed", "Met"], rows), ""]
+    for name, v in items:
+        out += [f"- {name}: {v['statement']}."]
+        m = v.get("measurement")
+        if m:
+            out += [f"  Against the measurement itself (simulated minus measured mean, both noises, Welch): "
+                    f"{m['difference']:+.3g} +/- {m['se']:.3g} (SE; {m['dof']:.3g} dof), "
+                    f"{100 * m['confidence']:g} % interval {m['interval'][0]:+.3g} to {m['interval'][1]:+.3g}, p = "
+                    f"{m['p']:.3g}" + (f" -- the measured SD {m['measured_sd']:g}: {m['notes']}" if m["notes"] else "")
+                    + "."]
+    return out + [""]
+
+
+def _identifiability_section(result: dict) -> list[str]:
+    ident = result.get("identifiability")
+    if not ident or "intervals" not in ident:
+        return []
+    conf = 100 * ident["confidence"]
+    rows = []
+    for label, iv in ident["intervals"].items():
+        value = result["optimum"]["by_label"].get(label)
+        if iv["low"] is None:
+            span = "none (the calibrated point is not consistent)"
+        else:
+            span = (f"{iv['low']:.4g}{' (range end)' if iv['open_low'] else ''} to "
+                    f"{iv['high']:.4g}{' (range end)' if iv['open_high'] else ''}")
+        rel = ident["relevance"][label]
+        rows.append([label, iv["path"], value, span, rel["from"], rel["to"], f"{rel['effect']:+.3g} +/- {rel['sd']:.2g}",
+                     "yes" if rel["distinguishable"] else "no", "yes" if rel["exceeds_tolerance"] else "no"])
+    cs = ident["consistent_set"]
+    out = ["## What the data determine", "",
+           f"A setting is consistent with the target when its predicted mean is within {ident['band']} of it "
+           f"(z for {conf:g} %). Interval: the values a factor can take with the others at the calibrated point; "
+           "effect: the predicted change from its low to its high level (columns From, To) through the calibrated "
+           "point, with its SD (seen to matter when |effect| > z SD).", "",
+           table(["Factor", "Path", "Calibrated", f"{conf:g} % interval (others fixed)", "From", "To", "Effect",
+                  "Matters", "Effect > tolerance"], rows), "",
+           f"Every factor free: {100 * cs['volume_fraction']:.1f} % of {cs['region']} is consistent with the target"
+           + (": " + ", ".join(f"{lab} {cs['actual_min'][lab]:.4g}-{cs['actual_max'][lab]:.4g}"
+                               for lab in cs.get("actual_min", {})) if cs.get("actual_min") else "") + ".", ""]
+    trade = [t for t in ident["trade_offs"] if t["indistinguishable"] or t["same_contact"]]
+    if trade:
+        out += ["Combinations the data cannot tell apart (correlated within the consistent set; iso-slope: the change "
+                "of the second factor that keeps the response when the first rises by one unit):", "",
+                table(["Factors", "Paths", "Correlation", "Iso-slope", "Same contact", "Trade-off"],
+                      [[" / ".join(t["factors"]), " / ".join(t["paths"]), t["correlation"], t["iso_slope"],
+                        t["same_contact"], "yes" if t["indistinguishable"] else "no"] for t in trade]), ""]
+    if ident.get("factors_held"):
+        out += ["Factors held at their centres: " + ", ".join(f"{k} = {v:.4g}" for k, v in ident["factors_held"].items())
+                + ".", ""]
+    return out
 
 
 # -- figures ---------------------------------------------------------------------------------------
@@ -243,7 +356,7 @@ def _figures(result: dict, output_dir: Path) -> list[Path]:
         ax.axhline(0, color="black", linewidth=0.8)
         ax.tick_params(axis="x", labelrotation=45)
         ax.set_ylabel("Main effect")
-        ax.set_title("Plackett-Burman main effects (grey: dummy columns)")
+        fit_title(ax, "Plackett-Burman main effects (grey: dummy columns)")
         out.append(_save(fig, output_dir / "screening_effects.png"))
     if "steepest_ascent" in phases:
         sa = phases["steepest_ascent"]
@@ -251,18 +364,39 @@ def _figures(result: dict, output_dir: Path) -> list[Path]:
         ax = fig.add_subplot()
         runs = np.arange(1, len(sa["mean"]) + 1)
         ax.plot(runs, sa["mean"], "o-", label="path runs")
-        ax.axhline(result["target"], color="red", linewidth=0.8, label="target")
+        ax.axhline(result["target"]["value"], color="red", linewidth=0.8, label="target")
         ax.set_xlabel("Path run")
         ax.set_ylabel(result["observable"]["key"])
         ax.legend()
         out.append(_save(fig, output_dir / "steepest_ascent.png"))
     if "ccd" in phases and "model" in phases["ccd"]:
         out.append(_ccd_contour(result, output_dir))
-    if result["strategy"] == "bayes":
+    if result["strategy"] == "bayes" and "initial_design" in phases:
         out.append(_bayes_progress(result, output_dir))
-    if result.get("identifiability"):
+    ident = result.get("identifiability") or {}
+    if "stages" in ident:
         out.append(_identifiability(result, output_dir))
+    if "relevance" in ident:
+        out.append(_what_the_data_determine(result, output_dir))
     return out
+
+
+def fit_title(target, text: str, fontsize: float = 10) -> None:
+    """Set a title wrapped to the width it has: a figure's suptitle, or an axes' title."""
+    import textwrap
+
+    from matplotlib.figure import Figure
+
+    if isinstance(target, Figure):
+        width = target.get_figwidth()
+    else:
+        width = target.get_position().width * target.figure.get_figwidth()
+    chars = max(int(width * 72 / (0.6 * fontsize)), 10)
+    wrapped = "\n".join(textwrap.wrap(text, chars))
+    if isinstance(target, Figure):
+        target.suptitle(wrapped, fontsize=fontsize)
+    else:
+        target.set_title(wrapped, fontsize=fontsize)
 
 
 def _save(fig, path: Path) -> Path:
@@ -282,7 +416,7 @@ def _ccd_contour(result: dict, output_dir: Path) -> Path:
     optimum = np.array([result["optimum"]["coded"][lab] for lab in chosen]) if result.get("optimum") else np.zeros(
         len(chosen))
     pairs = [(i, j) for i in range(len(chosen)) for j in range(i + 1, len(chosen))]
-    fig = Figure(figsize=(4.2 * len(pairs), 3.6), layout="constrained")
+    fig = Figure(figsize=(max(4.2 * len(pairs), 5.0), 3.8), layout="constrained")
     alpha = float(np.max(np.abs(ccd["coded"])))
     grid = np.linspace(-alpha, alpha, 41)
     for n, (i, j) in enumerate(pairs):
@@ -292,15 +426,15 @@ def _ccd_contour(result: dict, output_dir: Path) -> Path:
         points[:, i], points[:, j] = u.ravel(), v.ravel()
         z = (model_matrix(points, terms) @ coefficients).reshape(u.shape)
         contours = ax.contourf(u, v, z, levels=15, cmap="viridis")
-        if "target" in result and z.min() < result["target"] < z.max():
-            ax.contour(u, v, z, levels=[result["target"]], colors="red")
+        if "target" in result and z.min() < result["target"]["value"] < z.max():
+            ax.contour(u, v, z, levels=[result["target"]["value"]], colors="red")
         ax.plot(*optimum[[i, j]], "w*", markersize=12)
         design = np.asarray(ccd["coded"])
         ax.plot(design[:, i], design[:, j], "k.", markersize=4)
         fig.colorbar(contours, ax=ax)
         ax.set_xlabel(f"{chosen[i]} (coded)")
         ax.set_ylabel(f"{chosen[j]} (coded)")
-    fig.suptitle("Response surface through the optimum (red: target; star: optimum)")
+    fit_title(fig, "Response surface through the optimum (red line: target; star: optimum)")
     return _save(fig, output_dir / "ccd_response_surface.png")
 
 
@@ -314,27 +448,35 @@ def _terms(names: list[str], labels: list[str]) -> list[tuple[int, ...]]:
 def _bayes_progress(result: dict, output_dir: Path) -> Path:
     from matplotlib.figure import Figure
 
-    fig = Figure(figsize=(6, 3.5), layout="constrained")
+    fig = Figure(figsize=(6.5, 3.8), layout="constrained")
     ax = fig.add_subplot()
-    target = result["target"]
-    count, xs, ys, kinds = 0, [], [], []
+    target, tolerance = result["target"]["value"], result["target"]["tolerance"]
+    names = [f["observable"] for f in result.get("fidelities", [])] or [result["observable"]["name"]]
+    first = result["phases"]["initial_design"].get("fidelity", names[0])
+    count, rows = 0, []
     for value in np.asarray(result["phases"]["initial_design"]["responses"]).ravel():
         count += 1
-        xs.append(count), ys.append(value), kinds.append("initial")
+        rows.append((count, value, "initial", first))
     for it in result["phases"]["iterations"]:
-        for value in it["new_responses"]:
+        fidelities = [it.get("fidelity", names[-1])] * len(it["responses"]) + [
+            a["fidelity"] for a in it.get("also", []) for _ in a["responses"]]
+        for value, fid in zip(it["new_responses"], fidelities):
             count += 1
-            xs.append(count), ys.append(value), kinds.append(it["kind"])
+            rows.append((count, value, it["kind"], fid))
     colours = {"initial": "tab:grey", "explore": "tab:blue", "verify": "tab:green"}
+    markers = dict(zip(names, "o^sDv"))
     for kind, colour in colours.items():
-        sel = [k == kind for k in kinds]
-        ax.plot(np.array(xs)[sel], np.array(ys, dtype=float)[sel], "o", color=colour, label=kind)
-    ax.axhspan(target - result["tolerance"], target + result["tolerance"], color="red", alpha=0.15)
+        for name in names:
+            sel = [r for r in rows if r[2] == kind and r[3] == name]
+            if sel:
+                ax.plot([r[0] for r in sel], [float(r[1]) for r in sel], markers[name], color=colour,
+                        label=f"{kind}" + (f", {name}" if len(names) > 1 else ""))
+    ax.axhspan(target - tolerance, target + tolerance, color="red", alpha=0.15)
     ax.axhline(target, color="red", linewidth=0.8)
     ax.set_xlabel("Simulation (in the order of the iterations)")
     ax.set_ylabel(result["observable"]["key"])
-    ax.legend()
-    ax.set_title("Bayesian optimisation: responses (band: target +/- tolerance)")
+    ax.legend(fontsize=8)
+    fit_title(ax, "Bayesian calibration: responses (band: target +/- tolerance)")
     return _save(fig, output_dir / "bayes_progress.png")
 
 
@@ -346,7 +488,7 @@ def _identifiability(result: dict, output_dir: Path) -> Path:
     points = ident["feasible_points_coded"]
     first, joint = np.asarray(points["first"]), np.asarray(points["all"])
     pairs = [(i, j) for i in range(len(labels)) for j in range(i + 1, len(labels))]
-    fig = Figure(figsize=(4 * len(pairs), 3.6), layout="constrained")
+    fig = Figure(figsize=(max(4 * len(pairs), 5.0), 3.8), layout="constrained")
     names = ident["stages"][0]["measurements"][0], "all measurements"
     for n, (i, j) in enumerate(pairs):
         ax = fig.add_subplot(1, len(pairs), n + 1)
@@ -358,8 +500,49 @@ def _identifiability(result: dict, output_dir: Path) -> Path:
         ax.set_xlabel(f"{labels[i]} (coded)")
         ax.set_ylabel(f"{labels[j]} (coded)")
     fig.axes[0].legend(fontsize=8, markerscale=4)
-    fig.suptitle("Feasible settings: first measurement alone (grey) and all together (red)")
+    fit_title(fig, "Feasible settings: first measurement alone (grey) and all together (red)")
     return _save(fig, output_dir / "identifiability.png")
 
 
-__all__ = ["write", "write_material", "markdown"]
+def _what_the_data_determine(result: dict, output_dir: Path) -> Path:
+    """Left: each factor's effect over its range with its interval. Right: the consistent settings of the
+    strongest trade-off pairs (coded units)."""
+    from matplotlib.figure import Figure
+
+    ident = result["identifiability"]
+    labels = list(ident["relevance"])
+    pairs = [t for t in ident["trade_offs"] if t["correlation"] is not None][:3]
+    fig = Figure(figsize=(4.0 + 3.2 * max(len(pairs), 1), 3.8), layout="constrained")
+    ax = fig.add_subplot(1, 1 + max(len(pairs), 1), 1)
+    effects = [ident["relevance"][lab]["effect"] for lab in labels]
+    errors = [[ident["relevance"][lab]["effect"] - ident["relevance"][lab]["interval"][0] for lab in labels],
+              [ident["relevance"][lab]["interval"][1] - ident["relevance"][lab]["effect"] for lab in labels]]
+    ax.barh(labels, effects, xerr=errors, color=["tab:blue" if ident["relevance"][lab]["distinguishable"]
+                                                 else "tab:grey" for lab in labels])
+    tolerance = result["target"]["tolerance"] if "target" in result else None
+    if tolerance:
+        for sign in (-1, 1):
+            ax.axvline(sign * tolerance, color="red", linewidth=0.8, linestyle="--")
+    ax.axvline(0, color="black", linewidth=0.8)
+    ax.invert_yaxis()
+    ax.set_xlabel(f"Effect over the range ({100 * ident['confidence']:g} % interval)")
+    fit_title(ax, "Effects (grey: not seen to matter; red: tolerance)")
+    points = np.asarray(ident.get("consistent_points_coded", []))
+    for n, t in enumerate(pairs):
+        ax = fig.add_subplot(1, 1 + len(pairs), n + 2)
+        i, j = labels.index(t["factors"][0]), labels.index(t["factors"][1])
+        if len(points):
+            ax.plot(points[:, i], points[:, j], ".", color="tab:red", markersize=2)
+        opt = result["optimum"]["coded"]
+        if t["factors"][0] in opt and t["factors"][1] in opt:
+            ax.plot(opt[t["factors"][0]], opt[t["factors"][1]], "k*", markersize=10)
+        radius = ident["consistent_set"]["radius"]
+        ax.set_xlim(-radius, radius), ax.set_ylim(-radius, radius)
+        ax.set_xlabel(f"{t['factors'][0]} (coded)")
+        ax.set_ylabel(f"{t['factors'][1]} (coded)")
+        fit_title(ax, f"r = {t['correlation']:+.2f}")
+    fit_title(fig, "What the data determine: effects, and the settings consistent with the target")
+    return _save(fig, output_dir / "identifiability.png")
+
+
+__all__ = ["write", "write_material", "markdown", "fit_title"]

@@ -27,17 +27,16 @@ import numpy as np
 from fjfsim.calibration.simulator import get_path
 from fjfsim.calibration.store import canonical, spec_json
 
-# Table 2 of the paper: the eight factors and their -1 / +1 levels (SI units).
-TABLE2 = {
-    "A": ("fjf.poisson", 0.2, 0.5),
-    "B": ("fjf.shear_modulus", 3.0e4, 9.0e5),
-    "C": ("fjf_fjf.restitution", 0.1, 0.4),
-    "D": ("fjf_fjf.static_friction", 0.3, 0.9),
-    "E": ("fjf_fjf.rolling_friction", 0.03, 0.06),
-    "F": ("fjf_steel.restitution", 0.2, 0.5),
-    "G": ("fjf_steel.static_friction", 0.3, 0.7),
-    "H": ("fjf_steel.rolling_friction", 0.02, 0.05),
-}
+def table2_coding() -> dict[str, tuple[str, float, float]]:
+    """The paper's Table 2 by factor label: (material path, -1 level, +1 level) in SI units. The levels
+    are the paper's (``fjfsim/data/paper/table2_pb_factors.csv``), the paths those of the shipped factor
+    table (``configs/calibration/factors/table2.yaml``)."""
+    from fjfsim.calibration.factors import shipped_factors
+    from fjfsim.shipped import paper_table
+
+    paths = {f.label: f.path for f in shipped_factors("table2")}
+    return {row["factor"]: (paths[row["factor"]], float(row["low"]), float(row["high"]))
+            for row in paper_table("table2_pb_factors")}
 
 
 @dataclass(frozen=True)
@@ -98,7 +97,7 @@ def paper_like_angle() -> QuadraticModel:
     average 32.4); the 29.85 deg target lies near t = -0.96, between Table 5's runs 1 and 2.
     """
     return QuadraticModel(
-        coding={label: spec for label, spec in TABLE2.items()},
+        coding=table2_coding(),
         intercept=36.0,
         linear={"A": -1.045, "B": 0.185, "C": 0.0, "D": 2.475, "E": 0.565, "F": 0.10, "G": 3.085, "H": -0.79},
         quadratic={("A", "D"): 0.5, ("A", "G"): -0.2, ("D", "G"): 0.6,
@@ -111,12 +110,18 @@ class SyntheticSimulator:
     """A ``run_fn`` answering ``repose`` and ``groove`` from :class:`QuadraticModel` / :class:`FlowModel`.
 
     ``angle_noise_sd_deg`` 0.8 is about the pure error of the paper's Table 7 (six centre runs:
-    SD 0.95 deg; Table 8's pure-error mean square 0.59 deg^2)."""
+    SD 0.95 deg; Table 8's pure-error mean square 0.59 deg^2). A repose heap of fewer than
+    ``full_heap_particles`` fruit (``scene_params["n_particles"]``) is a lower fidelity: its angle is
+    offset by ``small_heap_offset_deg`` and its noise SD multiplied by ``small_heap_noise_factor``
+    (a small heap scatters more)."""
 
     angle: QuadraticModel = field(default_factory=paper_like_angle)
     angle_noise_sd_deg: float = 0.8
     flow: FlowModel = field(default_factory=FlowModel)
     flow_noise_relative: float = 0.03
+    full_heap_particles: int = 2000
+    small_heap_offset_deg: float = 0.0
+    small_heap_noise_factor: float = 1.0
 
     SCENES = ("repose", "groove")
 
@@ -128,14 +133,17 @@ class SyntheticSimulator:
             if not isinstance(incline, (int, float)) or not 0 <= incline <= 60:
                 raise ValueError(f"scene.incline_deg must be a number in [0, 60], got {incline!r}")
 
+    def _small(self, scene_params: Mapping) -> bool:
+        return scene_params.get("n_particles", self.full_heap_particles) < self.full_heap_particles
+
     def mean(self, scene: str, scene_params: Mapping, material: Mapping) -> float:
         """The noise-free response."""
         self.check(scene, scene_params)
         if scene == "repose":
-            return self.angle(material)
+            return self.angle(material) + (self.small_heap_offset_deg if self._small(scene_params) else 0.0)
         return self.flow(material, float(scene_params["incline_deg"]))
 
-    def __call__(self, scene, scene_params, material, output_dir=None, *, seed=0, rayleigh_fraction=0.22,
+    def __call__(self, scene, scene_params, material, output_dir=None, *, seed=0, rayleigh_fraction=None,
                  solver=None, device="cpu") -> dict:
         mean = self.mean(scene, scene_params, material)
         digest = hashlib.sha256(spec_json(canonical({"scene": scene, "params": scene_params, "material": material,
@@ -143,7 +151,8 @@ class SyntheticSimulator:
         z = float(np.random.default_rng(int.from_bytes(digest[:8], "little")).standard_normal())
         results = {"scene": scene, "seed": int(seed), "complete": True, "synthetic": True}
         if scene == "repose":
-            results["angle_of_repose_deg"] = mean + self.angle_noise_sd_deg * z
+            factor = self.small_heap_noise_factor if self._small(scene_params) else 1.0
+            results["angle_of_repose_deg"] = mean + factor * self.angle_noise_sd_deg * z
         else:
             results["mass_flow_rate_kg_s"] = max(mean * (1.0 + self.flow_noise_relative * z), 0.0)
             results["incline_deg"] = float(scene_params["incline_deg"])

@@ -1,14 +1,18 @@
 """``task=calibrate``: calibrate material parameters with the strategy chosen by ``calibration=<name>``.
 
 Reads the ``calibration`` config section (configs/calibration/<name>.yaml), the base ``material``,
-the scene of ``+scene=<name>`` (paper, bayes) or the measured-data file (multi), runs the strategy
-on a :class:`~fjfsim.calibration.simulator.Simulator` backed by the result store, and writes
-calibration.json, calibration.md (tables and plots per phase) and the calibrated material
-``<material_name>.yaml`` into Hydra's run dir, and the material also into ``calibration.material_dir``:
-by default ("user") the ``material/`` folder of the user config folder (``$FJFSIM_CONFIG_DIR``, else
-``~/.config/fjfsim``), which fjfsim's search-path plugin puts on the config search path, so that
-``fjfsim material=<material_name>`` uses it. Bad input exits with status 2 before any simulation;
-a calibration stopped on the way (e.g. an unreachable target) writes what it has and exits with 1.
+the target(s) from the measured-data file ``calibration.data`` (the diagnosis' format; default the
+paper's repose angle, ``fjfsim/data/measured/paper_repose.yaml``), each run on its row's scene --
+the ``+scene=<name>`` config when it is that scene, else the scene's shipped config -- with the row's
+conditions and, for ``bayes``, each fidelity's overrides (``calibration/fidelities=<name>``). It runs
+the strategy on a :class:`~fjfsim.calibration.simulator.Simulator` backed by the result store at the
+run's time step (``timestep.rayleigh_fraction``), and writes calibration.json, calibration.md (tables
+and plots per phase) and the calibrated material ``<material_name>.yaml`` into Hydra's run dir, and the
+material also into ``calibration.material_dir``: by default ("user") the ``material/`` folder of the
+user config folder (``$FJFSIM_CONFIG_DIR``, else ``~/.config/fjfsim``), which fjfsim's search-path
+plugin puts on the config search path, so that ``fjfsim material=<material_name>`` uses it. Bad input
+exits with status 2 before any simulation; a calibration stopped on the way (e.g. an unreachable
+target) writes what it has and exits with 1.
 """
 
 from __future__ import annotations
@@ -17,16 +21,21 @@ import sys
 from pathlib import Path
 
 from hydra.core.hydra_config import HydraConfig
-from ..config_search import user_config_dir
 from omegaconf import OmegaConf
 
-from ..calibration import report, strategies
 from ..batch import Observable, make_executor
+from ..calibration import report, strategies
+from ..calibration.bayesian import Fidelity
+from ..calibration.factors import factors_from_config
+from ..calibration.multi_measurement import observables_for
+from ..calibration.runs import CalibrationError, TargetUnreachable
 from ..calibration.simulator import Simulator
 from ..calibration.store import ResultStore
+from ..calibration.target import load_targets
+from ..config_search import user_config_dir
 from ..extensions import material_of_config
-from ..scenes import available_scenes, scene_config
 from ..materials import ParameterError
+from ..scenes import available_scenes, scene_config
 
 
 def run(cfg):
@@ -34,16 +43,16 @@ def run(cfg):
     out = Path(HydraConfig.get().runtime.output_dir)
     try:
         strategy, simulator, inputs = _prepare(cfg, c, out)
-    except (ParameterError, strategies.CalibrationError, ValueError, KeyError, TypeError) as exc:
+    except (ParameterError, CalibrationError, ValueError, KeyError, TypeError) as exc:
         _fail(f"error: {exc}", 2)
     try:
         with simulator:
             result = strategy(simulator, **inputs)
-    except strategies.CalibrationError as exc:
+    except CalibrationError as exc:
         if exc.partial is None:
             _fail(f"error: {exc}", 2)
         partial = exc.partial | {"error": str(exc), "synthetic": c["simulator"] == "synthetic"}
-        if isinstance(exc, strategies.TargetUnreachable):
+        if isinstance(exc, TargetUnreachable):
             partial["reachable_interval"] = list(exc.reachable)
         files = report.write(partial, out, c["material_name"], title=f"{c['name']} (stopped)")
         _fail(f"calibration stopped: {exc}\n  partial results: {files['json']}", 1)
@@ -58,21 +67,36 @@ def run(cfg):
 def _prepare(cfg, c: dict, out: Path):
     name = c["name"]
     if name not in strategies.STRATEGIES:
-        raise strategies.CalibrationError(f"unknown calibration {name!r}; strategies: {sorted(strategies.STRATEGIES)}")
+        raise CalibrationError(f"unknown calibration {name!r}; strategies: {sorted(strategies.STRATEGIES)}")
     function = strategies.STRATEGIES[name][0]
     settings = strategies.settings_from_config(name, c.get("settings") or {})
-    factors = strategies.factors_from_config(c["factors"], c.get("use"))
+    factors = factors_from_config(c["factors"], c.get("use"))
+    if c.get("data") is None:
+        raise CalibrationError(f"calibration={name} needs measured data: calibration.data=<file.yaml|file.csv> "
+                               "(the diagnosis' format, fjfsim/diagnosis/data.py)")
+    wanted = c.get("measurement")
+    names = None if wanted is None else ([wanted] if isinstance(wanted, str) else list(wanted))
+    targets = load_targets(c["data"], c["tolerance"], c["confidence"], names)
+    inputs = {"factors": factors, "verification_seeds": c["verification_seeds"], "settings": settings}
     if name == "multi":
-        measurements = strategies.load_measurements(c["data_file"])
-        observables = strategies.observables_for(measurements, lambda scene: _scene_defaults(cfg, scene))
-        inputs = {"factors": factors, "measurements": measurements}
+        observables = observables_for(targets, lambda scene: _scene_defaults(cfg, scene))
+        inputs["measurements"] = targets
     else:
-        if cfg.get("scene") is None:
-            raise strategies.CalibrationError("no scene chosen; add +scene=<name> (e.g. +scene=repose)")
-        params = OmegaConf.to_container(cfg.scene, resolve=True)
-        observables = [Observable(params.pop("name"), c["observable"], params)]
-        inputs = {"factors": factors, "target": c["target"], "tolerance": c["tolerance"]}
-    inputs |= {"verification_seeds": c["verification_seeds"], "settings": settings}
+        if len(targets) != 1:
+            raise CalibrationError(f"calibration {name} calibrates to one measurement; {c['data']} holds "
+                                   f"{[t.name for t in targets]}: choose one with calibration.measurement=<name>")
+        target = targets[0]
+        params = {**_scene_defaults(cfg, target.scene), **dict(target.conditions)}
+        levels = c.get("fidelities") or {"full": {"scene": {}, "cost": 1.0}}
+        if name == "paper":  # the paper's workflow runs at one fidelity: the top one
+            levels = dict([list(levels.items())[-1]])
+        observables = [Observable(target.scene, target.observable, {**params, **dict(level.get("scene") or {})}, label)
+                       for label, level in levels.items()]
+        inputs["target"] = target
+        if name == "bayes":
+            inputs["fidelities"] = [Fidelity(label, float(level.get("cost", 1.0))) for label, level in levels.items()]
+        else:
+            inputs["observable"] = observables[-1].label
     if c["simulator"] == "synthetic":
         from ..calibration.synthetic import SyntheticSimulator
 
@@ -80,8 +104,7 @@ def _prepare(cfg, c: dict, out: Path):
     elif c["simulator"] == "scene":
         run_fn = None
     else:
-        raise strategies.CalibrationError(
-            f"calibration.simulator must be 'scene' or 'synthetic', got {c['simulator']!r}")
+        raise CalibrationError(f"calibration.simulator must be 'scene' or 'synthetic', got {c['simulator']!r}")
     store = ResultStore(c["store"]) if c.get("store") else None
     simulator = Simulator(
         material_of_config(cfg), observables, store=store, run_fn=run_fn,
@@ -108,7 +131,7 @@ def _scene_defaults(cfg, scene: str) -> dict:
         try:
             params = scene_config(scene)
         except KeyError as exc:
-            raise strategies.CalibrationError(f"{exc.args[0]}; registered scenes: {sorted(available_scenes())}") from None
+            raise CalibrationError(f"{exc.args[0]}; registered scenes: {sorted(available_scenes())}") from None
     params.pop("name", None)
     return params
 
@@ -116,14 +139,13 @@ def _scene_defaults(cfg, scene: str) -> dict:
 def _summary(result: dict, files: dict) -> None:
     sims = result["simulations"]
     print(f"calibrate ({result['strategy']}): {sims['used']} simulations ({sims['new']} new, "
-          f"{sims['from_store']} from the store, {sims['failed']} failed)")
+          f"{sims['from_store']} from the store, {sims['failed']} failed)"
+          + ("; " + ", ".join(f"{n} {k}" for k, n in sims["by_observable"].items()) if "by_observable" in sims else ""))
     print("  optimum: " + ", ".join(f"{k} = {v:.5g}" for k, v in result["optimum"]["actual"].items()))
     verification = result.get("verification") or {}
     items = verification.items() if result["strategy"] == "multi" else [("", verification)] if verification else []
     for name, v in items:
-        print(f"  verification{' ' + name if name else ''}: {v['mean']:.4g} +/- {v['sd'] or 0:.3g} over "
-              f"{v['completed']} seeds, target {v['target']:.4g}, error {v['error']:+.3g}: "
-              f"{'met' if v['met'] else 'NOT met'}")
+        print(f"  verification{' ' + name if name else ''}: {v['statement']}")
     for f in result.get("failures", []):
         print(f"  FAILED twice: seed {f['seed']} at {f['point']}: {f['error'].splitlines()[0]}")
     print(f"  outputs: {files['json']}, {files['markdown']}" +

@@ -1,6 +1,15 @@
 # Keys every calibration strategy shares (merged into calibration/<strategy>.yaml).
+# The target: a row of a measured-data file in the diagnosis' format (fjfsim/diagnosis/data.py: scene, conditions,
+# observable, mean, sd, n, provenance), a path or the name of a shipped file (fjfsim/data/measured/<name>.yaml).
+# paper_repose is the paper's 29.85 deg (n = 3); the paper gives no SD: the file's 1.0 deg is an assumption, so labelled.
+data: paper_repose
+measurement: null         # row name of the target; null: the file's only row (multi: every row, or a list of names)
+tolerance: 0.5            # accepted |verified mean - measured mean| (observable units; multi: a number, {row: number},
+                          # or null: each row's standard error sd / sqrt(n))
+confidence: 0.9           # verification: the mean lies within the tolerance with this confidence (two one-sided t
+                          # tests); 0: the paper's rule |mean of the seeds - target| <= tolerance
+verification_seeds: 5     # seeds of the verification runs at the optimum (bayes: a number or auto)
 use: null                 # factor labels to calibrate, e.g. [A, D, G]; null: every factor of the table
-verification_seeds: 5     # seeds of the verification runs at the optimum
 store: outputs/fjfsim_results.sqlite   # SQLite result store shared by runs and strategies; null: none
 retry_failed: false       # rerun simulations the store holds as failed
 n_jobs: 2                 # simulations at once on local cores (1: in this process)
