@@ -152,16 +152,12 @@ class MaterialTable:
 
 
 def paper_calibrated_materials() -> MaterialTable:
-    """The reference paper's calibrated set: FJF Poisson 0.248, mu_s 0.480 (FJF-FJF) and 0.309 (FJF-steel);
-    the other FJF parameters at the centre of their Table 2 ranges; steel from a handbook (G = 79.4 GPa,
-    ERRATA item 3)."""
-    table = MaterialTable()
-    table.add_material(Material("fjf", density=807.87, poisson=0.248, shear_modulus=4.65e5))
-    table.add_material(Material("steel", density=7850.0, poisson=0.3, shear_modulus=7.94e10))
-    table.set_pair("fjf", "fjf", ContactPair("fjf_fjf", restitution=0.25, static_friction=0.480, rolling_friction=0.045))
-    table.set_pair("fjf", "steel", ContactPair("fjf_steel", restitution=0.35, static_friction=0.309, rolling_friction=0.035))
-    table.set_pair("steel", "steel", ContactPair("steel_steel", restitution=0.5, static_friction=0.2, rolling_friction=0.0))
-    return table
+    """The reference paper's calibrated set, the shipped ``configs/material/paper_calibrated.yaml`` (the
+    default ``material``): FJF Poisson 0.248, mu_s 0.480 (FJF-FJF) and 0.309 (FJF-steel), the other FJF
+    parameters at the centre of their Table 2 ranges, steel from a handbook (ERRATA item 3)."""
+    from .shipped import shipped_config
+
+    return materials_from_config(shipped_config("material/paper_calibrated"))
 
 
 SOLID_KEYS = {"density", "poisson", "shear_modulus"}

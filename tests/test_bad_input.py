@@ -6,15 +6,11 @@ import pytest
 from fjfsim import shapes
 from fjfsim.materials import ParameterError, materials_from_config, paper_calibrated_materials
 from fjfsim.model import ModelBuilder
+from fjfsim.shipped import shipped_config
 from fjfsim.simulation import Simulation, SimulationBlowUp, time_step
 from fjfsim.solver import Solver
 
-PAPER = {
-    "fjf": {"density": 807.87, "poisson": 0.248, "shear_modulus": 4.65e5},
-    "steel": {"density": 7850.0, "poisson": 0.3, "shear_modulus": 7.94e10},
-    "fjf_fjf": {"restitution": 0.25, "static_friction": 0.48, "rolling_friction": 0.045},
-    "fjf_steel": {"restitution": 0.35, "static_friction": 0.309, "rolling_friction": 0.035},
-}
+PAPER = shipped_config("material/paper_calibrated")
 
 
 @pytest.mark.parametrize(

@@ -11,13 +11,9 @@ from fjfsim.batch import Observable
 from fjfsim.calibration.simulator import Simulator
 from fjfsim.calibration.store import ResultStore, simulation_key, simulation_spec
 from fjfsim.calibration.synthetic import SyntheticSimulator
+from fjfsim.shipped import shipped_config
 
-MATERIAL = {
-    "fjf": {"density": 807.87, "poisson": 0.248, "shear_modulus": 4.65e5},
-    "steel": {"density": 7850.0, "poisson": 0.3, "shear_modulus": 7.94e10},
-    "fjf_fjf": {"restitution": 0.25, "static_friction": 0.48, "rolling_friction": 0.045},
-    "fjf_steel": {"restitution": 0.35, "static_friction": 0.309, "rolling_friction": 0.035},
-}
+MATERIAL = shipped_config("material/paper_calibrated")
 ANGLE = Observable("repose", "angle_of_repose_deg", {"n_particles": 300})
 FACTORS = ["fjf_fjf.static_friction", "fjf_steel.static_friction"]
 POINTS = np.array([[0.4, 0.3], [0.6, 0.5], [0.8, 0.6]])

@@ -1,20 +1,13 @@
 """The paper's published tables, re-analysed: what reproduces (Table 4) and what does not (Table 8, Eq. (14))."""
 
-import csv
-import io
 import json
-from importlib import resources
 
 import numpy as np
 import pytest
 
 from fjfsim.calibration.design import central_composite
 from fjfsim.calibration.paper_tables import run
-
-
-def _table(name: str) -> list[dict[str, str]]:
-    text = resources.files("fjfsim.data").joinpath("paper", name).read_text()
-    return list(csv.DictReader(io.StringIO("\n".join(l for l in text.splitlines() if not l.startswith("#")))))
+from fjfsim.shipped import paper_reported, paper_table
 
 
 @pytest.fixture(scope="module")
@@ -29,7 +22,7 @@ def results(output_dir):
 
 def test_table4_sums_of_squares_reproduced_from_table3(results):
     computed = {r["source"].lower(): r for r in results["plackett_burman"]["anova"]}
-    for printed in _table("table4_pb_anova_reported.csv"):
+    for printed in paper_table("table4_pb_anova_reported"):
         mine = computed[printed["source"].lower()]
         reported = float(printed["sum_of_squares"])
         # Responses are printed to 0.01; E is the closest call (3.853 vs 3.83).
@@ -61,7 +54,7 @@ def test_table7_is_a_rotatable_ccd_with_20_runs(results):
     ccd = results["central_composite"]
     assert ccd["runs_present"] == list(range(1, 21))
     assert ccd["composition"] == {"factorial": 8, "axial": 6, "center": 6}
-    coded = np.array([[float(r[f]) for f in "ADG"] for r in _table("table7_ccd_runs.csv")])
+    coded = np.array([[float(r[f]) for f in "ADG"] for r in paper_table("table7_ccd_runs")])
     np.testing.assert_array_equal(np.round(central_composite(3, n_center=6), 2), coded)
 
 
@@ -78,10 +71,12 @@ def test_table8_does_not_follow_from_table7(results):
 def test_eq14_at_reported_optimum_misses_the_target(results):
     optimum = results["central_composite"]["reported_optimum"]
     np.testing.assert_allclose(optimum["coded"], [-0.2, 0.5, -0.8875], atol=1e-12)
-    a, d, g = 0.248, 0.480, 0.309
+    reported = paper_reported()
+    a, d, g = (reported[f"calibrated_{n}"] for n in ("poisson_fjf", "static_friction_fjf_fjf",
+                                                      "static_friction_fjf_steel"))
     eq14 = 55.51 - 92.01 * a - 62.26 * d - 31.35 * g + 72.79 * a * d + 77.25 * d * g + 110.06 * a**2
     assert optimum["eq14_actual_units_deg"] == pytest.approx(eq14)
-    assert abs(eq14 - 29.85) > 5
+    assert abs(eq14 - reported["physical_angle_of_repose"]) > 5
     assert optimum["full_quadratic_deg"] == pytest.approx(31.87, abs=0.01)
 
 
