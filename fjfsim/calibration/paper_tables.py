@@ -502,6 +502,8 @@ def _markdown(results: dict) -> str:
 def _plot_main_effects(effects: dict[str, float], output_dir: pathlib.Path) -> pathlib.Path:
     from matplotlib.figure import Figure
 
+    from fjfsim.calibration.report import fit_title
+
     fig = Figure(figsize=(6, 3.5), layout="constrained")
     ax = fig.add_subplot()
     names = list(effects)
@@ -509,7 +511,7 @@ def _plot_main_effects(effects: dict[str, float], output_dir: pathlib.Path) -> p
     ax.bar(names, list(effects.values()), color=colours)
     ax.axhline(0, color="black", linewidth=0.8)
     ax.set_ylabel("Main effect on angle of repose (deg)")
-    ax.set_title("Plackett-Burman main effects (grey: dummy columns)")
+    fit_title(ax, "Plackett-Burman main effects (grey: dummy columns)")
     path = output_dir / "pb_main_effects.png"
     fig.savefig(path, dpi=120)
     return path
@@ -517,6 +519,8 @@ def _plot_main_effects(effects: dict[str, float], output_dir: pathlib.Path) -> p
 
 def _plot_response_surface(data: dict, target: float, output_dir: pathlib.Path) -> list[pathlib.Path]:
     from matplotlib.figure import Figure
+
+    from fjfsim.calibration.report import fit_title
 
     surface, space = data["surface"], data["space"]
     coded_axis = np.linspace(-1.68, 1.68, 61)
@@ -548,14 +552,14 @@ def _plot_response_surface(data: dict, target: float, output_dir: pathlib.Path) 
         ax3d.plot_surface(x, y, z, cmap="viridis")
         ax3d.set_xlabel(AXIS_LABELS[space.factors[i].name], fontsize=8)
         ax3d.set_ylabel(AXIS_LABELS[space.factors[j].name], fontsize=8)
-        ax3d.set_zlabel("Angle (deg)")
+        fit_title(ax3d, "Angle of repose (deg), project fit")
         ax = fig.add_subplot(2, 2, 2 * row + 2)
         contours = ax.contourf(x, y, z, levels=15, cmap="viridis")
         ax.contour(x, y, z, levels=[target], colors="red")
         fig.colorbar(contours, ax=ax, label="Angle of repose (deg)")
         ax.set_xlabel(AXIS_LABELS[space.factors[i].name])
         ax.set_ylabel(AXIS_LABELS[space.factors[j].name])
-        ax.set_title(f"project fit, other factor at centre; red: {target} deg")
+        fit_title(ax, f"Project fit, other factor at its centre; red: {target} deg")
     surface_path = output_dir / "ccd_response_surface.png"
     fig.savefig(surface_path, dpi=120)
     return [single, surface_path]

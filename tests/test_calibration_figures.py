@@ -1,0 +1,73 @@
+"""Every title, label and tick of the calibration's figures lies inside its figure (the response-surface
+title of a two-factor design used to be cut off)."""
+
+import matplotlib
+import pytest
+from matplotlib.backends.backend_agg import FigureCanvasAgg
+from matplotlib.figure import Figure
+
+from fjfsim.batch import Observable
+from fjfsim.calibration import paper_tables, report
+from fjfsim.calibration.bayesian import BayesSettings, bayes
+from fjfsim.calibration.factors import shipped_factors
+from fjfsim.calibration.paper_workflow import PaperSettings, paper
+from fjfsim.calibration.simulator import Simulator
+from fjfsim.calibration.synthetic import QuadraticModel, SyntheticSimulator, table2_coding
+from fjfsim.calibration.target import Target
+from fjfsim.shipped import shipped_config
+
+matplotlib.use("Agg")
+KNOWN = SyntheticSimulator(
+    angle=QuadraticModel(table2_coding(), 33.0, {"A": -1.0, "D": 2.5, "G": 3.0}, {("D", "D"): -0.8}),
+    angle_noise_sd_deg=0.3)
+TARGET = Target("angle_of_repose_deg", 29.85, 0.5, sd=1.0, n=3, confidence=0.0)
+
+
+@pytest.fixture
+def saved(monkeypatch):
+    """Every figure saved while the test runs."""
+    figures = []
+    original = Figure.savefig
+
+    def record(fig, *args, **kwargs):
+        figures.append(fig)
+        return original(fig, *args, **kwargs)
+
+    monkeypatch.setattr(Figure, "savefig", record)
+    return figures
+
+
+def texts_outside(fig: Figure) -> list[str]:
+    """What is drawn outside the figure: axes (titles, labels, the ticks in view) and figure texts."""
+    canvas = FigureCanvasAgg(fig)
+    canvas.draw()
+    renderer = canvas.get_renderer()
+    box = fig.bbox
+
+    def outside(extent) -> bool:
+        return extent.x0 < box.x0 - 1 or extent.x1 > box.x1 + 1 or extent.y0 < box.y0 - 1 or extent.y1 > box.y1 + 1
+
+    out = [f"axes {ax.get_title()!r} ({ax.get_xlabel()!r})" for ax in fig.axes if outside(ax.get_tightbbox(renderer))]
+    texts = [t for t in fig.texts + ([fig._suptitle] if fig._suptitle else []) if t.get_text().strip()]
+    return out + [t.get_text() for t in texts if outside(t.get_window_extent(renderer))]
+
+
+def simulator():
+    return Simulator(shipped_config("material/paper_calibrated"), Observable("repose", "angle_of_repose_deg"),
+                     run_fn=KNOWN, n_jobs=1)
+
+
+def test_calibration_report_figures_fit(tmp_path, saved):
+    two_factor = paper(simulator(), shipped_factors(), TARGET, settings=PaperSettings(max_factors=2))
+    report.write(two_factor, tmp_path / "paper", "m")
+    report.write(bayes(simulator(), shipped_factors(), TARGET, settings=BayesSettings(seed=0)), tmp_path / "bayes", "m")
+    assert len(saved) >= 6
+    for fig in saved:
+        assert texts_outside(fig) == []
+
+
+def test_paper_tables_figures_fit(tmp_path, saved):
+    paper_tables.run(tmp_path)
+    assert len(saved) == 3
+    for fig in saved:
+        assert texts_outside(fig) == []
