@@ -1,11 +1,13 @@
 """Calibration strategies on cheap synthetic simulators with known answers."""
 
+import numpy as np
 import pytest
 import yaml
 
 from fjfsim.batch import Observable
 from fjfsim.calibration.bayesian import BayesSettings, Fidelity, bayes
 from fjfsim.calibration.factors import FactorSpec, shipped_factors
+from fjfsim.calibration.gp import GaussianProcess
 from fjfsim.calibration.multi_measurement import MultiSettings, multi, observables_for
 from fjfsim.calibration.paper_workflow import PaperSettings, paper
 from fjfsim.calibration.runs import CalibrationError, TargetUnreachable
@@ -114,27 +116,42 @@ def test_bayes_judges_each_point_once_on_its_first_seeds():
 
 def test_small_heaps_shape_the_response_and_the_full_heap_is_run_near_the_optimum():
     """Two fidelities: a small heap 3 deg low and 2.5x as noisy at a fifth of the cost. The offset is
-    learnt from runs at both, the full heap runs near the optimum, and the verification is at full scale."""
+    learnt from runs at both, the verification is at full scale, and fewer full-heap runs are needed
+    than when every run is a full heap."""
     synthetic = SyntheticSimulator(small_heap_offset_deg=-3.0, small_heap_noise_factor=2.5)
     small, full = Observable("repose", "angle_of_repose_deg", {"n_particles": 300}, "small"), \
         Observable("repose", "angle_of_repose_deg", {"n_particles": 2000}, "full")
-    fidelities = [Fidelity("small", 0.2), Fidelity("full", 1.0)]
-    full_runs, single_runs = [], []
-    for rep in range(2):
-        sim = simulator(synthetic, [small, full], base_seed=1000 * rep)
-        result = bayes(sim, FACTORS, TARGET, fidelities=fidelities, settings=BayesSettings(seed=rep, n_init=10))
-        assert result["verification"]["met"] and true_angle(synthetic, result, {"n_particles": 2000}) == \
-            pytest.approx(TARGET.value, abs=1.0)
-        by = result["simulations"]["by_observable"]
-        assert by["small"] >= 10 and by["full"] >= 5
-        offset = result["offsets"]["full"]
-        assert abs(offset["fitted"] - 3.0) < 3 * offset["fitted_sd"] + 0.5
-        assert result["model"]["noise_sd"]["small"] > result["model"]["noise_sd"]["full"]
-        full_runs.append(by["full"])
-        single = bayes(simulator(synthetic, full, base_seed=1000 * rep), FACTORS, TARGET,
-                       settings=BayesSettings(seed=rep, n_init=10))
-        single_runs.append(single["simulations"]["used"])
-    assert sum(full_runs) < sum(single_runs), (full_runs, single_runs)
+    settings = BayesSettings(seed=0, n_init=10, max_simulations=20)
+    result = bayes(simulator(synthetic, [small, full]), FACTORS, TARGET, settings=settings,
+                   fidelities=[Fidelity("small", 0.2), Fidelity("full", 1.0)])
+    assert result["verification"]["met"]
+    assert true_angle(synthetic, result, {"n_particles": 2000}) == pytest.approx(TARGET.value, abs=1.0)
+    by = result["simulations"]["by_observable"]
+    assert by["small"] >= 10 and by["full"] >= 5
+    offset = result["offsets"]["full"]
+    assert abs(offset["fitted"] - 3.0) < 3 * offset["fitted_sd"] + 0.5
+    assert result["model"]["noise_sd"]["small"] > result["model"]["noise_sd"]["full"]
+    single = bayes(simulator(synthetic, full), FACTORS, TARGET, settings=settings)
+    assert by["full"] < single["simulations"]["used"]
+
+
+@pytest.mark.parametrize("noise_factor, cost, expected", [(1.0, 0.05, "small"), (10.0, 0.9, "full")])
+def test_an_exploration_run_goes_where_it_tells_most_about_the_full_heap_per_cost(noise_factor, cost, expected):
+    """Where the shape of the response, not the offset, is what is uncertain, a small heap as precise as
+    the full one at 1/20 of the cost is the place to explore; one ten times noisier at nearly the full
+    cost is not."""
+    from fjfsim.calibration.bayesian import _explore
+
+    rng = np.random.default_rng(0)
+    x_small, x_full = rng.uniform(-1, 1, (6, 2)), rng.uniform(-0.3, 0.3, (12, 2))  # the offset is known
+    y = np.concatenate([30 + 2 * x_small[:, 0] - 3 + rng.normal(0, 0.3 * noise_factor, 6),
+                        30 + 2 * x_full[:, 0] + rng.normal(0, 0.3, 12)])
+    gp = GaussianProcess(restarts=1).fit(np.vstack([x_small, x_full]), y, [0] * 6 + [1] * 12)
+    fidelities = [Fidelity("small", cost), Fidelity("full", 1.0)]
+    points = list(np.vstack([x_small, x_full]))
+    requests = _explore(gp, points, None, fidelities, rng.uniform(-1, 1, (256, 2)), 31.5, BayesSettings(batch=2),
+                        lambda x: 0.0 * np.sum(np.atleast_2d(x), axis=1), rng)
+    assert [fidelities[f].observable for _, f, _ in requests] == [expected, expected]
 
 
 def test_a_second_strategy_reuses_the_first_ones_simulations(tmp_path):

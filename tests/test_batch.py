@@ -1,0 +1,57 @@
+"""The run layer below the calibration and the diagnosis: one simulation key for one simulation, whoever
+asks, and the executor's life cycle."""
+
+from concurrent.futures import ProcessPoolExecutor
+
+import pytest
+
+from fjfsim.batch import InlineExecutor, Observable, SimulationBatch
+from fjfsim.calibration.simulator import Simulator
+from fjfsim.calibration.store import ResultStore
+from fjfsim.diagnosis import ConditionRunner
+from fjfsim.shipped import shipped_config
+
+BASE = shipped_config("material/paper_calibrated")
+IMPACT = Observable("impact", "restitution_measured", {"impact_speed_m_s": 1.0}, "restitution_measured")
+
+
+class Counting:
+    """An impact "simulation" that counts its runs."""
+
+    def __init__(self):
+        self.runs = 0
+
+    def __call__(self, scene, scene_params, material, output_dir, *, seed, **kwargs):
+        self.runs += 1
+        return {"complete": True, "restitution_measured": material["fjf_steel"]["restitution"] + 0.01 * seed}
+
+
+def test_the_diagnosis_base_model_and_a_calibration_at_its_base_point_are_the_same_simulations(tmp_path):
+    store, run = ResultStore(tmp_path / "s.sqlite"), Counting()
+    with ConditionRunner(BASE, store, n_jobs=1, run_fn=run, output_dir=tmp_path) as runner:
+        base = runner.responses(None, None, IMPACT.scene, dict(IMPACT.scene_params), IMPACT.key, 3)
+    with Simulator(BASE, IMPACT, store=store, run_fn=run, n_jobs=1, output_dir=tmp_path) as sim:
+        point = sim.evaluate(["fjf_steel.restitution"], [[BASE["fjf_steel"]["restitution"]]], replicates=3)
+    assert (point["keys"] == base["keys"]).all() and run.runs == 3 and sim.store_hits == 3
+    assert point["responses"].tolist() == base["responses"].tolist()
+
+
+class RecordingExecutor(InlineExecutor):
+    def __init__(self):
+        self.shut = False
+
+    def shutdown(self, wait=True):
+        self.shut = True
+
+
+def test_a_batch_shuts_down_the_pool_it_made_and_leaves_a_given_executor_to_its_owner():
+    with SimulationBatch(n_jobs=2, run_fn=Counting()) as own:
+        pool = own.executor
+        assert isinstance(pool, ProcessPoolExecutor)
+    assert own._executor is None
+    with pytest.raises(RuntimeError, match="after shutdown"):
+        pool.submit(abs, -1)
+    given = RecordingExecutor()
+    with SimulationBatch(executor=given, run_fn=Counting()) as borrowed:
+        borrowed.run(IMPACT, [BASE], [[0, 1]])
+    assert not given.shut and borrowed.executor is given
