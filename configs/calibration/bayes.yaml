@@ -22,7 +22,8 @@ settings:
   max_simulations: 60     # budget in top-fidelity simulations (a cheaper run counts its cost)
   verify_ratio: 0.5       # add verification seeds at a point once P(pass) >= this x the best P(pass) the noise allows
   batch: ${..n_jobs}      # simulations per step: one per local core
-  max_verification_seeds: 20   # the most seeds verification_seeds=auto may ask for
+  min_verification_seeds: 5    # the fewest seeds verification_seeds=auto asks for (the paper's 5)
+  max_verification_seeds: 20   # the most
   centre_weight: 0.02     # preference for settings near the centre of the ranges
   candidates: 2048
   noise_sd: null          # seed-to-seed SD of the response; null: fitted (per fidelity)

@@ -28,9 +28,10 @@ the search explores: ``batch`` points (the later ones chosen on a copy of the su
 the earlier ones' predictions) where the expected gain in closeness to the target is largest, each at
 the fidelity whose one run cuts the top-fidelity variance there most per unit of cost.
 
-``verification_seeds`` may be "auto": a point's m is set when it is first chosen for verification,
-the fewest seeds with which a point on target passes with probability 0.8 at the surrogate's noise
-(:func:`fjfsim.calibration.target.seeds_needed`), at most ``max_verification_seeds``.
+``verification_seeds`` may be "auto": a point's m is set by its first run at the top fidelity, the
+fewest seeds with which a point on target passes with probability 0.8 at the surrogate's noise then
+(:func:`fjfsim.calibration.target.seeds_needed`), between ``min_verification_seeds`` and
+``max_verification_seeds``.
 """
 
 from __future__ import annotations
@@ -92,6 +93,9 @@ class BayesSettings:
     """Seed-to-seed SD of the response; None: fitted by the Gaussian process (one per fidelity)."""
     batch: int = 1
     """Simulations asked for per step (2 keeps both local cores busy, at times at a simulation more)."""
+    min_verification_seeds: int = 5
+    """Fewest seeds a verification takes when ``verification_seeds`` is "auto" (the paper's 5: an early,
+    small estimate of the noise must not shrink a verification below it)."""
     max_verification_seeds: int = 20
     """Most seeds a verification may take when ``verification_seeds`` is "auto"."""
     seed: int = 0
@@ -120,7 +124,8 @@ def bayes(simulator: Simulator, factors: Sequence[FactorSpec], target: Target, *
     space = validate_factors(factors, simulator.base_material, minimum=1)
     paths, labels, k = [f.path for f in factors], [f.label for f in factors], len(factors)
     auto = verification_seeds == "auto"
-    max_verify = count_setting("max_verification_seeds", s.max_verification_seeds, 2)
+    min_verify = count_setting("min_verification_seeds", s.min_verification_seeds, 2)
+    max_verify = count_setting("max_verification_seeds", s.max_verification_seeds, min_verify)
     n_fixed = None if auto else count_setting("verification_seeds", verification_seeds, 2)
     count_setting("replicates", s.replicates, 1)
     count_setting("n_init", s.n_init, 3)
@@ -229,7 +234,7 @@ def bayes(simulator: Simulator, factors: Sequence[FactorSpec], target: Target, *
                 return verify_count[at]
             if not auto:
                 return n_fixed
-            return seeds_needed(tolerance, target.confidence, noise, max_verify) or max_verify
+            return max(seeds_needed(tolerance, target.confidence, noise, max_verify) or max_verify, min_verify)
 
         def tol_eff(m: int) -> float:
             return effective_tolerance(tolerance, target.confidence, noise, m) if target.confidence else tolerance

@@ -1,0 +1,196 @@
+"""Full-scale calibration demonstration: the paper's workflow and the Bayesian strategy side by side on the
+repose heap, target the paper's 29.85 deg (``fjfsim/data/measured/paper_repose.yaml``).
+
+Each strategy is one ``fjfsim task=calibrate`` run (both cores: ``calibration.n_jobs=2``), sharing one result
+store:
+
+  paper  the paper's workflow, every run a full 2000-fruit heap (Plackett-Burman 13, steepest ascent 4 new,
+         central composite 19 new, verification 5 seeds: 41 simulations);
+  bayes  two fidelities (``calibration/fidelities=repose_small_full``): 300-fruit heaps (cost 0.15) to screen
+         the 8 factors and shape the response, full heaps near the optimum, a constant offset between them
+         estimated from the runs at both, the verification at full scale with as many seeds as the noise
+         needs (``verification_seeds=auto``, at most 20).
+
+Writes into ``--out`` (default docs/calibration_full): ``summary.json`` (per strategy: simulations, wall_s,
+verified_mean_deg, verified_sd_deg, target_deg, tolerance_deg, met, and more), ``summary.md``, ``summary.png``,
+and per strategy ``<strategy>/`` with the run's calibration.json, calibration.md, plots and ``material.yaml``.
+
+    nice -n 10 python tools/calibrate_full.py                      # the full-scale run (hours; see docs/calibration.md)
+    python tools/calibrate_full.py --simulator synthetic --out /tmp/full_demo       # the plumbing, in a minute
+    nice -n 10 python tools/calibrate_full.py --out /tmp/tiny --store /tmp/tiny.sqlite \\
+        --bayes calibration.fidelities.small.scene.n_particles=60 calibration.settings.max_simulations=8 -- \\
+        scene.n_particles=150 scene.cylinder_inner_diameter_m=0.1 scene.disc_diameter_m=0.2 \\
+        calibration.data=<a measured-data file with an angle such a heap reaches> calibration.confidence=0
+                                                          # a tiny DEM heap end to end (not a calibration)
+
+Arguments after ``--`` are Hydra overrides for both strategies; ``--paper`` / ``--bayes`` take overrides for
+one of them (e.g. ``--bayes calibration.settings.n_init=12``).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+STRATEGY_OVERRIDES = {
+    "paper": ["calibration=paper"],
+    "bayes": ["calibration=bayes", "calibration/fidelities=repose_small_full"],
+}
+
+
+def command(strategy: str, args, extra: list[str]) -> list[str]:
+    """The ``fjfsim task=calibrate`` command line of one strategy."""
+    return [sys.executable, "-m", "fjfsim.cli", "task=calibrate", *STRATEGY_OVERRIDES[strategy], "+scene=repose",
+            f"calibration.simulator={args.simulator}", f"calibration.store={args.store}",
+            f"calibration.n_jobs={args.n_jobs}", "calibration.material_dir=null", "calibration.material_name=material",
+            f"hydra.run.dir={args.out / strategy}", *args.overrides, *extra]
+
+
+def run_strategy(strategy: str, args, extra: list[str]) -> dict:
+    cmd = command(strategy, args, extra)
+    print("+ " + " ".join(cmd[2:]), file=sys.stderr, flush=True)
+    start = time.perf_counter()
+    done = subprocess.run(cmd, capture_output=True, text=True)
+    wall = time.perf_counter() - start
+    sys.stderr.write(done.stdout + done.stderr)
+    path = args.out / strategy / "calibration.json"
+    if not path.exists():
+        raise SystemExit(f"{strategy}: fjfsim task=calibrate wrote no calibration.json (exit {done.returncode})")
+    return summarise(json.loads(path.read_text()), wall, done.returncode, "fjfsim " + " ".join(cmd[3:]))
+
+
+def summarise(result: dict, wall_s: float, returncode: int, cmd: str) -> dict:
+    """One strategy's line of summary.json."""
+    v = result.get("verification") or {}
+    sims = result["simulations"]
+    by = sims.get("by_observable") or {result["observable"]["name"]: sims["used"]}
+    target = result["target"]
+    return {
+        "simulations": sims["used"], "simulations_by_fidelity": by, "cost_full_heaps": result.get("cost", sims["used"]),
+        "wall_s": wall_s, "verified_mean_deg": v.get("mean"), "verified_sd_deg": v.get("sd"),
+        "verification_seeds": v.get("completed"), "target_deg": target["value"], "tolerance_deg": target["tolerance"],
+        "confidence": target["confidence"], "met": bool(v.get("met")),
+        "met_paper_rule": None if not v else bool(abs(v["error"]) <= target["tolerance"]),
+        "p_within": v.get("p_within"), "tolerance_allowed_deg": v.get("tolerance_allowed"),
+        "interval_confidence": v.get("interval_confidence"), "statement": v.get("statement"),
+        "optimum": (result.get("optimum") or {}).get("actual"), "time_step_s": v.get("time_step_s"),
+        "rayleigh_fraction": result.get("rayleigh_fraction"), "synthetic": bool(result.get("synthetic")),
+        "stopped": result.get("stopped") or result.get("error"), "returncode": returncode, "command": cmd,
+        "measurement": f"{target['name']}: {target['value']:g} (SD {target['sd']:g}, n = {target['n']}"
+                       + (f"; {target['notes']}" if target.get("notes") else "") + ")",
+    }
+
+
+def write_summary(rows: dict, args) -> dict:
+    target = next(iter(rows.values()))
+    summary = {"target_deg": target["target_deg"], "tolerance_deg": target["tolerance_deg"],
+               "confidence": target["confidence"], "measurement": target["measurement"], "strategies": rows}
+    if {"paper", "bayes"} <= set(rows):
+        summary["bayes_over_paper"] = {
+            "simulations": rows["bayes"]["simulations"] / rows["paper"]["simulations"],
+            "cost_full_heaps": rows["bayes"]["cost_full_heaps"] / rows["paper"]["cost_full_heaps"],
+            "wall": rows["bayes"]["wall_s"] / rows["paper"]["wall_s"] if rows["paper"]["wall_s"] else None,
+        }
+        summary["goals"] = {"bayes_verified": rows["bayes"]["met"],
+                            "at_most_a_third_of_the_papers_simulations":
+                                rows["bayes"]["cost_full_heaps"] <= rows["paper"]["cost_full_heaps"] / 3,
+                            "bayes_within_4_h": rows["bayes"]["wall_s"] <= 4 * 3600}
+    (args.out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
+    (args.out / "summary.md").write_text(markdown(summary))
+    plot(summary, args.out / "summary.png")
+    return summary
+
+
+def markdown(summary: dict) -> str:
+    rows = summary["strategies"]
+    synthetic = any(r["synthetic"] for r in rows.values())
+    lines = ["# Full-scale calibration: the paper's workflow and the Bayesian strategy", ""]
+    if synthetic:
+        lines += ["**SYNTHETIC simulator**: a test of the tooling, not a calibration of fruit.", ""]
+    lines += [f"Target {summary['target_deg']:g} deg +/- {summary['tolerance_deg']:g} at confidence "
+              f"{summary['confidence']:g} ({summary['measurement']}).", "",
+              "| strategy | simulations (by fidelity) | cost (full heaps) | wall | verified mean +/- SD (seeds) | "
+              "P(within tolerance) | tolerance allowed | met |", "|---|---|---|---|---|---|---|---|"]
+    for name, r in rows.items():
+        mean = "-" if r["verified_mean_deg"] is None else (
+            f"{r['verified_mean_deg']:.2f} +/- {r['verified_sd_deg']:.2f} ({r['verification_seeds']})")
+        p = "-" if r["p_within"] is None else f"{r['p_within']:.2f}"
+        allowed = "-" if r["tolerance_allowed_deg"] is None else (
+            f"{r['tolerance_allowed_deg']:.2f} ({100 * r['interval_confidence']:g} %)")
+        lines.append(f"| {name} | {r['simulations']} ({', '.join(f'{k} {v}' for k, v in r['simulations_by_fidelity'].items())})"
+                     f" | {r['cost_full_heaps']:.1f} | {r['wall_s'] / 60:.1f} min | {mean} | {p} | {allowed} | "
+                     f"{'yes' if r['met'] else 'no'} |")
+    lines += [""]
+    if "bayes_over_paper" in summary:
+        ratio = summary["bayes_over_paper"]
+        lines += [f"bayes / paper: {ratio['simulations']:.2f} of the simulations, {ratio['cost_full_heaps']:.2f} of the "
+                  f"full-heap cost" + (f", {ratio['wall']:.2f} of the wall time" if ratio["wall"] else "") + ". Goals: "
+                  + ", ".join(f"{k.replace('_', ' ')}: {'yes' if v else 'no'}" for k, v in summary["goals"].items())
+                  + ".", ""]
+    for name, r in rows.items():
+        lines += [f"## {name}", "", f"`{r['command']}`", "", f"- {r['statement'] or r['stopped']}",
+                  f"- report: [{name}/calibration.md]({name}/calibration.md), material: [{name}/material.yaml]"
+                  f"({name}/material.yaml)", ""]
+    return "\n".join(lines)
+
+
+def plot(summary: dict, path: Path) -> None:
+    from matplotlib.figure import Figure
+
+    from fjfsim.calibration.report import fit_title
+
+    rows = summary["strategies"]
+    fig = Figure(figsize=(9, 3.8), layout="constrained")
+    ax = fig.add_subplot(1, 2, 1)
+    names = list(rows)
+    fidelities = sorted({f for r in rows.values() for f in r["simulations_by_fidelity"]}, key=lambda f: f != "small")
+    bottom = [0] * len(names)
+    for fid in fidelities:
+        counts = [rows[n]["simulations_by_fidelity"].get(fid, 0) for n in names]
+        ax.bar(names, counts, bottom=bottom, label=fid)
+        bottom = [b + c for b, c in zip(bottom, counts)]
+    ax.set_ylabel("Simulations")
+    ax.legend(fontsize=8)
+    fit_title(ax, "Simulations by heap size")
+    ax = fig.add_subplot(1, 2, 2)
+    target, tolerance = summary["target_deg"], summary["tolerance_deg"]
+    ax.axhspan(target - tolerance, target + tolerance, color="red", alpha=0.15)
+    ax.axhline(target, color="red", linewidth=0.8)
+    for i, n in enumerate(names):
+        r = rows[n]
+        if r["verified_mean_deg"] is not None:
+            half = r["tolerance_allowed_deg"] - abs(r["verified_mean_deg"] - target)
+            ax.errorbar([i], [r["verified_mean_deg"]], yerr=[[half], [half]], fmt="o", capsize=6)
+    ax.set_xticks(range(len(names)), names)
+    ax.set_ylabel("Verified angle of repose (deg)")
+    fit_title(ax, "Verified mean with its interval (band: target +/- tolerance)")
+    fig.savefig(path, dpi=110)
+
+
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--out", type=Path, default=Path("docs/calibration_full"))
+    parser.add_argument("--store", type=Path, default=Path("outputs/calibration_full.sqlite"))
+    parser.add_argument("--strategies", default="paper,bayes")
+    parser.add_argument("--simulator", choices=("scene", "synthetic"), default="scene")
+    parser.add_argument("--n-jobs", type=int, default=2)
+    parser.add_argument("--paper", nargs="*", default=[], metavar="OVERRIDE", help="overrides for the paper run")
+    parser.add_argument("--bayes", nargs="*", default=[], metavar="OVERRIDE", help="overrides for the bayes run")
+    argv = sys.argv[1:] if argv is None else list(argv)
+    split = argv.index("--") if "--" in argv else len(argv)
+    args = parser.parse_args(argv[:split])
+    args.overrides = argv[split + 1:]
+    args.out, args.store = args.out.resolve(), args.store.resolve()
+    args.out.mkdir(parents=True, exist_ok=True)
+    rows = {s: run_strategy(s, args, getattr(args, s)) for s in args.strategies.split(",")}
+    summary = write_summary(rows, args)
+    print(json.dumps({k: v for k, v in summary.items() if k != "strategies"}, indent=2))
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
