@@ -178,7 +178,8 @@ def test_two_frictions_that_raise_the_angle_alike_trade_off_and_a_factor_without
     assert [d["low"], d["high"]] == pytest.approx([0.6 - 0.3 * z * 0.5 / 2, 0.6 + 0.3 * z * 0.5 / 2], abs=0.004)
     assert out["intervals"]["A"]["open_low"] and out["intervals"]["A"]["open_high"]
     pair = next(t for t in out["trade_offs"] if t["factors"] == ["D", "E"])
-    assert pair["indistinguishable"] and pair["same_contact"] and pair["correlation"] < -0.9
+    assert pair["indistinguishable"] and pair["friction_pair"] and pair["correlation"] < -0.9
+    assert not next(t for t in out["trade_offs"] if t["factors"] == ["A", "D"])["friction_pair"]
     assert pair["iso_slope"] == pytest.approx(-(2 / 0.3) / (2 / 0.015))  # d(mu_r)/d(mu_s) along the level set
     assert not out["relevance"]["A"]["distinguishable"] and out["relevance"]["D"]["distinguishable"]
     assert out["relevance"]["D"]["effect"] == pytest.approx(4.0)

@@ -130,6 +130,7 @@ def test_small_heaps_shape_the_response_and_the_full_heap_is_run_near_the_optimu
     assert by["small"] >= 10 and by["full"] >= 5
     offset = result["offsets"]["full"]
     assert abs(offset["fitted"] - 3.0) < 3 * offset["fitted_sd"] + 0.5
+    assert offset["paired_points"] >= 1  # the first full heap ran where a small one had: a direct estimate too
     assert result["model"]["noise_sd"]["small"] > result["model"]["noise_sd"]["full"]
     single = bayes(simulator(synthetic, full), FACTORS, TARGET, settings=settings)
     assert by["full"] < single["simulations"]["used"]

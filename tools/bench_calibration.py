@@ -3,7 +3,7 @@ target, verification rule and factor ranges (the paper's Table 2, all 8 factors)
 
 The target is the shipped measurement ``paper_repose`` (29.85 deg, n = 3, SD 1.0 deg ASSUMED: the paper
 gives none); ``--target`` replaces its value (a reachable one for a small DEM heap). The verification
-(``fjfsim.calibration.target.verify``) uses ``--verification-seeds`` seeds (5, as the paper) and
+(``fjfsim.calibration.target.verify``) uses 5 seeds (as the paper; bayes: ``--verification-seeds``) and
 ``--confidence``: 0 (default) is the paper's own rule |mean - target| <= tolerance, so that the counts
 compare with the paper's workflow as published; 0.9 asks for the mean within the tolerance with 90 %
 confidence (two one-sided t tests), which 5 seeds at a noise SD of 0.8 deg cannot give for +/- 0.5 deg.
@@ -95,7 +95,7 @@ def run(strategy: str, rep: int, args) -> dict:
                    output_dir=args.output / "simulations") as sim:
         try:
             if strategy == "paper":
-                result = paper(sim, shipped_factors(), target, verification_seeds=args.verification_seeds)
+                result = paper(sim, shipped_factors(), target)  # the paper's 5 verification seeds
             else:
                 result = bayes(sim, shipped_factors(), target, fidelities=fidelities,
                                verification_seeds=args.verification_seeds,
@@ -172,7 +172,8 @@ def main(argv=None) -> int:
     parser.add_argument("--tolerance", type=float, default=0.5)
     parser.add_argument("--confidence", type=float, default=0.0,
                         help="verification confidence (0: the paper's rule |mean - target| <= tolerance)")
-    parser.add_argument("--verification-seeds", type=lambda v: v if v == "auto" else int(v), default=5)
+    parser.add_argument("--verification-seeds", type=lambda v: v if v == "auto" else int(v), default=5,
+                        help="bayes' verification seeds, a number or auto (the paper workflow keeps its 5)")
     parser.add_argument("--n-jobs", type=int, default=1, help="simulations at once (and per bayes step)")
     parser.add_argument("--store", type=Path, default=Path("outputs/bench_calibration.sqlite"))
     parser.add_argument("--output", type=Path, default=Path("outputs/bench_calibration"))

@@ -57,6 +57,9 @@ def run_strategy(strategy: str, args, extra: list[str]) -> dict:
     done = subprocess.run(cmd, capture_output=True, text=True)
     wall = time.perf_counter() - start
     sys.stderr.write(done.stdout + done.stderr)
+    log = args.out / strategy / "cli.log"
+    if log.exists() and not log.stat().st_size:
+        log.unlink()  # Hydra's job log: empty, the run's output is above
     path = args.out / strategy / "calibration.json"
     if not path.exists():
         raise SystemExit(f"{strategy}: fjfsim task=calibrate wrote no calibration.json (exit {done.returncode})")
@@ -184,7 +187,6 @@ def main(argv=None) -> int:
     split = argv.index("--") if "--" in argv else len(argv)
     args = parser.parse_args(argv[:split])
     args.overrides = argv[split + 1:]
-    args.out, args.store = args.out.resolve(), args.store.resolve()
     args.out.mkdir(parents=True, exist_ok=True)
     rows = {s: run_strategy(s, args, getattr(args, s)) for s in args.strategies.split(",")}
     summary = write_summary(rows, args)

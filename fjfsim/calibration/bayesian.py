@@ -26,7 +26,9 @@ noise-limited ceiling 2 Phi(m e / (sigma_n sqrt(r))) - 1 are eligible; the one w
 (chance of a pass per simulation still needed) gets ``batch`` more seeds. Without an eligible point
 the search explores: ``batch`` points (the later ones chosen on a copy of the surrogate that believes
 the earlier ones' predictions) where the expected gain in closeness to the target is largest, each at
-the fidelity whose one run cuts the top-fidelity variance there most per unit of cost.
+the fidelity whose one run cuts the top-fidelity variance there most per unit of cost. The first
+top-fidelity run goes to the best point already run at the cheapest fidelity, so that the offset
+between fidelities is also seen directly, in a pair of runs at one point.
 
 ``verification_seeds`` may be "auto": a point's m is set by its first run at the top fidelity, the
 fewest seeds with which a point on target passes with probability 0.8 at the surrogate's noise then
@@ -327,7 +329,8 @@ def bayes(simulator: Simulator, factors: Sequence[FactorSpec], target: Target, *
 def _explore(gp, points, runs, fidelities, candidates, goal, s, penalty, rng) -> list[tuple[np.ndarray, int, int]]:
     """``s.batch`` exploration requests (coded point, fidelity, seeds): largest expected gain in closeness
     to the target at the top fidelity, later ones on a surrogate that believes the earlier predictions;
-    each at the fidelity whose one run cuts the top-fidelity variance there most per unit of cost."""
+    each at the fidelity whose one run cuts the top-fidelity variance there most per unit of cost (the
+    first top-fidelity run at the best point run at the cheapest one: a pair). ``runs`` None: no pairing."""
     top = len(fidelities) - 1
     requests, believer = [], gp
     best_distance = float(np.min(np.abs(gp.predict(np.array(points))[0] - goal)))
@@ -343,6 +346,11 @@ def _explore(gp, points, runs, fidelities, candidates, goal, s, penalty, rng) ->
             per_cost = [(before - believer.variance_after(proposal, top, proposal, f)[0]) / fidelities[f].cost
                         for f in range(len(fidelities))]
             fid = int(np.argmax(per_cost))
+            cheap = [] if runs is None else [i for i, by_fid in enumerate(runs) if by_fid[0]]
+            if fid == top and cheap and not any(by_fid[0] and by_fid[top] for by_fid in runs):
+                # the first full run pairs with a cheap one: the best point already run at the cheapest fidelity
+                ran = np.array([points[i] for i in cheap])
+                proposal = ran[int(np.argmax(improvement_score(ran)))]
         requests.append((proposal, fid, s.replicates))
         believer = believer.conditioned(proposal[None, :], believer.predict(proposal, fid)[0], [fid])
     return requests

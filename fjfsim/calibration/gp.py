@@ -200,7 +200,7 @@ class GaussianProcess:
         return fid
 
     def _split(self, theta):
-        k, levels = self.k_, self.levels_
+        k = self.k_
         c2, f2 = np.exp(2 * theta[:2])
         lengths = np.exp(theta[2 : 2 + k])
         w2 = np.exp(2 * theta[2 + k : 2 + 2 * k])

@@ -17,7 +17,8 @@ uncertainty; without a measured SD the band is tolerance + z sd(x). Then:
   factor's range over it, and the correlation of each pair within it. A strong correlation is a
   *trade-off*: raising one factor and moving the other along the level set keeps the response (the
   ``iso_slope``, in actual units, from the surrogate's gradient at the calibrated point), so the
-  data cannot tell those combinations apart (e.g. static against rolling friction of one contact);
+  data cannot tell those combinations apart (e.g. static against rolling friction of one contact:
+  ``friction_pair``);
 * ``relevance`` -- per factor, the change of the predicted response from its -1 to its +1 level
   (``from``, ``to``: the ends of its range; in the paper workflow those of the central composite
   design) through the calibrated point, with its SD: ``distinguishable`` when |effect| > z sd
@@ -39,6 +40,10 @@ SAMPLES = 20000
 """Uniform samples of the region for the consistent set."""
 GRID = 201
 """Points along one factor for its interval."""
+PLOTTED = 500
+"""Consistent settings kept in the result (coded, 3 decimals) for the plots."""
+FRICTIONS = {"static_friction", "rolling_friction"}
+"""The two frictions of one contact: the trade-off one angle cannot resolve, always reported."""
 TRADE_OFF_CORRELATION = 0.5
 """|correlation| within the consistent set from which a pair is reported as a trade-off."""
 
@@ -107,10 +112,11 @@ def analyse(predict: Predictor, optimum_coded: np.ndarray, space: FactorSpace, p
                     and inside[:, i].std() > 0 and inside[:, j].std() > 0 else None)
             half_i, half_j = space.factors[i].half_range, space.factors[j].half_range
             slope = (-(gradient[i] / half_i) / (gradient[j] / half_j) if gradient[j] != 0 else None)
-            same_contact = paths[i].rsplit(".", 1)[0] == paths[j].rsplit(".", 1)[0]
+            (section_i, leaf_i), (section_j, leaf_j) = (paths[i].rsplit(".", 1), paths[j].rsplit(".", 1))
+            friction_pair = section_i == section_j and {leaf_i, leaf_j} == FRICTIONS
             trade_offs.append({
                 "factors": [labels[i], labels[j]], "paths": [paths[i], paths[j]], "correlation": corr,
-                "iso_slope": slope, "same_contact": same_contact,
+                "iso_slope": slope, "friction_pair": friction_pair,
                 "indistinguishable": bool(corr is not None and abs(corr) >= TRADE_OFF_CORRELATION),
             })
     trade_offs.sort(key=lambda t: -abs(t["correlation"] or 0.0))
@@ -131,7 +137,7 @@ def analyse(predict: Predictor, optimum_coded: np.ndarray, space: FactorSpace, p
             else "tolerance + z sd_model (no measured SD)")
     return {"confidence": confidence, "band": band, "intervals": intervals, "consistent_set": consistent_set,
             "trade_offs": trade_offs, "relevance": relevance,
-            "consistent_points_coded": inside[:2000]}
+            "consistent_points_coded": np.round(inside[:PLOTTED], 3)}
 
 
 def _stretch(axis: np.ndarray, ok: np.ndarray, at: float, factor, radius: float) -> dict:

@@ -326,13 +326,15 @@ def _identifiability_section(result: dict) -> list[str]:
            f"Every factor free: {100 * cs['volume_fraction']:.1f} % of {cs['region']} is consistent with the target"
            + (": " + ", ".join(f"{lab} {cs['actual_min'][lab]:.4g}-{cs['actual_max'][lab]:.4g}"
                                for lab in cs.get("actual_min", {})) if cs.get("actual_min") else "") + ".", ""]
-    trade = [t for t in ident["trade_offs"] if t["indistinguishable"] or t["same_contact"]]
+    trade = [t for t in ident["trade_offs"] if t["indistinguishable"] or t["friction_pair"]]
     if trade:
         out += ["Combinations the data cannot tell apart (correlated within the consistent set; iso-slope: the change "
                 "of the second factor that keeps the response when the first rises by one unit):", "",
-                table(["Factors", "Paths", "Correlation", "Iso-slope", "Same contact", "Trade-off"],
+                table(["Factors", "Paths", "Correlation", "Iso-slope", "Static/rolling friction of one contact",
+                       "Trade-off"],
                       [[" / ".join(t["factors"]), " / ".join(t["paths"]), t["correlation"], t["iso_slope"],
-                        t["same_contact"], "yes" if t["indistinguishable"] else "no"] for t in trade]), ""]
+                        "yes" if t["friction_pair"] else "no", "yes" if t["indistinguishable"] else "no"]
+                       for t in trade]), ""]
     if ident.get("factors_held"):
         out += ["Factors held at their centres: " + ", ".join(f"{k} = {v:.4g}" for k, v in ident["factors_held"].items())
                 + ".", ""]

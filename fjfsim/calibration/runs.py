@@ -12,7 +12,7 @@ import numpy as np
 from fjfsim.batch import Observable
 from fjfsim.calibration.analysis import ResponseSurface, actual_coefficients, fit_response_surface, screening_anova
 from fjfsim.calibration.design import FactorSpace
-from fjfsim.calibration.simulator import Simulator
+from fjfsim.calibration.simulator import Simulator, material_at
 from fjfsim.calibration.target import Target, verify
 from fjfsim.io.jsonable import json_ready
 from fjfsim.materials import check_count
@@ -128,8 +128,6 @@ def observable_dict(obs: Observable) -> dict:
 
 def finish(result: dict, simulator: Simulator, tally: Tally, paths, optimum: np.ndarray) -> dict:
     """The common tail of a result: calibrated material, time step, counts, failures; JSON-ready."""
-    from fjfsim.calibration.simulator import material_at
-
     result["material"] = material_at(simulator.base_material, paths, optimum)
     result["rayleigh_fraction"] = simulator.rayleigh_fraction
     result["simulations"] = tally.counts()
