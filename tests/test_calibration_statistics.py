@@ -163,8 +163,8 @@ def test_two_frictions_that_raise_the_angle_alike_trade_off_and_a_factor_without
     """mu(x) = 30 + 2 x_D + 2 x_E, no model uncertainty, measured mean 30 with SE 0.5: D and E are traded
     one for the other along the level set, A (no effect) is not seen to matter, and D's interval with
     the others fixed is |2 x_D| <= z 0.5."""
-    space = FactorSpace((Factor("A", 0.2, 0.5), Factor("D", 0.3, 0.9), Factor("E", 0.03, 0.06)))
-    paths = ["fjf.poisson", "fjf_fjf.static_friction", "fjf_fjf.rolling_friction"]
+    space = FactorSpace((Factor("A", 0.2, 0.5), Factor("D", 0.3, 0.9), Factor("E", 0.03, 0.06), Factor("C", 0.1, 0.4)))
+    paths = ["fjf.poisson", "fjf_fjf.static_friction", "fjf_fjf.rolling_friction", "fjf_fjf.restitution"]
 
     def predict(x, full_cov=False):
         x = np.atleast_2d(x)
@@ -172,14 +172,14 @@ def test_two_frictions_that_raise_the_angle_alike_trade_off_and_a_factor_without
         return (mean, np.zeros((len(x), len(x)))) if full_cov else (mean, np.zeros(len(x)))
 
     target = Target("angle_of_repose_deg", 30.0, 0.5, sd=1.0, n=4, confidence=0.9)
-    out = analyse(predict, np.zeros(3), space, paths, target, CodedRegion("box", 1.0))
+    out = analyse(predict, np.zeros(4), space, paths, target, CodedRegion("box", 1.0))
     z = stats.norm.ppf(0.95)
     d = out["intervals"]["D"]
     assert [d["low"], d["high"]] == pytest.approx([0.6 - 0.3 * z * 0.5 / 2, 0.6 + 0.3 * z * 0.5 / 2], abs=0.004)
     assert out["intervals"]["A"]["open_low"] and out["intervals"]["A"]["open_high"]
     pair = next(t for t in out["trade_offs"] if t["factors"] == ["D", "E"])
     assert pair["indistinguishable"] and pair["friction_pair"] and pair["correlation"] < -0.9
-    assert not next(t for t in out["trade_offs"] if t["factors"] == ["A", "D"])["friction_pair"]
+    assert not next(t for t in out["trade_offs"] if t["factors"] == ["D", "C"])["friction_pair"]  # same contact
     assert pair["iso_slope"] == pytest.approx(-(2 / 0.3) / (2 / 0.015))  # d(mu_r)/d(mu_s) along the level set
     assert not out["relevance"]["A"]["distinguishable"] and out["relevance"]["D"]["distinguishable"]
     assert out["relevance"]["D"]["effect"] == pytest.approx(4.0)

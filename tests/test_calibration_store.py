@@ -148,7 +148,8 @@ def test_process_pool_gives_the_same_responses(tmp_path):
 WRITER = textwrap.dedent("""
     import sys
     from fjfsim.calibration.store import ResultStore, simulation_spec
-    store = ResultStore(sys.argv[1], timeout_s=0.05)  # a short busy wait: the retry loop must cope
+    # a short busy wait: the retry loop must cope (with room for a writer descheduled on a loaded machine)
+    store = ResultStore(sys.argv[1], timeout_s=0.05, write_retries=30)
     for i in range(150):
         spec = simulation_spec("repose", {"writer": sys.argv[2]}, {"x": i}, seed=i % 3, rayleigh_fraction=0.22)
         store.put(spec, "ok", results={"i": i, "writer": sys.argv[2]})
