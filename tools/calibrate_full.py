@@ -98,10 +98,12 @@ def write_summary(rows: dict, args) -> dict:
             "cost_full_heaps": rows["bayes"]["cost_full_heaps"] / rows["paper"]["cost_full_heaps"],
             "wall": rows["bayes"]["wall_s"] / rows["paper"]["wall_s"] if rows["paper"]["wall_s"] else None,
         }
-        summary["goals"] = {"bayes_verified": rows["bayes"]["met"],
-                            "at_most_a_third_of_the_papers_simulations":
-                                rows["bayes"]["cost_full_heaps"] <= rows["paper"]["cost_full_heaps"] / 3,
-                            "bayes_within_4_h": rows["bayes"]["wall_s"] <= 4 * 3600}
+        verified = rows["bayes"]["met"]
+        summary["goals"] = {  # the issue's: bayes verified at full scale, with <= 1/3 of the paper's, in <= 4 h
+            "bayes_verified": verified,
+            "verified_with_at_most_a_third_of_the_papers_simulations":
+                verified and rows["bayes"]["cost_full_heaps"] <= rows["paper"]["cost_full_heaps"] / 3,
+            "verified_within_4_h": verified and rows["bayes"]["wall_s"] <= 4 * 3600}
     (args.out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
     (args.out / "summary.md").write_text(markdown(summary))
     plot(summary, args.out / "summary.png")

@@ -1,0 +1,9 @@
+- task=calibrate
+- calibration=bayes
+- calibration/fidelities=repose_small_full
+- +scene=repose
+- calibration.simulator=synthetic
+- calibration.store=outputs/calibration_synthetic.sqlite
+- calibration.n_jobs=2
+- calibration.material_dir=null
+- calibration.material_name=material
