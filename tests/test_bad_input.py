@@ -23,16 +23,12 @@ from fjfsim.materials import materials_from_config, paper_calibrated_materials
 from fjfsim.model import ModelBuilder
 from fjfsim.runner import run_scene
 from fjfsim.scenes import Scene, SceneResult
+from fjfsim.shipped import shipped_config
 from fjfsim.simulation import Simulation, SimulationBlowUp, time_step
 
 TESTS = Path(__file__).resolve().parent
 
-PAPER = {
-    "fjf": {"density": 807.87, "poisson": 0.248, "shear_modulus": 4.65e5},
-    "steel": {"density": 7850.0, "poisson": 0.3, "shear_modulus": 7.94e10},
-    "fjf_fjf": {"restitution": 0.25, "static_friction": 0.48, "rolling_friction": 0.045},
-    "fjf_steel": {"restitution": 0.35, "static_friction": 0.309, "rolling_friction": 0.035},
-}
+PAPER = shipped_config("material/paper_calibrated")
 
 
 @pytest.mark.parametrize(

@@ -7,16 +7,13 @@ import textwrap
 import numpy as np
 import pytest
 
-from fjfsim.calibration.simulator import Observable, Simulator
+from fjfsim.batch import Observable
+from fjfsim.calibration.simulator import Simulator
 from fjfsim.calibration.store import ResultStore, simulation_key, simulation_spec
 from fjfsim.calibration.synthetic import SyntheticSimulator
+from fjfsim.shipped import shipped_config
 
-MATERIAL = {
-    "fjf": {"density": 807.87, "poisson": 0.248, "shear_modulus": 4.65e5},
-    "steel": {"density": 7850.0, "poisson": 0.3, "shear_modulus": 7.94e10},
-    "fjf_fjf": {"restitution": 0.25, "static_friction": 0.48, "rolling_friction": 0.045},
-    "fjf_steel": {"restitution": 0.35, "static_friction": 0.309, "rolling_friction": 0.035},
-}
+MATERIAL = shipped_config("material/paper_calibrated")
 ANGLE = Observable("repose", "angle_of_repose_deg", {"n_particles": 300})
 FACTORS = ["fjf_fjf.static_friction", "fjf_steel.static_friction"]
 POINTS = np.array([[0.4, 0.3], [0.6, 0.5], [0.8, 0.6]])
@@ -151,7 +148,8 @@ def test_process_pool_gives_the_same_responses(tmp_path):
 WRITER = textwrap.dedent("""
     import sys
     from fjfsim.calibration.store import ResultStore, simulation_spec
-    store = ResultStore(sys.argv[1], timeout_s=0.05)  # a short busy wait: the retry loop must cope
+    # a short busy wait: the retry loop must cope (with room for a writer descheduled on a loaded machine)
+    store = ResultStore(sys.argv[1], timeout_s=0.05, write_retries=30)
     for i in range(150):
         spec = simulation_spec("repose", {"writer": sys.argv[2]}, {"x": i}, seed=i % 3, rayleigh_fraction=0.22)
         store.put(spec, "ok", results={"i": i, "writer": sys.argv[2]})

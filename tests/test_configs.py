@@ -9,7 +9,8 @@ import pytest
 from hydra.utils import get_class
 from omegaconf import OmegaConf
 
-from fjfsim.calibration.strategies import factors_from_config, settings_from_config
+from fjfsim.calibration.factors import factors_from_config
+from fjfsim.calibration.strategies import settings_from_config
 from fjfsim.diagnosis import settings_from_mapping
 from fjfsim.extensions import contact_law, extension_settings, load_extension
 from fjfsim.materials import materials_from_config

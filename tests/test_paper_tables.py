@@ -1,18 +1,17 @@
 """The paper's published tables, re-analysed: what reproduces (Table 4) and what does not (Table 8, Eq. (14))."""
 
 import json
-from importlib import resources
 
 import numpy as np
 import pytest
 
 from fjfsim.calibration.design import central_composite
 from fjfsim.calibration.paper_tables import run
-from fjfsim.io.commented_csv import read_commented_csv
+from fjfsim.shipped import paper_table
 
 
 def _table(name: str) -> list[dict[str, str]]:
-    return list(read_commented_csv(resources.files("fjfsim.data").joinpath("paper", name).read_text()))
+    return paper_table(name.removesuffix(".csv"))
 
 
 def _column(name: str, column: str) -> np.ndarray:
@@ -62,7 +61,7 @@ def results(output_dir):
 
 def test_table4_sums_of_squares_reproduced_from_table3(results):
     computed = {r["source"].lower(): r for r in results["plackett_burman"]["anova"]}
-    for printed in _table("table4_pb_anova_reported.csv"):
+    for printed in paper_table("table4_pb_anova_reported"):
         mine = computed[printed["source"].lower()]
         reported = float(printed["sum_of_squares"])
         # Responses are printed to 0.01; E is the closest call (3.853 vs 3.83).
@@ -99,7 +98,7 @@ def test_table7_is_a_rotatable_ccd_with_20_runs(results):
     ccd = results["central_composite"]
     assert ccd["runs_present"] == list(range(1, 21))
     assert ccd["composition"] == {"factorial": 8, "axial": 6, "center": 6}
-    coded = np.array([[float(r[f]) for f in "ADG"] for r in _table("table7_ccd_runs.csv")])
+    coded = np.array([[float(r[f]) for f in "ADG"] for r in paper_table("table7_ccd_runs")])
     np.testing.assert_array_equal(np.round(central_composite(3, n_center=6), 2), coded)
 
 

@@ -11,12 +11,12 @@ from __future__ import annotations
 import json
 import math
 import pathlib
-from importlib import resources
 
 import numpy as np
 
 from fjfsim.io.commented_csv import read_commented_csv
 from fjfsim.io.jsonable import json_ready
+from fjfsim.shipped import paper_reported, paper_table
 from fjfsim.calibration.analysis import (
     CodedRegion,
     ResponseSurface,
@@ -50,7 +50,7 @@ def run(output_dir: pathlib.Path) -> dict:
     to `output_dir`; return the JSON content."""
     output_dir = pathlib.Path(output_dir)
     output_dir.mkdir(parents=True, exist_ok=True)
-    reported = {row["quantity"]: row["value"] for row in _read("reported_results.csv")}
+    reported = paper_reported()
     target = float(reported["physical_angle_of_repose"])
     optimum = [float(reported[f"calibrated_{name}"]) for name in
                ("poisson_fjf", "static_friction_fjf_fjf", "static_friction_fjf_steel")]
@@ -76,11 +76,6 @@ def run(output_dir: pathlib.Path) -> dict:
 # -- data ----------------------------------------------------------------------------------------
 
 
-def _read(name: str) -> list[dict[str, str]]:
-    text = resources.files("fjfsim.data").joinpath("paper", name).read_text()
-    return list(read_commented_csv(text))
-
-
 def _columns(rows: list[dict[str, str]], names: tuple[str, ...]) -> np.ndarray:
     return np.array([[float(row[n]) for n in names] for row in rows])
 
@@ -95,18 +90,18 @@ def _number(text: str) -> float | str | None:
 
 
 def _reported_rows(name: str) -> list[dict]:
-    return [{key: (value if key == "source" else _number(value)) for key, value in row.items()} for row in _read(name)]
+    return [{key: (value if key == "source" else _number(value)) for key, value in row.items()} for row in paper_table(name)]
 
 
 # -- (a) Plackett-Burman -------------------------------------------------------------------------
 
 
 def _plackett_burman() -> dict:
-    levels = _read("table2_pb_factors.csv")
+    levels = paper_table("table2_pb_factors")
     space = FactorSpace(tuple(
         Factor(row["factor"], float(row["low"]), float(row["high"]), float(row["center"])) for row in levels
     ))
-    runs = _read("table3_pb_runs.csv")
+    runs = paper_table("table3_pb_runs")
     actual = _columns(runs, PB_FACTORS)
     actual[:, PB_FACTORS.index("B")] *= 1e6  # Table 3 prints the shear modulus in MPa, Table 2 (CSV) in Pa
     coded = np.column_stack([space.to_coded(actual), _columns(runs, PB_DUMMIES)])
@@ -125,8 +120,8 @@ def _plackett_burman() -> dict:
         "standard_run_of_each_paper_run": [None if i is None else i + 1 for i in standard_index],
         "main_effects": main_effects(coded, response, labels),
         "anova": rows,
-        "reported": {"table4": _reported_rows("table4_pb_anova_reported.csv")},
-        "comparison": _compare(rows, _reported_rows("table4_pb_anova_reported.csv"), anova, response),
+        "reported": {"table4": _reported_rows("table4_pb_anova_reported")},
+        "comparison": _compare(rows, _reported_rows("table4_pb_anova_reported"), anova, response),
     }
 
 
@@ -139,7 +134,7 @@ def _row_index(matrix: np.ndarray, row: np.ndarray) -> int | None:
 
 
 def _steepest_ascent(target: float, pb: dict) -> dict:
-    rows = _read("table5_steepest_ascent.csv")
+    rows = paper_table("table5_steepest_ascent")
     settings = _columns(rows, CCD_FACTORS)
     response = _columns(rows, (RESPONSE,))[:, 0]
     printed_error = _columns(rows, ("relative_error_pct",))[:, 0]
@@ -148,7 +143,7 @@ def _steepest_ascent(target: float, pb: dict) -> dict:
     best = int(np.argmin(np.abs(error)))
     crossing = int(np.flatnonzero(np.diff(np.sign(response - target)))[0])
     path = steepest_ascent_path(settings[0], settings[1] - settings[0], n_steps=len(rows) - 1)
-    levels = {row["factor"]: row for row in _read("table2_pb_factors.csv")}
+    levels = {row["factor"]: row for row in paper_table("table2_pb_factors")}
     half_range = np.array([(float(levels[f]["high"]) - float(levels[f]["low"])) / 2 for f in CCD_FACTORS])
     coded_step = (settings[1] - settings[0]) / half_range
     effect_direction = np.array([pb["main_effects"][f] for f in CCD_FACTORS])
@@ -184,7 +179,7 @@ def _spread(values: np.ndarray) -> dict:
 
 
 def _central_composite(target: float, optimum: list[float]) -> tuple[dict, dict]:
-    runs = _read("table7_ccd_runs.csv")
+    runs = paper_table("table7_ccd_runs")
     coded = _columns(runs, CCD_FACTORS)
     response = _columns(runs, (RESPONSE,))[:, 0]
     space = _ccd_space()
@@ -216,7 +211,7 @@ def _central_composite(target: float, optimum: list[float]) -> tuple[dict, dict]
             "rotatable_alpha": float(rotatable[:, 0].max()),
         },
         "full_quadratic": _surface_summary(full, space),
-        "comparison_with_table8": _compare(full.anova, _reported_rows("table8_ccd_anova_reported.csv"), fit, response),
+        "comparison_with_table8": _compare(full.anova, _reported_rows("table8_ccd_anova_reported"), fit, response),
         "backward_elimination_alpha_0_05": {
             "terms": list(reduced.term_names),
             "anova": reduced.anova,
@@ -245,7 +240,7 @@ def _central_composite(target: float, optimum: list[float]) -> tuple[dict, dict]
             for region in (CodedRegion("box", 1.0), CodedRegion("box", float(rotatable.max())))
         ],
         "reported": {
-            "table8": _reported_rows("table8_ccd_anova_reported.csv"),
+            "table8": _reported_rows("table8_ccd_anova_reported"),
             "fit_statistics": TABLE8_FIT_REPORTED,
             "eq14_actual_units": EQ14_REPORTED,
             "optimum_actual": dict(zip(CCD_FACTORS, optimum)),
@@ -255,7 +250,7 @@ def _central_composite(target: float, optimum: list[float]) -> tuple[dict, dict]
 
 
 def _ccd_space() -> FactorSpace:
-    rows = {float(row["coded"]): row for row in _read("table6_ccd_levels.csv")}
+    rows = {float(row["coded"]): row for row in paper_table("table6_ccd_levels")}
     return FactorSpace(tuple(
         Factor(f, float(rows[-1.0][f]), float(rows[1.0][f]), float(rows[0.0][f]),
                levels={coded: float(row[f]) for coded, row in rows.items()})
@@ -508,6 +503,8 @@ def _markdown(results: dict) -> str:
 def _plot_main_effects(effects: dict[str, float], output_dir: pathlib.Path) -> pathlib.Path:
     from matplotlib.figure import Figure
 
+    from fjfsim.calibration.report import fit_title
+
     fig = Figure(figsize=(6, 3.5), layout="constrained")
     ax = fig.add_subplot()
     names = list(effects)
@@ -515,7 +512,7 @@ def _plot_main_effects(effects: dict[str, float], output_dir: pathlib.Path) -> p
     ax.bar(names, list(effects.values()), color=colours)
     ax.axhline(0, color="black", linewidth=0.8)
     ax.set_ylabel("Main effect on angle of repose (deg)")
-    ax.set_title("Plackett-Burman main effects (grey: dummy columns)")
+    fit_title(ax, "Plackett-Burman main effects (grey: dummy columns)")
     path = output_dir / "pb_main_effects.png"
     fig.savefig(path, dpi=120)
     return path
@@ -523,6 +520,8 @@ def _plot_main_effects(effects: dict[str, float], output_dir: pathlib.Path) -> p
 
 def _plot_response_surface(data: dict, target: float, output_dir: pathlib.Path) -> list[pathlib.Path]:
     from matplotlib.figure import Figure
+
+    from fjfsim.calibration.report import fit_title
 
     surface, space = data["surface"], data["space"]
     coded_axis = np.linspace(-1.68, 1.68, 61)
@@ -554,14 +553,14 @@ def _plot_response_surface(data: dict, target: float, output_dir: pathlib.Path) 
         ax3d.plot_surface(x, y, z, cmap="viridis")
         ax3d.set_xlabel(AXIS_LABELS[space.factors[i].name], fontsize=8)
         ax3d.set_ylabel(AXIS_LABELS[space.factors[j].name], fontsize=8)
-        ax3d.set_zlabel("Angle (deg)")
+        fit_title(ax3d, "Angle of repose (deg), project fit")
         ax = fig.add_subplot(2, 2, 2 * row + 2)
         contours = ax.contourf(x, y, z, levels=15, cmap="viridis")
         ax.contour(x, y, z, levels=[target], colors="red")
         fig.colorbar(contours, ax=ax, label="Angle of repose (deg)")
         ax.set_xlabel(AXIS_LABELS[space.factors[i].name])
         ax.set_ylabel(AXIS_LABELS[space.factors[j].name])
-        ax.set_title(f"project fit, other factor at centre; red: {target} deg")
+        fit_title(ax, f"Project fit, other factor at its centre; red: {target} deg")
     surface_path = output_dir / "ccd_response_surface.png"
     fig.savefig(surface_path, dpi=120)
     return [single, surface_path]
