@@ -14,7 +14,7 @@ import numpy as np
 import pytest
 
 from fjfsim import shapes
-from fjfsim.calibration.simulator import local_executor
+from fjfsim.batch import local_executor
 from fjfsim.errors import Interrupted, OutputError, UserError
 from fjfsim.factory import JujubeSizes
 from fjfsim.interrupts import stop_on_signals
@@ -411,7 +411,7 @@ def test_a_worker_whose_parent_is_killed_stops_its_run(tmp_path):
     """SIGKILL leaves the driver no chance to pass anything on: the workers notice it is gone."""
     marker = str(tmp_path / "run")
     driver = (f"import sys, time; sys.path.insert(0, {str(TESTS)!r})\n"
-              "from fjfsim.calibration.simulator import local_executor\nfrom stand_in_work import wait_then_mark\n"
+              "from fjfsim.batch import local_executor\nfrom stand_in_work import wait_then_mark\n"
               "if __name__ == '__main__':\n"
               f"    pool = local_executor(2); pool.submit(wait_then_mark, {marker!r}, 120.0); time.sleep(120)\n")
     (tmp_path / "driver.py").write_text(driver)
@@ -511,8 +511,6 @@ SYNTHETIC_CALIBRATION = ("task=calibrate", "+scene=repose", "calibration.simulat
     [
         ("calibration.material_name=../../escaped", "calibration.material_name = '../../escaped' must be a plain name"),
         ("calibration.retry_failed=maybe", "calibration.retry_failed = 'maybe' must be true or false"),
-        ("calibration.observable=angle_of_repose", "calibration.observable = 'angle_of_repose' is not what scene "
-                                                   "'repose' measures; its observables: ['angle_of_repose_deg'"),
         ("calibration.n_jobs=1.5", "calibration.n_jobs = 1.5 must be a whole number >= 1"),
         ("seed=1.5", "seed = 1.5 must be a whole number >= 0"),  # every task: int(cfg.seed) would calibrate seed 1
     ],
@@ -522,6 +520,21 @@ def test_a_bad_calibration_setting_is_refused_before_any_simulation(tmp_path, ov
         _run_task(tmp_path / "out", *SYNTHETIC_CALIBRATION, override)
     assert fragment in str(err.value)
     assert not (tmp_path / "out").exists() and not list(tmp_path.rglob("escaped*"))
+
+
+def repose_target(folder, mean: float, observable: str = "angle_of_repose_deg"):
+    """A measured-data file holding one repose measurement (the calibration's target)."""
+    path = folder / "target.yaml"
+    path.write_text(f"provenance: a test\nmeasurements:\n  - scene: repose\n    conditions: {{}}\n"
+                    f"    observable: {observable}\n    mean: {mean}\n    sd: 1.0\n    n: 3\n")
+    return path
+
+
+def test_a_target_the_scene_does_not_measure_is_refused_before_any_simulation(tmp_path):
+    data = repose_target(tmp_path, 29.85, observable="angle_of_repose")
+    with pytest.raises(UserError, match="angle_of_repose.*angle_of_repose_deg"):
+        _run_task(tmp_path / "out", *SYNTHETIC_CALIBRATION, f"calibration.data={data}")
+    assert not (tmp_path / "out").exists()
 
 
 def test_a_material_folder_that_cannot_be_written_is_refused_before_the_calibration(tmp_path):
@@ -536,7 +549,7 @@ def test_a_calibration_that_stops_on_the_way_writes_what_it_has_and_is_incomplet
     from fjfsim.errors import IncompleteResult
 
     with pytest.raises(IncompleteResult, match="calibration stopped: .*partial results: "):
-        _run_task(tmp_path / "out", *SYNTHETIC_CALIBRATION, "calibration.target=80")
+        _run_task(tmp_path / "out", *SYNTHETIC_CALIBRATION, f"calibration.data={repose_target(tmp_path, 80.0)}")
     assert "error" in json.loads((tmp_path / "out" / "calibration.json").read_text())
 
 

@@ -85,6 +85,16 @@ def _calibration(cfg, option):
     factors_from_config(section["factors"], section["use"])
 
 
+def _fidelities(cfg):
+    """Each heap size is a set of the scene's own parameters with a positive relative cost; the last is the full one."""
+    levels = OmegaConf.to_container(cfg.calibration.fidelities, resolve=True)
+    known = load_scene(cfg.scene.name).defaults()
+    for label, level in levels.items():
+        assert set(level) <= {"scene", "cost"} and float(level.get("cost", 1.0)) > 0, label
+        assert set(level.get("scene") or {}) <= set(known), label
+    assert float(list(levels.values())[-1].get("cost", 1.0)) == 1.0
+
+
 def _launcher(cfg, option):
     target = cfg.hydra.launcher._target_
     assert target.startswith("hydra_plugins.")
@@ -111,12 +121,14 @@ GROUPS: dict[str, tuple[Callable[[str], list[str]], Callable]] = {
     "sizes": (None, _sizes),
     "extension": (lambda o: [f"+extension={o}"], _extension),
     "task": (lambda o: [f"task={o}"], _task),
-    "calibration": (lambda o: ["task=calibrate", f"calibration={o}"] + (["calibration.data_file=m.csv"] if o == "multi" else []),
+    "calibration": (lambda o: ["task=calibrate", f"calibration={o}"] + (["calibration.data=m.yaml"] if o == "multi" else []),
                     _calibration),
     "calibration/factors": (lambda o: ["task=calibrate", f"calibration/factors={o}"],
                             lambda cfg, o: factors_from_config(OmegaConf.to_container(cfg.calibration.factors))),
     "calibration/shared": (lambda o: ["task=calibrate", f"calibration/shared@calibration={o}"],
                            lambda cfg, o: _calibration(cfg, cfg.calibration.name)),
+    "calibration/fidelities": (lambda o: ["task=calibrate", "calibration=bayes", "+scene=repose",
+                                          f"calibration/fidelities={o}"], lambda cfg, o: _fidelities(cfg)),
     "hydra/launcher": (lambda o: [f"hydra/launcher={o}"], _launcher),
 }
 OPTIONAL_LAUNCHERS = {"ray_cluster": ("hydra_plugins.hydra_ray_launcher", "ray")}

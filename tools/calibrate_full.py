@@ -146,7 +146,7 @@ def markdown(summary: dict) -> str:
 def plot(summary: dict, path: Path) -> None:
     from matplotlib.figure import Figure
 
-    from fjfsim.calibration.report import fit_title
+    from fjfsim.calibration.figures import fit_title
 
     rows = summary["strategies"]
     fig = Figure(figsize=(9, 3.8), layout="constrained")

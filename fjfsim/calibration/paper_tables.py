@@ -14,7 +14,6 @@ import pathlib
 
 import numpy as np
 
-from fjfsim.io.commented_csv import read_commented_csv
 from fjfsim.io.jsonable import json_ready
 from fjfsim.shipped import paper_reported, paper_table
 from fjfsim.calibration.analysis import (
@@ -503,7 +502,7 @@ def _markdown(results: dict) -> str:
 def _plot_main_effects(effects: dict[str, float], output_dir: pathlib.Path) -> pathlib.Path:
     from matplotlib.figure import Figure
 
-    from fjfsim.calibration.report import fit_title
+    from fjfsim.calibration.figures import fit_title
 
     fig = Figure(figsize=(6, 3.5), layout="constrained")
     ax = fig.add_subplot()
@@ -521,7 +520,7 @@ def _plot_main_effects(effects: dict[str, float], output_dir: pathlib.Path) -> p
 def _plot_response_surface(data: dict, target: float, output_dir: pathlib.Path) -> list[pathlib.Path]:
     from matplotlib.figure import Figure
 
-    from fjfsim.calibration.report import fit_title
+    from fjfsim.calibration.figures import fit_title
 
     surface, space = data["surface"], data["space"]
     coded_axis = np.linspace(-1.68, 1.68, 61)

@@ -12,6 +12,7 @@ from pathlib import Path
 import numpy as np
 import yaml
 
+from fjfsim.calibration.figures import fit_title
 from fjfsim.calibration.paper_tables import format_number as fmt
 from fjfsim.calibration.paper_tables import markdown_anova as anova_table
 from fjfsim.calibration.paper_tables import markdown_table as table
@@ -381,24 +382,6 @@ def _figures(result: dict, output_dir: Path) -> list[Path]:
     if "relevance" in ident:
         out.append(_what_the_data_determine(result, output_dir))
     return out
-
-
-def fit_title(target, text: str, fontsize: float = 10) -> None:
-    """Set a title wrapped to the width it has: a figure's suptitle, or an axes' title."""
-    import textwrap
-
-    from matplotlib.figure import Figure
-
-    if isinstance(target, Figure):
-        width = target.get_figwidth()
-    else:
-        width = target.get_position().width * target.figure.get_figwidth()
-    chars = max(int(width * 72 / (0.6 * fontsize)), 10)
-    wrapped = "\n".join(textwrap.wrap(text, chars))
-    if isinstance(target, Figure):
-        target.suptitle(wrapped, fontsize=fontsize)
-    else:
-        target.set_title(wrapped, fontsize=fontsize)
 
 
 def _save(fig, path: Path) -> Path:
