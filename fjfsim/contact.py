@@ -356,7 +356,7 @@ HISTORY_IMPACT_SPEED = wp.constant(3)  # approach speed at first touch [m/s]; 0:
 HISTORY_RESOLUTION = wp.constant(4)  # y = (dt / t_c)^2 at the impact speed and the pair's m* [-]
 HISTORY_IMPULSE = wp.constant(5)  # normal impulse of the last step [N s]
 HISTORY_SPRING = wp.constant(6)  # C = 4/3 E* sqrt(R*) of the pair [N/m^(3/2)]
-HISTORY_DAMPER = wp.constant(7)  # D / (-beta) at the pair's m* [N s/m^(5/4)]
+HISTORY_DAMPER = wp.constant(7)  # D / (-beta sqrt(m*)) of the pair [N s/m^(5/4) kg^-1/2]
 BASE_HISTORY_SIZE = wp.constant(8)
 RESTITUTION_HISTORY_SIZE = wp.constant(3)  # with a replaced restitution sub-model: its -beta, B1, B2 at first touch
 
@@ -431,8 +431,11 @@ def assemble_contact_law(law: ContactLaw = ContactLaw()):
       at the contact point at t_n [m/s] (for the tangential and rolling parts); ``approach`` the closing
       speed along ``normal`` at t_n - dt/2 and ``approach_change`` its change over the last step;
       ``spin`` the relative angular velocity omega_i - omega_other [rad/s];
-    * ``mass_eff`` m* of the two bodies, ``share`` k_i / K_i of the parallel contacts (1 alone): the
-      contact carries the effective mass m* share;
+    * ``mass_eff`` m* of the two bodies: for a lone contact the mass they show at the contact point along the
+      normal, rotation included, 1/m* = sum over the bodies of 1/m + (r x n) . I_w^-1 (r x n) (a clump touched
+      off its centre line responds lighter than its mass: with the translational mass its dampers are
+      overcritical, and the step unstable, for the rotational modes -- what makes LIGGGHTS' clumps blow up);
+      for contacts in parallel the translational m*, of which each carries ``share`` = k_i / K_i (1 alone);
     * ``arm_i``, ``arm_j``: the contact point from each body's centre of mass [m];
     * ``active`` is 0 when the bodies are apart (the history is then reset).
     """
@@ -478,7 +481,7 @@ def assemble_contact_law(law: ContactLaw = ContactLaw()):
             h[HISTORY_RESOLUTION] = contact_resolution(young, radius_eff, mass_eff, v_in, dt)
             h[HISTORY_IMPULSE] = 0.0
             h[HISTORY_SPRING] = hertz_spring(young, radius_eff)
-            h[HISTORY_DAMPER] = damper_scale(young, radius_eff, mass_eff)
+            h[HISTORY_DAMPER] = damper_scale(young, radius_eff, 1.0)
             if wp.static(replaced):
                 z0 = restitution(pairs.restitution_parameters, pair, pairs.damping_ratio[pair], v_in)
                 b1, b2 = restitution_correction_at(z0)
@@ -498,11 +501,10 @@ def assemble_contact_law(law: ContactLaw = ContactLaw()):
             b2 = pairs.damping_b2[pair]
         m_i = mass_eff
         y = h[HISTORY_RESOLUTION]
-        damper = h[HISTORY_DAMPER]
         if share < 1.0:  # this contact carries the share k_i / K_i of the mass (parallel contacts)
             m_i = mass_eff * share
             y = y * wp.pow(share, -0.8)
-            damper = damper * wp.sqrt(share)
+        damper = h[HISTORY_DAMPER] * wp.sqrt(m_i)
         zeta_eff = corrected_damping_ratio(zeta, b1, b2, y)
         damper = damper * zeta_eff
         spring = h[HISTORY_SPRING]

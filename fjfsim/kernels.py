@@ -12,8 +12,10 @@ a body's spheres are contiguous, so every sphere pair of two bodies sits in that
 thread sees all the parallel contacts of the pair and gives each its share of the effective mass
 (:mod:`fjfsim.contact`). Forces on the other body are added atomically: on the CPU in a fixed order
 (one thread after the other); on a GPU the float additions of several threads to one body happen in
-an order that varies from run to run, so results agree to rounding, not bit for bit (Warp's
-``deterministic`` module option, :data:`DETERMINISTIC_ON_CUDA`, fixes the order at some cost).
+an order that varies from run to run, so results agree to rounding, not bit for bit. The solver's
+``deterministic`` option compiles the force kernel with Warp's deterministic atomics
+(``wp.DeterministicMode.RUN_TO_RUN``: the additions to one body are sorted by thread and summed in that
+order), which fixes it at some cost on a GPU and changes nothing on the CPU.
 """
 
 
@@ -44,14 +46,11 @@ OVERLAP_REPORTED = wp.constant(0.05)
 CONTACT_MARGIN_FACTOR = wp.constant(1.1)
 """Pairs closer than this x dt x (largest point speed) are evaluated (a contact may start inside the step)."""
 
-DETERMINISTIC_ON_CUDA = False
-"""Compile the force kernel with Warp's deterministic atomics on CUDA devices (fixed summation order)."""
-
 # diagnostics slots (float array), running maxima since the last check
 DIAG_OVERLAP = wp.constant(0)  # largest overlap / smaller radius [-]
 DIAG_NONFINITE = wp.constant(1)  # 1 if a body's state became NaN or infinite
 DIAG_SPEED = wp.constant(2)  # largest body speed or spin surface speed [m/s]
-DIAG_GROUP_OVERFLOW = wp.constant(3)  # contacts of bodies that touched more than GROUP_CAPACITY at once
+DIAG_GROUP_OVERFLOW = wp.constant(3)  # most contacts one body had beyond GROUP_CAPACITY (counted as alone)
 N_DIAGNOSTICS = 4
 
 
@@ -285,6 +284,15 @@ def point_velocity(v: wp.vec3, w: wp.vec3, dv: wp.vec3, dw: wp.vec3, arm: wp.vec
 
 
 @wp.func
+def inverse_mass_at(mass: float, inertia: wp.vec3, q: wp.quat, arm: wp.vec3, n: wp.vec3):
+    """1/m + (r x n) . I_w^-1 (r x n): the inverse of the mass a body shows at lever ``arm`` along ``n`` [1/kg]."""
+    c = wp.cross(arm, n)
+    if inertia[0] == inertia[1] and inertia[1] == inertia[2]:
+        return 1.0 / mass + wp.dot(c, c) / inertia[0]
+    return 1.0 / mass + wp.dot(c, world_inverse_inertia_times(q, inertia, c))
+
+
+@wp.func
 def deepest_overlap(overlap: float, approach: float, approach_change: float, dt: float):
     """Largest overlap the kick t -+ dt/2 sees: max(delta_-, delta, delta_+) (sizes the parallel-contact share)."""
     return wp.max(overlap + 0.5 * dt * wp.max(approach + approach_change, -approach), overlap)
@@ -297,11 +305,14 @@ def deepest_overlap(overlap: float, approach: float, approach_change: float, dt:
 _force_kernels: dict = {}
 
 
-def force_kernel(law: ContactLaw, parallel: bool, device=None):
-    """The per-body contact-force kernel of ``law``; ``parallel`` compiles the parallel-contact share in (models
-    with clumps). The slot functions are captured at code generation (``wp.static``), so the base law's kernel
-    contains no extension code. Cached per (law, parallel)."""
-    key = (law, bool(parallel))
+def force_kernel(law: ContactLaw, parallel: bool, deterministic: bool = False):
+    """The per-body contact-force kernel of ``law``; ``parallel`` compiles in the effective mass a contact carries
+    (models with clumps): the parallel-contact share, and for a lone contact the mass its bodies show at the contact
+    point with their rotation; without it every contact has the translational m* (as codes without the
+    correction). ``deterministic``: Warp's deterministic atomics (module docstring). The slot functions are
+    captured at code generation (``wp.static``), so the base law's kernel contains no extension code. Cached per
+    (law, parallel, deterministic)."""
+    key = (law, bool(parallel), bool(deterministic))
     if key in _force_kernels:
         return _force_kernels[key]
     contact = assemble_contact_law(law)
@@ -316,7 +327,7 @@ def force_kernel(law: ContactLaw, parallel: bool, device=None):
                     normal: wp.vec3):
         """k_i / K_i with K_i = sum_j k_j (n_i . n_j)^2 over the recorded contacts of body b with ``other``."""
         total = float(0.0)
-        for g in range(n_group):
+        for g in range(wp.min(n_group, wp.static(GROUP_CAPACITY))):
             if group_other[b, g] == other:
                 c = wp.dot(normal, group_normal[b, g])
                 total += group_stiffness[b, g] * c * c
@@ -328,20 +339,24 @@ def force_kernel(law: ContactLaw, parallel: bool, device=None):
     def record(group_other: wp.array2d(dtype=int), group_stiffness: wp.array2d(dtype=float),
                group_normal: wp.array2d(dtype=wp.vec3), diagnostics: wp.array(dtype=float), b: int, n_group: int,
                other: int, kn: float, normal: wp.vec3):
+        """Append a touching contact to body b's group table; past its capacity only the count grows."""
         if n_group < wp.static(GROUP_CAPACITY):
             group_other[b, n_group] = other
             group_stiffness[b, n_group] = kn
             group_normal[b, n_group] = normal
-            return n_group + 1
-        wp.atomic_add(diagnostics, DIAG_GROUP_OVERFLOW, 1.0)
-        return n_group
+        else:
+            wp.atomic_max(diagnostics, DIAG_GROUP_OVERFLOW, float(n_group + 1 - wp.static(GROUP_CAPACITY)))
+        return n_group + 1
 
-    @wp.kernel(module="unique")
+    options = {"deterministic": wp.DeterministicMode.RUN_TO_RUN} if deterministic else None
+
+    @wp.kernel(module="unique", module_options=options)
     def body_forces(
         params: StepParameters,
         # Model
         pairs: PairParameters,
         body_mass: wp.array(dtype=float),
+        body_inertia: wp.array(dtype=wp.vec3),
         body_material: wp.array(dtype=int),
         body_sphere_start: wp.array(dtype=int),
         body_sphere_count: wp.array(dtype=int),
@@ -355,6 +370,7 @@ def force_kernel(law: ContactLaw, parallel: bool, device=None):
         wall_material: wp.array(dtype=int),
         # State in
         body_position_in: wp.array(dtype=wp.vec3),
+        body_orientation_in: wp.array(dtype=wp.quat),
         body_velocity_in: wp.array(dtype=wp.vec3),
         body_angular_velocity_in: wp.array(dtype=wp.vec3),
         body_velocity_change_in: wp.array(dtype=wp.vec3),
@@ -406,6 +422,8 @@ def force_kernel(law: ContactLaw, parallel: bool, device=None):
         dvb = body_velocity_change_in[b]
         dwb = body_angular_velocity_change_in[b]
         mb = body_mass[b]
+        ib = body_inertia[b]
+        qb = body_orientation_in[b]
         row = body_material[b] * pairs.n_materials
         s0 = body_sphere_start[b]
         s1 = s0 + body_sphere_count[b]
@@ -561,8 +579,15 @@ def force_kernel(law: ContactLaw, parallel: bool, device=None):
                     if deepest > 0.0:
                         kn = 2.0 * pairs.young_eff[row + body_material[bj]] * wp.sqrt(radius_eff * deepest)
                         share = group_share(group_other, group_stiffness, group_normal, b, n_group, bj, kn, n)
+                # a lone contact: the mass the two bodies show at the contact point, rotation included; contacts in
+                # parallel share the translational one (together they hold the rotation the lone one would let go)
+                mass_eff = mb * mj / (mb + mj)
+                if wp.static(parallel):  # (a sphere's r x n is zero: models without clumps need none of this)
+                    if share >= 1.0:
+                        mass_eff = 1.0 / (inverse_mass_at(mb, ib, qb, arm_i, n)
+                                          + inverse_mass_at(mj, body_inertia[bj], body_orientation_in[bj], arm_j, n))
                 f, tq, res_i, res_j, h, active = contact(
-                    pairs, row + body_material[bj], radius_eff, mb * mj / (mb + mj), share, overlap, n,
+                    pairs, row + body_material[bj], radius_eff, mass_eff, share, overlap, n,
                     w_half + 0.5 * w_change, approach, approach_change,
                     (wb + 0.5 * dwb) - (wj + 0.5 * dwj), arm_i, arm_j, pair_history[s, k], dt)
                 pair_history[s, k] = h
@@ -594,8 +619,12 @@ def force_kernel(law: ContactLaw, parallel: bool, device=None):
                     if deepest > 0.0:
                         kn = 2.0 * pairs.young_eff[row + wall_material[w]] * wp.sqrt(r * deepest)
                         share = group_share(group_other, group_stiffness, group_normal, b, n_group, -1 - w, kn, -n)
+                mass_eff = mb
+                if wp.static(parallel):
+                    if share >= 1.0:
+                        mass_eff = 1.0 / inverse_mass_at(mb, ib, qb, arm, n)
                 f, tq, res_i, res_j, h, active = contact(
-                    pairs, row + wall_material[w], r, mb, share, overlap, n, w_half + 0.5 * dvi, approach,
+                    pairs, row + wall_material[w], r, mass_eff, share, overlap, n, w_half + 0.5 * dvi, approach,
                     approach_change, wb + 0.5 * dwb - wall_angular_velocity[w], arm, wp.vec3(0.0), hit_history[s, m],
                     dt)
                 wall_slot_wall[s, m] = w

@@ -21,12 +21,15 @@ from .model import Control, Model, State
 
 
 class Solver:
-    """Steps a :class:`Model`'s states with gravity [m/s^2]; ``max_wall_contacts`` per sphere at once."""
+    """Steps a :class:`Model`'s states with gravity [m/s^2]; ``max_wall_contacts`` per sphere at once;
+    ``parallel_contact_damping=False`` drops the parallel-contact share (as codes without it), ``deterministic``
+    makes the force summation order fixed on a GPU too (:mod:`fjfsim.kernels`)."""
 
     def __init__(self, model: Model, gravity=(0.0, 0.0, -9.81), max_wall_contacts: int = 4,
-                 parallel_contact_damping: bool = True):
+                 parallel_contact_damping: bool = True, deterministic: bool = False):
         self.model = model
         self.parallel_contact_damping = bool(parallel_contact_damping)
+        self.deterministic = bool(deterministic)
         self.device = model.device
         self.gravity = np.asarray(gravity, dtype=float)
         if self.gravity.shape != (3,) or not np.isfinite(self.gravity).all():
@@ -73,11 +76,11 @@ class Solver:
         p = self._params(dt, control.wall_speed())
         nb, si, so, c = m.n_live, state_in, state_out, contacts
         rec = lambda kernel, dim, inputs: wp.launch(kernel, dim=dim, inputs=inputs, device=d, record_cmd=True)
-        forces = rec(K.force_kernel(m.contact_law, multisphere), nb, [
-            p, m.pairs, m.body_mass, m.body_material, m.body_sphere_start, m.body_sphere_count, m.body_active,
-            m.sphere_body, m.sphere_radius, m.triangle_v0, m.triangle_v1, m.triangle_v2, m.triangle_wall,
+        forces = rec(K.force_kernel(m.contact_law, multisphere, self.deterministic), nb, [
+            p, m.pairs, m.body_mass, m.body_inertia, m.body_material, m.body_sphere_start, m.body_sphere_count,
+            m.body_active, m.sphere_body, m.sphere_radius, m.triangle_v0, m.triangle_v1, m.triangle_v2, m.triangle_wall,
             m.wall_material,
-            si.body_position, si.body_velocity, si.body_angular_velocity, si.body_velocity_change,
+            si.body_position, si.body_orientation, si.body_velocity, si.body_angular_velocity, si.body_velocity_change,
             si.body_angular_velocity_change, si.sphere_position, si.wall_position, si.wall_orientation,
             si.max_point_speed,
             control.wall_velocity, control.wall_angular_velocity,

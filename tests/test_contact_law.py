@@ -117,7 +117,7 @@ def test_warp_law_matches_numpy_reference_sticking_and_sliding():
     hist[:, HISTORY_RESOLUTION] = 0.0
     hist[:, HISTORY_IMPULSE] = impulse
     hist[:, HISTORY_SPRING] = 4.0 / 3.0 * E * np.sqrt(radius)  # kept from the first touch
-    hist[:, HISTORY_DAMPER] = DAMPING_FACTOR * np.sqrt(2.0 * E * np.sqrt(radius) * mass)
+    hist[:, HISTORY_DAMPER] = DAMPING_FACTOR * np.sqrt(2.0 * E * np.sqrt(radius))  # per sqrt(m*)
     args = np.column_stack([radius, mass, overlap, approach, change, np.full(n, dt)])
     force, hist_out = wp.zeros(n, dtype=wp.vec3), wp.zeros(n, dtype=HIST)
     wp.launch(evaluate_contact, n, inputs=[single_pair(E, G, e, mu), wp.array(args, dtype=float),

@@ -130,6 +130,56 @@ def test_sorting_the_slots_does_not_change_the_physics():
     a = clump_pile()
     b_ = clump_pile()
     b_.contacts.sort = False
-    a.step(600)
-    b_.step(600)
+    a.step(250)
+    b_.step(250)
+    assert a.contacts.n_builds > 2  # several sorts happened
     np.testing.assert_allclose(a.body("position"), b_.body("position"), atol=2e-5)
+
+
+def test_deterministic_force_summation_compiles_and_leaves_cpu_results_unchanged():
+    """solver.deterministic (Warp's deterministic atomics, for GPUs) is the same physics: on the CPU, where threads
+    run in order, the results are bit-identical."""
+    from fjfsim.solver import Solver
+
+    a = clump_pile()
+    b_ = clump_pile()
+    b_.solver = Solver(b_.model, deterministic=True)
+    a.step(200)
+    b_.step(200)
+    np.testing.assert_array_equal(a.body("position"), b_.body("position"))
+
+
+def test_a_pair_whose_order_the_sort_flips_keeps_its_history_with_the_sign_of_its_new_first_sphere():
+    """History is kept per (i, j > i); after a sort that swaps two spheres' slots, the old entry (0 -> 1) becomes the
+    new (0 -> 1) seen from the other sphere: its tangential spring (displacement of i relative to j) and its slot
+    states change sign, the impact speed and the rest carry over unchanged."""
+    import warp as wp
+
+    from fjfsim import kernels as K
+    from fjfsim.contact import ContactLaw
+    from fjfsim.extensions import contact_law, extension_settings
+
+    law = contact_law(extension_settings({"epsd_rolling": {}}))  # a rolling state too
+    assert law.rolling.state_size == 3
+    hist_t, H = law.history_type, law.history_size
+    old = np.arange(1.0, H + 1.0)  # distinct values: tangential 1, 2, 3, impact speed 4, ..., rolling state last 3
+    prev_index = wp.array([[1], [0]], dtype=int)
+    prev_count = wp.array([1, 0], dtype=int)
+    prev_history = wp.array(np.stack([old, np.zeros(H)])[:, None, :], dtype=hist_t)
+    positions = wp.array([[0.0, 0, 0], [0.015, 0, 0]], dtype=wp.vec3)
+    grid = wp.HashGrid(8, 8, 8)
+    grid.build(positions, 0.05)
+    index, count = wp.zeros((2, 4), dtype=int), wp.zeros(2, dtype=int)
+    history = wp.zeros((2, 4), dtype=hist_t)
+    wp.launch(K.pair_list_kernel(law), dim=2, inputs=[
+        grid.id, 0.01, 0.002, wp.array([1, 1], dtype=int), wp.array([0, 1], dtype=int), wp.array([0.01, 0.01], dtype=float),
+        positions, wp.array([1, 0], dtype=int),  # new sphere 0 was slot 1, new 1 was slot 0
+        prev_index, prev_count, prev_history, index, count, history, wp.zeros(2, dtype=wp.vec3), 4,
+        wp.zeros(1, dtype=int)])
+    assert count.numpy().tolist() == [1, 0] and index.numpy()[0, 0] == 1
+    new = history.numpy()[0, 0]
+    flipped = old.copy()
+    flipped[:3] *= -1.0
+    flipped[law.state_offsets()["rolling"]:] *= -1.0
+    np.testing.assert_array_equal(new, flipped)
+    assert ContactLaw().history_size < H

@@ -2,8 +2,9 @@
 
 Two studies:
 
-``restitution``: measured coefficient of restitution of a normal FJF-steel
-impact (1 m/s, R = 10 mm) against the input e, per Rayleigh fraction.
+``restitution``: measured coefficient of restitution of normal impacts at 1 m/s (R = 10 mm): FJF on
+steel and FJF on FJF, a sphere and a flat three-sphere clump landing on three contacts at once, at
+four contact phases (initial gaps), against the input e, per Rayleigh fraction: the worst error.
 
 ``column``: a settled column of jujube clumps (5 spheres each) in a steel box,
 the case where LIGGGHTS blew up at 22 % (clumps spinning up about their long
@@ -12,7 +13,7 @@ axis and whether the run stayed finite, per fraction, with the parallel-contact
 damping correction on and off.
 
     python tools/timestep_study.py restitution
-    python tools/timestep_study.py column --n 2000 --fractions 0.11 0.22 0.3 0.4 --json
+    python tools/timestep_study.py column --n 2000 --fractions 0.11 0.22 0.3 0.4 --correction on --json
 """
 
 from __future__ import annotations
@@ -30,17 +31,27 @@ def restitution_row(fraction: float, e: float) -> dict:
     import warp as wp
 
     wp.config.quiet = True
-    sys.path.insert(0, "plugins")
     from fjfsim.materials import ContactPair, paper_calibrated_materials
-    from fjfsim.scenes import RunContext
-    from fjfsim_scenes.impact import ImpactScene
+    from fjfsim.scenes import RunContext, load_scene
 
     mats = paper_calibrated_materials()
-    mats.set_pair("fjf", "steel", ContactPair("fjf_steel", e, 0.3, 0.0))
-    r = ImpactScene({"target": "wall", "impact_speed_m_s": 1.0, "radius_m": 0.01}, RunContext(mats, rayleigh_fraction=fraction)).run()
-    m = r.measurement
-    return {"rayleigh_fraction": fraction, "restitution_input": e, "restitution_measured": m["restitution_measured"],
-            "error_pct": 100 * (m["restitution_measured"] / e - 1), "steps_in_contact": m["steps_in_contact"]}
+    for a, b in (("fjf", "steel"), ("fjf", "fjf")):
+        old = mats.pair(a, b)
+        mats.set_pair(a, b, ContactPair(old.name, e, old.static_friction, old.rolling_friction))
+    errors, steps = [], []
+    for target in ("wall", "sphere"):
+        for particle in ("sphere", "triplet"):
+            for gap in (0.013, 0.039, 0.064, 0.09):
+                r = load_scene("impact")({"target": target, "particle": particle, "impact_speed_m_s": 1.0,
+                                          "radius_m": 0.01, "gap_fraction": gap},
+                                         RunContext(mats, rayleigh_fraction=fraction)).run()
+                m = r.measurement
+                errors.append(100 * (m["restitution_measured"] / e - 1))
+                steps.append(m["steps_in_contact"])
+    worst = max(errors, key=abs)
+    return {"rayleigh_fraction": fraction, "restitution_input": e, "worst_error_pct": worst,
+            "mean_error_pct": float(np.mean(errors)), "steps_in_contact": f"{min(steps)}-{max(steps)}",
+            "cases": len(errors)}
 
 
 def column_row(args) -> dict:
@@ -100,12 +111,16 @@ def main(argv=None):
     ap.add_argument("--settle", type=float, default=2.0)
     ap.add_argument("--watch", type=float, default=1.0)
     ap.add_argument("--jobs", type=int, default=2)
+    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--correction", choices=["both", "on", "off"], default="both",
+                    help="column: with the parallel-contact share, without it, or both")
     ap.add_argument("--json", action="store_true")
     a = ap.parse_args(argv)
     if a.study == "restitution":
-        rows = [restitution_row(f, e) for f in a.fractions for e in (0.1, 0.25, 0.5, 0.9)]
+        rows = [restitution_row(f, e) for f in a.fractions for e in (0.05, 0.1, 0.25, 0.5, 0.75, 0.95)]
     else:
-        jobs = [(f, c, a.n, a.settle, a.watch, 0) for f in a.fractions for c in (True, False)]
+        corrections = (True, False) if a.correction == "both" else (a.correction == "on",)
+        jobs = [(f, c, a.n, a.settle, a.watch, a.seed) for f in a.fractions for c in corrections]
         with mp.get_context("spawn").Pool(a.jobs) as pool:
             rows = pool.map(column_row, jobs)
     for row in rows:

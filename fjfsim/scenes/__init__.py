@@ -72,7 +72,8 @@ class RunContext:
         if skin_fraction is not None and model.max_radius > 0:
             options["skin"] = float(skin_fraction) * model.max_radius
         solver = Solver(model, gravity=gravity, parallel_contact_damping=options.pop("parallel_contact_damping", True),
-                        max_wall_contacts=options.get("max_wall_contacts", 4))
+                        max_wall_contacts=options.get("max_wall_contacts", 4),
+                        deterministic=options.pop("deterministic", False))
         options.pop("max_wall_contacts", None)
         self.simulation = Simulation(model, dt, solver=solver, max_speed=self.max_speed_m_s, **options)
         self._last_frame, self._meshes_logged = -math.inf, False
