@@ -9,7 +9,7 @@ from pathlib import Path
 import pytest
 import yaml
 
-from fjfsim.diagnosis.data import DataError, check_conditions, load_dataset, scene_observables
+from fjfsim.measured import DataError, check_conditions, load_dataset, scene_observables
 from fjfsim.materials import materials_from_config
 
 ROOT = Path(__file__).resolve().parents[1]

@@ -12,7 +12,7 @@ from fjfsim.calibration.store import ResultStore
 from fjfsim.diagnosis import ConditionRunner, DiagnosisSettings, diagnose
 from fjfsim.diagnosis import statistics as st
 from fjfsim.diagnosis.candidates import Candidate, ResponseTable, fit
-from fjfsim.diagnosis.data import Dataset, MeasuredCondition
+from fjfsim.measured import Dataset, MeasuredCondition
 from fjfsim.extensions import load_extension
 
 BASE = {"fjf": {"density": 807.87, "poisson": 0.248, "shear_modulus": 4.65e5},

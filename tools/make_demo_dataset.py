@@ -18,7 +18,7 @@ from pathlib import Path
 import yaml
 
 from fjfsim.calibration.store import ResultStore
-from fjfsim.diagnosis.data import dataset_to_mapping
+from fjfsim.measured import dataset_to_mapping
 from fjfsim.diagnosis.simulations import ConditionRunner
 from fjfsim.diagnosis.synthetic import DEMO_CONDITIONS, hidden_candidate, shipped_material, synthetic_dataset
 

@@ -1,6 +1,6 @@
 # @package _global_
 # Diagnose the model against measured data: what it gets wrong, which model extension explains it, the gain.
-#   fjfsim task=diagnose data=<file.yaml|file.csv>     (format: fjfsim/diagnosis/data.py, README "Diagnosis")
+#   fjfsim task=diagnose data=<file.yaml|file.csv>     (format: fjfsim/measured.py, docs/diagnosis.md)
 #   fjfsim task=diagnose data=demo_synthetic           (shipped synthetic demonstration, ~2 min on 2 cores)
 # Writes diagnosis.json, diagnosis.md and PNG plots into Hydra's run dir.
 task:

@@ -16,7 +16,7 @@ import numpy as np
 from fjfsim.extensions import load_extension
 
 from .candidates import Candidate
-from .data import Dataset, MeasuredCondition, scene_config
+from fjfsim.measured import Dataset, MeasuredCondition, scene_config
 from .simulations import ConditionRunner
 
 

@@ -41,7 +41,7 @@ from fjfsim.materials import check_count, materials_from_config
 
 from . import statistics as st
 from .candidates import Candidate, ResponseTable, candidates_for, fit, is_neutral
-from .data import Dataset, check_conditions, scene_config, scene_observables
+from fjfsim.measured import Dataset, check_conditions, scene_config, scene_observables
 from .simulations import ConditionRunner
 
 

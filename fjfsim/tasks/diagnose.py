@@ -12,7 +12,6 @@ simulation.
 from __future__ import annotations
 
 import sys
-from importlib.resources import files
 from pathlib import Path
 
 from hydra.core.hydra_config import HydraConfig
@@ -26,12 +25,6 @@ from ..extensions import material_of_config
 from ..materials import ParameterError, check_count
 
 
-def shipped_data(name: str) -> Path | None:
-    """The shipped measured-data file ``fjfsim/data/measured/<name>.yaml``, if there is one."""
-    path = files("fjfsim.data") / "measured" / f"{name}.yaml"
-    return Path(str(path)) if path.is_file() else None
-
-
 def run(cfg):
     c = OmegaConf.to_container(cfg.diagnosis, resolve=True)
     out = Path(HydraConfig.get().runtime.output_dir)
@@ -40,10 +33,7 @@ def run(cfg):
         if OmegaConf.is_missing(cfg, "data"):
             raise DataError("no measured data; add data=<file.yaml|file.csv> (shipped: data=demo_synthetic, "
                             "data=paper_repose)")
-        path = Path(str(cfg.data))
-        if not path.exists() and shipped_data(str(cfg.data)) is not None:
-            path = shipped_data(str(cfg.data))
-        dataset = load_dataset(path)
+        dataset = load_dataset(str(cfg.data))
         settings = settings_from_mapping(c)
         material = material_of_config(cfg)
         check_inputs(dataset, material, settings)
