@@ -1,7 +1,9 @@
 """Measured-data files for the diagnosis: the shipped ones load, and every kind of bad row is refused
 with a message naming the row, before any simulation."""
 
+import csv
 import json
+import time
 import subprocess
 import sys
 from pathlib import Path
@@ -24,12 +26,19 @@ def write(tmp_path, rows, **top) -> Path:
     return path
 
 
-def test_shipped_paper_measurement_is_the_29_85_degree_angle_of_repose_with_its_assumed_sd_said():
-    data = load_dataset(MEASURED / "paper_repose.yaml")
+def test_shipped_paper_data_is_the_29_85_degree_angle_with_its_sd_labelled_assumed_and_the_flow_errors_without_values():
+    data = load_dataset("paper")
     (row,) = data.rows
-    assert (row.scene, row.observable, row.mean, row.n) == ("repose", "angle_of_repose_deg", 29.85, 3)
-    assert not data.synthetic and "assumed" in row.notes.lower()
-    assert "does NOT report the SD" in (MEASURED / "paper_repose.yaml").read_text()
+    reported = {r["quantity"]: float(r["value"]) for r in csv.DictReader(
+        line for line in (ROOT / "fjfsim" / "data" / "paper" / "reported_results.csv").open() if not line.startswith("#"))}
+    assert (row.scene, row.observable, row.mean, row.n) == ("repose", "angle_of_repose_deg",
+                                                            reported["physical_angle_of_repose"], 3)
+    assert not data.synthetic and row.sd_assumed and "assumed" in row.notes.lower()
+    assert "does NOT report the SD" in (MEASURED / "paper.yaml").read_text()
+    errors = {(e.statistic, e.conditions.get("incline_deg")): e.relative_error_pct for e in data.reported_errors}
+    assert errors == {("mean_absolute", None): reported["flow_rate_mean_abs_error"],
+                      ("at_condition", 15): reported["flow_rate_max_error"],
+                      ("at_condition", 20): reported["flow_rate_min_error"]}
 
 
 def test_shipped_demo_dataset_is_labelled_synthetic_with_its_hidden_effect_and_recipe():
@@ -86,13 +95,59 @@ def test_invalid_csv_row_names_its_line(tmp_path):
         load_dataset(path)
 
 
-def test_duplicate_condition_and_empty_files_are_refused(tmp_path):
+@pytest.mark.parametrize("first, second", [
+    ({"conditions": {"incline_deg": 25}}, {"conditions": {"incline_deg": 25.0}}),      # YAML 1 and 1.0
+    ({"conditions": {"incline_deg": 25.0, "radius_m": 0.01}}, {"conditions": {"incline_deg": 25.0}}),  # a default given, and left out
+    ({"conditions": {"incline_deg": 25.0}}, {"conditions": {}, "scene.incline_deg": "25"}),  # a number as a string
+])
+def test_one_condition_written_two_ways_is_a_duplicate(tmp_path, first, second):
     with pytest.raises(DataError, match="same observable at the same condition"):
-        load_dataset(write(tmp_path, [GOOD_ROW, dict(GOOD_ROW, name="again")]))
+        load_dataset(write(tmp_path, [GOOD_ROW | first, GOOD_ROW | {"name": "again"} | second]))
+
+
+def test_empty_and_missing_files_are_refused(tmp_path):
     with pytest.raises(DataError, match="non-empty list"):
         load_dataset(write(tmp_path, []))
     with pytest.raises(DataError, match="cannot be read"):
         load_dataset(tmp_path / "missing.yaml")
+
+
+BOMB = "".join(["synthetic: true\nhidden_effect:\n  a: &a [x, x, x, x, x, x, x, x, x]\n"] + [
+    f"  {x}: &{x} [{', '.join([f'*{w}'] * 9)}]\n" for w, x in zip("abcdefgh", "bcdefghi")])
+"""Nine nested aliases of nine: 9^9 (387 million) elements that PyYAML builds as shared references,
+but that printing or stringifying a field holding them expands (a MemoryError after 71 s)."""
+
+
+@pytest.mark.parametrize("field", ["mean", "scene", "provenance", "conditions", "row"])
+def test_a_yaml_alias_bomb_is_refused_at_once_with_a_short_message(tmp_path, field):
+    row = {k: v for k, v in GOOD_ROW.items() if k != "conditions"}
+    lines = [f"    {k}: {'*i' if k == field else json.dumps(v)}" for k, v in row.items()]
+    if field == "conditions":
+        lines.append("    conditions: {incline_deg: *i}")
+    body = "measurements:\n  - *i\n" if field == "row" else "measurements:\n  -\n" + "\n".join(lines) + "\n"
+    path = tmp_path / "bomb.yaml"
+    path.write_text(BOMB + body)
+    start = time.perf_counter()
+    with pytest.raises(DataError) as err:
+        load_dataset(path)
+    assert time.perf_counter() - start < 5.0 and len(str(err.value)) < 600, str(err.value)[:600]
+
+
+def test_a_file_over_the_size_limit_is_refused_before_it_is_parsed(tmp_path, monkeypatch):
+    import fjfsim.measured as measured
+
+    monkeypatch.setattr(measured, "MAX_FILE_BYTES", 100)
+    path = write(tmp_path, [GOOD_ROW])
+    with pytest.raises(DataError, match="the limit is"):
+        load_dataset(path)
+
+
+def test_a_hidden_effect_is_allowed_only_in_a_synthetic_file_and_never_kept(tmp_path):
+    with pytest.raises(DataError, match="only allowed in a synthetic file"):
+        load_dataset(write(tmp_path, [GOOD_ROW], hidden_effect="cohesion"))
+    one = load_dataset(write(tmp_path, [GOOD_ROW], synthetic=True, hidden_effect={"extension": "cohesion"}))
+    other = load_dataset(write(tmp_path, [GOOD_ROW], synthetic=True, hidden_effect="kinetic_friction"))
+    assert one == other and "cohesion" not in repr(one)
 
 
 def test_a_condition_outside_the_scene_range_is_refused_by_the_scene_before_any_run(tmp_path):

@@ -1,6 +1,6 @@
 """``task=diagnose``: diagnose the model against measured data (:mod:`fjfsim.diagnosis`).
 
-    fjfsim task=diagnose data=<file.yaml|file.csv>        # or a shipped one: data=demo_synthetic, data=paper_repose
+    fjfsim task=diagnose data=<file.yaml|file.csv>        # or a shipped one: data=demo_synthetic, data=paper
     fjfsim task=diagnose data=my.yaml material=my_material +extension=cohesion   # diagnose an extended model
 
 The base model is ``material`` (with any ``+extension=...`` switched on); every condition is its
@@ -32,7 +32,7 @@ def run(cfg):
     try:
         if OmegaConf.is_missing(cfg, "data"):
             raise DataError("no measured data; add data=<file.yaml|file.csv> (shipped: data=demo_synthetic, "
-                            "data=paper_repose)")
+                            "data=paper)")
         dataset = load_dataset(str(cfg.data))
         settings = settings_from_mapping(c)
         material = material_of_config(cfg)
