@@ -9,9 +9,11 @@ that mechanism, so a third-party package adds a scene without touching fjfsim.
 
 from __future__ import annotations
 
+import copy
 import math
 from abc import ABC, abstractmethod
 from dataclasses import dataclass, field
+from functools import lru_cache
 from importlib.metadata import entry_points
 from pathlib import Path
 
@@ -108,6 +110,10 @@ class Scene(ABC):
     name: str = "scene"
     observables: dict[str, str] = {}
     """Numeric results keys a measurement may compare with, and their units (``{"angle_of_repose_deg": "deg"}``)."""
+    conditions: dict[str, tuple[float, float]] = {}
+    """Condition variables a lab varies in this test and their practical range (SI, within what ``validate``
+    allows), e.g. ``{"incline_deg": (15.0, 35.0)}``: where a diagnosis looks for a measurement that would
+    tell two explanations apart."""
 
     def __init__(self, params: dict, context: RunContext):
         self.params = dict(params)
@@ -130,7 +136,13 @@ def available_scenes() -> dict[str, object]:
 def scene_config(name: str) -> dict:
     """The shipped config ``scene/<name>.yaml`` of a scene (the defaults a run starts from), without its
     ``name``, from the config modules registered under ``fjfsim.configs``; KeyError if none has it.
-    Read with OmegaConf, as Hydra reads it (``4.65e5`` is a number, not a string)."""
+    Read with OmegaConf, as Hydra reads it (``4.65e5`` is a number, not a string); read once per process
+    (a fresh copy each call)."""
+    return copy.deepcopy(_read_scene_config(name))
+
+
+@lru_cache(maxsize=None)
+def _read_scene_config(name: str) -> dict:
     from importlib.resources import files
 
     from omegaconf import OmegaConf

@@ -108,6 +108,7 @@ class ChuteBoxRegion:
 class GrooveScene(Scene):
     name = "groove"
     observables = {"mass_flow_rate_kg_s": "kg/s"}
+    conditions = {"incline_deg": (15.0, 35.0)}  # the paper's range
 
     def _p(self, key):
         value = self.params.get(key)

@@ -41,6 +41,7 @@ def flat_triplet(radius: float) -> shapes.ClumpShape:
 class ImpactScene(Scene):
     name = "impact"
     observables = {"restitution_measured": "-", "contact_duration_s": "s", "max_overlap_m": "m"}
+    conditions = {"impact_speed_m_s": (0.05, 5.0)}  # drop heights of 0.1 mm to 1.3 m
 
     def validate(self):
         self.params = {**scene_defaults(self.name), **self.params}

@@ -23,6 +23,7 @@ from .impact import flat_triplet
 class InclineScene(Scene):
     name = "incline"
     observables = {"acceleration_m_s2": "m/s^2", "drift_m": "m"}
+    conditions = {"incline_deg": (5.0, 45.0)}
 
     def validate(self):
         self.params = {**scene_defaults(self.name), **self.params}

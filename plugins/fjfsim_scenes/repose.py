@@ -92,6 +92,7 @@ DEFAULTS = {k: v for k, v in scene_defaults("repose").items() if k != "sizes"}
 class ReposeScene(Scene):
     name = "repose"
     observables = {"angle_of_repose_deg": "deg", "heap_height_m": "m"}
+    conditions = {"lift_speed_m_s": (0.01, 0.1)}
 
     def _p(self, key):
         value = self.params.get(key)

@@ -26,6 +26,7 @@ from ._geometry import fit_acceleration, inclined_plate
 class RollScene(Scene):
     name = "roll"
     observables = {"acceleration_m_s2": "m/s^2", "distance_m": "m"}
+    conditions = {"incline_deg": (0.0, 10.0), "initial_speed_m_s": (0.0, 1.0)}
 
     def validate(self):
         self.params = {**scene_defaults(self.name), **self.params}
