@@ -207,7 +207,8 @@ def dataset_from_mapping(doc, source: str = "<data>") -> Dataset:
     if "hidden_effect" in doc:
         _check_hidden_effect(doc["hidden_effect"], synthetic, where)
     file_provenance = _text(doc.get("provenance"), "provenance", where)
-    rows = [_row(raw, f"{where}, measurement {k}", k, file_provenance) for k, raw in enumerate(raw_rows, start=1)]
+    scenes = _scene_names()
+    rows = [_row(raw, f"{where}, measurement {k}", k, file_provenance, scenes) for k, raw in enumerate(raw_rows, start=1)]
     reported = doc.get("reported_errors") or []
     if not isinstance(reported, list) or len(reported) > MAX_ROWS:
         raise DataError(f"{where}: 'reported_errors' must be a list (of at most {MAX_ROWS}), got {brief(reported)}")
@@ -243,7 +244,7 @@ def _from_csv(text: str, path: Path) -> Dataset:
     missing = [c for c in (*REQUIRED_FIELDS, "provenance") if c not in columns]
     if missing:
         raise DataError(f"measured-data file {path}: missing column(s) {missing}; found {brief(columns)}")
-    rows = []
+    rows, scenes = [], _scene_names()
     for number, raw in enumerate(reader, start=2):
         where = f"measured-data file {path}, row {number}"
         if None in raw:
@@ -258,7 +259,7 @@ def _from_csv(text: str, path: Path) -> Dataset:
                                  "0": False}.get(row["sd_assumed"].lower(), row["sd_assumed"])
         row["conditions"] = {k[len(CONDITION_PREFIX):]: _csv_number(v) for k, v in cells.items()
                              if k.startswith(CONDITION_PREFIX) and v != ""}
-        rows.append(_row(row, where, len(rows) + 1, ""))
+        rows.append(_row(row, where, len(rows) + 1, "", scenes))
     if not rows:
         raise DataError(f"measured-data file {path} has a header but no measurements")
     return _finish(rows, str(path), name=path.stem, synthetic=False, provenance="", description="")
@@ -291,9 +292,7 @@ def _conditions(raw: dict, where: str) -> dict:
     return out
 
 
-def _row(raw, where: str, index: int, file_provenance: str) -> MeasuredCondition:
-    from fjfsim.scenes import available_scenes
-
+def _row(raw, where: str, index: int, file_provenance: str, scenes=None) -> MeasuredCondition:
     if not isinstance(raw, Mapping):
         raise DataError(f"{where}: expected a mapping of fields, got {type(raw).__name__} {brief(raw)}")
     raw = dict(raw)
@@ -306,7 +305,7 @@ def _row(raw, where: str, index: int, file_provenance: str) -> MeasuredCondition
     if missing:
         raise DataError(f"{where}: missing field(s) {missing}")
     scene = _text(raw["scene"], "scene", where)
-    scenes = available_scenes()
+    scenes = _scene_names() if scenes is None else scenes
     if scene not in scenes:
         raise DataError(f"{where}: unknown scene {brief(scene)}; registered scenes: {sorted(scenes)}")
     known = scene_observables(scene)
@@ -346,11 +345,9 @@ def _reported_error(raw, where: str, file_provenance: str) -> ReportedError:
     unknown = _names(set(raw) - allowed)
     if unknown:
         raise DataError(f"{where}: unknown field(s) {unknown}; fields: {sorted(allowed | {'conditions'})}")
-    from fjfsim.scenes import available_scenes
-
     scene = _text(raw.get("scene"), "scene", where)
     observable = _text(raw.get("observable"), "observable", where)
-    if scene not in available_scenes() or observable not in scene_observables(scene):
+    if scene not in _scene_names() or observable not in scene_observables(scene):
         raise DataError(f"{where}: {brief(scene)} is not a registered scene measuring {brief(observable)}")
     statistic = _text(raw.get("statistic"), "statistic", where)
     if statistic not in REPORTED_STATISTICS:
@@ -363,6 +360,12 @@ def _reported_error(raw, where: str, file_provenance: str) -> ReportedError:
     return ReportedError(scene, observable, statistic, error, conditions, _text(raw.get("over"), "over", where),
                          _text(raw.get("compared"), "compared", where),
                          _text(raw.get("provenance"), "provenance", where) or file_provenance)
+
+
+def _scene_names() -> set[str]:
+    from fjfsim.scenes import available_scenes
+
+    return set(available_scenes())
 
 
 def _names(keys) -> list[str]:
@@ -435,9 +438,10 @@ def check_conditions(dataset: Dataset, materials) -> None:
     from fjfsim.scenes import RunContext, load_scene
 
     context = RunContext(materials=materials)
+    classes = {scene: load_scene(scene) for scene in {r.scene for r in dataset.rows}}
     for r in dataset.rows:
         try:
-            load_scene(r.scene)({**scene_config(r.scene), **r.conditions}, context)
+            classes[r.scene]({**scene_config(r.scene), **r.conditions}, context)
         except (ValueError, KeyError, TypeError) as exc:
             raise DataError(f"measured-data file {dataset.source}, measurement {r.name!r}: {exc}") from None
 

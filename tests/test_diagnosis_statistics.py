@@ -1,46 +1,96 @@
-"""The diagnosis' statistics and fits on known numbers, and its ambiguity report on a cheap analytic
-simulator (no DEM): two causes with the same fingerprint in the data are reported as
-indistinguishable, with the measurement that separates them."""
+"""The diagnosis' statistics on hand-checkable numbers and many noise seeds, and its decisions on
+closed-form stand-ins for the scenes (tests/analytic_scenes.py, no DEM): false discoveries over many
+noise datasets, a mis-set parameter named as such, two effects found, an uninformative candidate, an
+ambiguity with its separating measurement, a synthetic file's answer never read."""
 
 import math
 
 import numpy as np
 import pytest
-from scipy import stats
+import yaml
+from scipy import integrate, stats
 
+from analytic_scenes import failing, respond
 from fjfsim.calibration.store import ResultStore
 from fjfsim.diagnosis import ConditionRunner, DiagnosisSettings, diagnose
 from fjfsim.diagnosis import statistics as st
-from fjfsim.diagnosis.candidates import Candidate, ResponseTable, fit
-from fjfsim.measured import Dataset, MeasuredCondition
-from fjfsim.extensions import load_extension
+from fjfsim.diagnosis.synthetic import ConditionTemplate, shipped_material, synthetic_dataset
+from fjfsim.diagnosis.verdict import DiagnosisFailed
+from fjfsim.measured import Dataset, MeasuredCondition, dataset_to_mapping, load_dataset
 
-BASE = {"fjf": {"density": 807.87, "poisson": 0.248, "shear_modulus": 4.65e5},
-        "steel": {"density": 7850.0, "poisson": 0.3, "shear_modulus": 7.94e10},
-        "fjf_fjf": {"restitution": 0.25, "static_friction": 0.48, "rolling_friction": 0.045},
-        "fjf_steel": {"restitution": 0.35, "static_friction": 0.309, "rolling_friction": 0.035}}
+BASE = shipped_material("paper_calibrated")
+CONDITIONS = (
+    *(ConditionTemplate(f"impact_{v:g}", "impact", "restitution_measured", 0.02, 8, {"impact_speed_m_s": v})
+      for v in (0.2, 1.0, 3.0)),
+    *(ConditionTemplate(f"incline_{a}", "incline", "acceleration_m_s2", 0.1, 8, {"incline_deg": float(a)})
+      for a in (20, 30)),
+    *(ConditionTemplate(f"roll_{a:g}", "roll", "distance_m", 0.01, 8,
+                        {"incline_deg": float(a), "initial_speed_m_s": 0.0, "duration_s": 0.6}) for a in (3.0, 5.0)),
+)
+SETTINGS = DiagnosisSettings(use=("F", "G", "H"), candidates=("cohesion", "kinetic_friction", "speed_restitution"),
+                             separation={"scenes": ["impact", "incline", "roll"]})
+QUIET = {"log": lambda *a: None}
 
+
+@pytest.fixture(scope="module")
+def runner(tmp_path_factory):
+    folder = tmp_path_factory.mktemp("analytic")
+    with ConditionRunner(BASE, ResultStore(folder / "store.sqlite"), n_jobs=1, run_fn=respond, output_dir=folder) as r:
+        yield r
+
+
+def analytic(runner, hidden, seed=3, settings=SETTINGS, templates=CONDITIONS):
+    data = synthetic_dataset(runner, templates, hidden, noise_seed=seed, provenance="analytic test data")
+    return diagnose(data, BASE, runner, settings, **QUIET)
+
+
+# -- hand-checkable statistics ---------------------------------------------------------------------
 
 def test_welch_dof_is_n_minus_1_for_a_deterministic_simulation_and_infinite_for_a_known_sd():
-    assert st.welch_dof(0.1, 5, 0.0, 3) == pytest.approx(4.0)
-    assert np.isinf(st.welch_dof(0.1, 1, 0.0, 3))
+    assert st.welch_dof(0.1, 5, 0.0, np.inf) == pytest.approx(4.0)
+    assert np.isinf(st.welch_dof(0.1, 1, 0.0, np.inf))
     a, b = 0.1 ** 2 / 5, 0.2 ** 2 / 4
-    assert st.welch_dof(0.1, 5, 0.2, 4) == pytest.approx((a + b) ** 2 / (a ** 2 / 4 + b ** 2 / 3))
-    assert st.combined_variance(0.1, 4, 0.2, 4) == pytest.approx(0.01 / 4 + 0.04 / 4)
+    assert st.welch_dof(0.1, 5, b, 3) == pytest.approx((a + b) ** 2 / (a ** 2 / 4 + b ** 2 / 3))
+    assert st.combined_variance(0.1, 4, 0.01) == pytest.approx(0.01 / 4 + 0.01)
 
 
-def test_residual_significance_uses_student_t_and_maps_to_an_equal_tail_normal_deviate():
-    sig = st.residual_significance(0.3, 0.01, 4.0)
-    assert sig["z"] == pytest.approx(3.0)
-    assert sig["p"] == pytest.approx(2 * stats.t.sf(3.0, 4))
-    assert abs(sig["z_equivalent"]) < 3.0 and sig["z_equivalent"] == pytest.approx(stats.norm.isf(sig["p"] / 2))
+def test_each_condition_adds_t_squared_for_a_known_sd_and_its_bartlett_corrected_student_t_deviance_otherwise():
+    assert st.chi2_terms(2.0, 1.0, np.inf) == pytest.approx(4.0)
+    # c(7) = E[8 log(1 + T^2/7)], T ~ t_7, by quadrature with SciPy's own density
+    c7 = integrate.quad(lambda t: 8 * math.log1p(t * t / 7) * stats.t.pdf(t, 7), -np.inf, np.inf)[0]
+    assert st.bartlett_factor(7.0) == pytest.approx(c7, rel=1e-4)
+    assert st.chi2_terms(2.0, 1.0, 7.0) == pytest.approx(8 * math.log1p(4 / 7) / c7, rel=1e-4)
 
 
-def test_goodness_of_fit_and_nested_f_test_match_scipy():
-    gof = st.goodness_of_fit([1.0, -2.0, 0.5])
-    assert gof["chi2"] == pytest.approx(5.25) and gof["dof"] == 3 and gof["p"] == pytest.approx(stats.chi2.sf(5.25, 3))
-    f = st.nested_f_test(40.0, 8.0, 1, 9)
-    assert f["F"] == pytest.approx(32.0 / 1.0) and f["p"] == pytest.approx(stats.f.sf(32.0, 1, 8))
+def test_the_chi2_of_sample_sd_residuals_follows_chi2_with_n_dof_over_many_noise_seeds():
+    """12 conditions of n = 8 normal repeats each, the residual standardised by the sample SD (the exact
+    model, nothing fitted): over 20 000 noise seeds the summed terms have chi^2_12's quantiles. Taking
+    s^2/n as an exact variance instead puts the 99th percentile at ~36 instead of 26.2."""
+    rng = np.random.default_rng(2026)
+    draws = rng.normal(0.0, 1.0, (20000, 12, 8))
+    mean, sd = draws.mean(axis=2), draws.std(axis=2, ddof=1)
+    chi2 = st.chi2(mean, sd ** 2 / 8, 7.0)
+    for q in (0.5, 0.9, 0.99):
+        assert np.quantile(chi2, q) == pytest.approx(stats.chi2.ppf(q, 12), rel=0.02)
+
+
+def test_goodness_of_fit_likelihood_ratio_and_acceptable_chi2_match_scipy():
+    gof = st.goodness_of_fit(5.25, 3)
+    assert gof["dof"] == 3 and gof["p"] == pytest.approx(stats.chi2.sf(5.25, 3))
+    assert st.goodness_of_fit(5.25, 3, 1)["p"] == pytest.approx(stats.chi2.sf(5.25, 2))
+    lr = st.likelihood_ratio_test(40.0, 8.0, 1)
+    assert lr["delta_chi2"] == 32.0 and lr["p"] == pytest.approx(stats.chi2.sf(32.0, 1))
+    assert st.acceptable_chi2(12, 1, 0.05) == pytest.approx(stats.chi2.isf(0.05, 11))
+
+
+def test_profile_interval_of_a_parabola_is_the_fit_plus_minus_1_96_se_and_two_minima_are_flagged():
+    theta = np.linspace(-2, 4, 6001)
+    single = st.profile_interval(theta, ((theta - 1.0) / 0.5) ** 2)
+    assert single["interval"] == pytest.approx([1 - 1.96 * 0.5, 1 + 1.96 * 0.5], abs=2e-3)
+    assert not single["multimodal"] and not single["open_low"] and not single["open_high"]
+    double = st.profile_interval(theta, np.minimum(((theta + 1) / 0.2) ** 2, ((theta - 2.5) / 0.2) ** 2 + 1.0))
+    assert double["multimodal"] and len(double["pieces"]) == 2
+    assert double["local_minima"] == pytest.approx([-1.0, 2.5], abs=2e-3)
 
 
 def test_trend_finds_a_slope_and_not_noise():
@@ -52,29 +102,72 @@ def test_trend_finds_a_slope_and_not_noise():
     assert flat["p"] > 0.05
 
 
-def test_grid_is_dense_near_neutral_and_spans_the_range():
-    cand = Candidate(load_extension("cohesion"), load_extension("cohesion").parameter("energy_density"))
-    grid = cand.grid(4)
-    high = cand.parameter.high
-    assert grid.tolist() == [0.0, high / 8, high / 4, high / 2, high]
-    friction = load_extension("kinetic_friction")
-    grid = Candidate(friction, friction.parameter("kinetic_ratio")).grid(3)
-    assert grid[-1] == 1.0 and grid[0] == pytest.approx(0.05) and grid[-2] == pytest.approx(1 - 0.95 / 4)
+# -- decisions on closed-form scenes ----------------------------------------------------------------
+
+def test_noise_alone_names_a_cause_in_at_most_one_dataset_in_ten_over_40_noise_seeds(runner):
+    """alpha = 0.05 bounds the chance of naming any cause under the base model; 4 of 40 (10 %) leaves
+    room for sampling. Without the Bonferroni split or the likelihood-ratio test, 30-60 % of these
+    datasets get a cause."""
+    named = [seed for seed in range(40) if analytic(runner, {}, seed)["causes"]]
+    assert len(named) <= 4, named
 
 
-def test_interpolated_fit_recovers_the_parameter_of_a_monotone_response():
-    theta = np.array([0.0, 0.125, 0.25, 0.5, 1.0])
-    speeds = np.array([0.5, 1.0, 2.0, 4.0])
-    truth = lambda t: 0.35 * np.maximum(speeds, 1.0) ** (-t)  # noqa: E731
-    table = ResponseTable(theta, np.array([truth(t) for t in theta]))
-    y = truth(0.3)
-    value, chi2 = fit(table, y, np.full(4, 1e-4), np.arange(4))
-    assert value == pytest.approx(0.3, abs=0.01) and chi2 < 0.05
+def test_a_mis_set_base_parameter_is_named_as_that_parameter_with_its_interval_not_as_an_extension(runner):
+    """mu_s 0.36 instead of 0.309 slows the slide as cohesion does (it adds to mu here): the parameter
+    fits exactly and cohesion, which also dims slow rebounds and rolls, does not."""
+    result = analytic(runner, {"fjf_steel.static_friction": 0.36})
+    (cause,) = result["causes"]
+    assert (cause["kind"], cause["name"]) == ("parameter", "fjf_steel.static_friction")
+    lo, hi = cause["interval"]["static_friction"]
+    assert lo < 0.36 < hi and hi - lo < 0.03
+    assert cause["fitted"]["static_friction"] == pytest.approx(0.36, abs=0.01)
+    assert "recalibrate fjf_steel.static_friction" in result["verdict"] and result["cause"] == cause["name"]
+
+
+def test_two_effects_are_both_named_each_with_its_own_gain_and_fitted_value(runner):
+    result = analytic(runner, {"cohesion": 1500.0, "kinetic_friction": 0.75})
+    causes = {c["name"]: c for c in result["causes"]}
+    assert set(causes) == {"cohesion", "kinetic_friction"}, result["verdict"]
+    assert causes["cohesion"]["fitted"]["energy_density"] == pytest.approx(1500.0, rel=0.15)
+    assert causes["kinetic_friction"]["fitted"]["kinetic_ratio"] == pytest.approx(0.75, abs=0.05)
+    assert all(c["gain_pct"] > 10 for c in causes.values()) and result["goodness_of_fit_final"]["p"] > 0.05
+
+
+def test_a_candidate_that_moves_nothing_is_reported_uninformative_not_fitted_at_its_range_end(runner):
+    result = analytic(runner, {"cohesion": 2000.0}, settings=DiagnosisSettings(
+        use=("D",), candidates=("cohesion",), separation={"scenes": ["impact"]}))
+    friction = next(c for c in result["candidates"] if c["name"] == "fjf_fjf.static_friction")
+    assert not friction["informative"] and friction["fitted"] is None and friction["interval"] is None
+    assert friction["simulated_values"] == 3  # its range ends beside the base model, nothing more
+    assert result["cause"] == "cohesion"
+
+
+def test_every_failed_simulation_is_no_verdict_and_says_why(tmp_path):
+    data = Dataset((MeasuredCondition("i", "impact", "restitution_measured", 0.3, 0.01, 5, {}, "hand-made"),) * 1)
+    with ConditionRunner(BASE, ResultStore(tmp_path / "s.sqlite"), n_jobs=1, run_fn=failing,
+                         output_dir=tmp_path) as runner:
+        with pytest.raises(DiagnosisFailed) as err:
+            diagnose(data, BASE, runner, SETTINGS, **QUIET)
+    assert "every simulation of the base model failed" in str(err.value) and "blown up" in str(err.value)
+    assert err.value.result["complete"] is False and "no significant" not in err.value.result["verdict"]
+
+
+def test_a_synthetic_files_hidden_effect_is_never_read(runner, tmp_path):
+    """The same rows under two different answer keys: the same dataset and the same diagnosis."""
+    data = synthetic_dataset(runner, CONDITIONS, {"cohesion": 2000.0}, noise_seed=5, provenance="analytic")
+    results = []
+    for answer in ("cohesion", "kinetic_friction"):
+        path = tmp_path / f"{answer}.yaml"
+        path.write_text(yaml.safe_dump({**dataset_to_mapping(data), "hidden_effect": answer}))
+        results.append(diagnose(load_dataset(path), BASE, runner, SETTINGS, **QUIET))
+    for r in results:
+        r.pop("wall_time_s"), r.pop("simulations"), r["dataset"].pop("source")
+    assert results[0] == results[1]
 
 
 def fake_impact(scene, scene_params, material, output_dir, *, seed, rayleigh_fraction, solver, device):
-    """Analytic stand-in for the impact scene: cohesion and speed-dependent restitution lower the
-    restitution by the same amount at every speed; only cohesion lengthens the contact."""
+    """Cohesion and speed-dependent restitution lower the restitution by the same amount at every speed;
+    only cohesion lengthens the contact."""
     ext = material.get("extensions", {})
     c = ext.get("cohesion", {}).get("energy_density", 0.0) / 1e4
     a = ext.get("speed_restitution", {}).get("speed_exponent", 0.0)
@@ -91,13 +184,14 @@ def test_two_causes_with_one_fingerprint_are_reported_indistinguishable_with_the
     with ConditionRunner(BASE, ResultStore(tmp_path / "s.sqlite"), n_jobs=1, run_fn=fake_impact,
                          output_dir=tmp_path) as runner:
         result = diagnose(Dataset(rows, name="analytic"), BASE, runner,
-                          DiagnosisSettings(candidates=("cohesion", "speed_restitution"), replicates=2),
-                          log=lambda *a: None)
-    assert result["cause"] in ("cohesion", "speed_restitution") and result["ambiguity"]
-    assert sorted(result["ambiguity"]["candidates"]) == ["cohesion", "speed_restitution"]
-    best = result["ambiguity"]["separating"][0]["best"]
-    assert best["scene"] == "impact" and best["observable"] == "contact_duration_s"
-    assert best["standardised_difference"] > 2
-    assert "cannot be told apart" in result["verdict"] and "contact_duration_s" in result["verdict"]
-    assert math.isclose(result["fitted"].get("energy_density", 2e3), 2e3, rel_tol=0.1) or \
-        math.isclose(result["fitted"].get("speed_exponent", 0.5), 0.5, rel_tol=0.1)
+                          DiagnosisSettings(candidates=("cohesion", "speed_restitution"), parameters=None,
+                                            separation={"scenes": ["impact"]}), **QUIET)
+    (cause,) = result["causes"]
+    (amb,) = result["ambiguity"]
+    assert {amb["cause"], amb["rival"]} == {"cohesion", "speed_restitution"} == {cause["name"]} | set(
+        cause["indistinguishable_from"])
+    assert amb["best"]["scene"] == "impact" and amb["best"]["observable"] == "contact_duration_s"
+    assert "cannot tell" in result["verdict"] and "contact_duration_s" in result["verdict"]
+    fitted = cause["fitted"]
+    assert fitted == pytest.approx({"energy_density": 2e3}, rel=0.1) if cause["name"] == "cohesion" \
+        else fitted == pytest.approx({"speed_exponent": 0.5}, rel=0.1)

@@ -1,21 +1,37 @@
 # @package _global_
-# Diagnose the model against measured data: what it gets wrong, which model extension explains it, the gain.
+# Diagnose the model against measured data: what it gets wrong (a mis-set base parameter, a missing physical
+# effect), how sure the data are, and what to measure next.
 #   fjfsim task=diagnose data=<file.yaml|file.csv>     (format: fjfsim/measured.py, docs/diagnosis.md)
-#   fjfsim task=diagnose data=demo_synthetic           (shipped synthetic demonstration, ~2 min on 2 cores)
+#   fjfsim task=diagnose data=demo_synthetic           (shipped synthetic single-particle demonstration)
+#   fjfsim task=diagnose data=demo_bulk                (shipped synthetic groove + repose demonstration)
+#   fjfsim task=diagnose data=paper                    (the paper's repose angle and flow-test errors)
 # Writes diagnosis.json, diagnosis.md and PNG plots into Hydra's run dir.
+defaults:
+  - /calibration/factors@diagnosis.parameters: table2   # base-parameter candidates: the calibration factors
+  - _self_
+
 task:
   name: diagnose
 data: ???                   # measured-data file, or the name of a shipped one (fjfsim/data/measured/<name>.yaml)
 diagnosis:
-  replicates: 3             # seeds per condition for the base model (deterministic conditions: candidates use 1)
-  alpha: 0.05               # significance level (Bonferroni-split over the candidates for naming a cause)
-  candidates: null          # extension names to test; null: every registered extension
-  grid_levels: 10           # grid points per side of neutral: 1, 1/2, ..., 2^-(levels-1) of the way to the range end
-  refine_rounds: 3          # simulate the fitted optimum and refit, at most this often
+  use: null                 # labels of diagnosis.parameters to use (e.g. [D, G]); null: all; []: no base parameters
+  candidates: null          # extension names to test; null: every registered extension; []: none
+  replicates: 3             # seeds per condition of a stochastic scene (a deterministic scene runs one)
+  alpha: 0.05               # chance of naming a cause when the base model is right (split over steps and candidates)
+  pair_alpha_fraction: 0.2  # the part of alpha spent on pairs of causes that only work together
+  max_causes: 3             # most causes named
+  max_points: 12            # most simulated values per candidate (its range ends and null value included)
+  refine_rounds: 4          # simulate a fitted optimum and refit, at most this often per fit
+  refine_top: 3             # candidates of a step fitted with simulations (the rest on surrogates)
   loo_up_to: 20             # leave-one-condition-out up to this many conditions, else `folds` interleaved folds
   folds: 10
   min_conditions: 3         # fewer: residuals and goodness of fit only (no cross-validation, no cause)
-  separation_relative_se: 0.05  # assumed SE (fraction of the value) of an observable the data do not hold
-  separation_top: 5         # separating measurements listed per pair of indistinguishable causes
+  separation:               # the measurement that would tell indistinguishable causes apart
+    scenes: null            # scenes searched (null: every registered scene with declared conditions)
+    points: 5               # values of each condition variable across its range (Scene.conditions)
+    planned_repeats: 5      # repeats of the planned measurement (sets its SE)
+    max_simulations: 300    # simulations the search may spend
+    scene_overrides: {}     # parameters of scenes the data do not hold (e.g. {repose: {n_particles: 300}})
+    top: 5                  # measurements listed per pair
   store: outputs/fjfsim_results.sqlite   # SQLite result store shared with calibrations; null: one in the run dir
   n_jobs: 2                 # simulations at once on local cores (1: in this process)

@@ -1,164 +1,189 @@
-"""Candidate causes: one model extension with its fitted parameter on a grid, and fits by interpolation.
+"""Candidate causes of a discrepancy: a mis-set base parameter, or a missing physical effect.
 
-Each candidate is evaluated once on a grid of its fitted parameter, for all measured conditions;
-every cross-validation fold then fits by interpolating the simulated response against the
-parameter, condition by condition (monotone cubic PCHIP), so the folds share every simulation.
-The grid holds the neutral value (where the extended model is the base model, so those runs are
-the base model's) and points at 1, 1/2, 1/4, ... of the way from neutral to each end of the
-parameter's range (``levels`` points per side): dense near neutral, where a small effect lives;
-on a ``"log"`` parameter the same fractions are taken of log(value / neutral).
+A :class:`Candidate` is one fitted parameter with its range: either a parameter of the base
+material (``kind = "parameter"``, named by its material path, e.g. ``fjf_steel.static_friction``;
+by default the calibration factors and ranges of ``configs/calibration/factors/table2.yaml``), or
+a model extension (``kind = "extension"``, named by the extension, fitted in its one ``fitted``
+parameter, the others at their defaults). Its *null* value is what the model has without it: the
+base material's value, or the extension's neutral value (at which the extended model is the base
+model, bit for bit).
+
+A *model* is a tuple of candidates with one value each; :func:`model_material` turns it into a
+material mapping: parameters set, extensions switched on only where their value is not neutral, so
+a point at an extension's neutral value is the base model's simulation (one store key).
+
+Coded coordinate u in [0, 1] across the range: linear, or logarithmic for a ``"log"`` parameter
+(an extension that declares it, and a base parameter whose range spans a factor of ten or more
+with a positive lower end, such as the shear modulus 3e4-9e5 Pa).
 """
 
 from __future__ import annotations
 
+import copy
 import math
-from dataclasses import dataclass, field
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
 
 import numpy as np
-from scipy.interpolate import PchipInterpolator
-from scipy.optimize import minimize_scalar
 
-from fjfsim.extensions import Extension, ExtensionParameter, material_with_extensions
+from fjfsim.extensions import MATERIAL_KEY, Extension, available_extensions, load_extension
+
+UNITS = {"density": "kg/m^3", "shear_modulus": "Pa", "poisson": "-", "restitution": "-", "static_friction": "-",
+         "rolling_friction": "-"}
+"""Units of the material fields (fjfsim.materials documents them)."""
 
 
 @dataclass(frozen=True)
 class Candidate:
-    """An extension with one fitted parameter; its other parameters stay at their defaults."""
+    """One fitted parameter: a base-material parameter, or an extension's fitted parameter."""
 
-    extension: Extension
-    parameter: ExtensionParameter
+    kind: str
+    name: str
+    path: str
+    parameter: str
+    units: str
+    null: float
+    low: float
+    high: float
+    scale: str = "linear"
+    extension: Extension | None = None
 
     @property
-    def name(self) -> str:
-        return self.extension.name
+    def label(self) -> str:
+        return self.name if self.kind == "parameter" else f"{self.name} ({self.parameter})"
 
     @property
-    def path(self) -> str:
-        """Material path of the fitted parameter (``extensions.<name>.<parameter>``)."""
-        return f"extensions.{self.name}.{self.parameter.name}"
+    def slot(self) -> str | None:
+        return None if self.extension is None else self.extension.slot
 
-    def values(self, value: float) -> dict:
-        """Every parameter of the extension, the fitted one at ``value``."""
-        return {**self.extension.defaults, self.parameter.name: float(value)}
+    def coded(self, value) -> np.ndarray:
+        """u in [0, 1] (see the module docstring)."""
+        x = np.asarray(value, float)
+        if self.scale == "log":
+            return np.log(x / self.low) / math.log(self.high / self.low)
+        return (x - self.low) / (self.high - self.low)
 
-    def material(self, base: dict, value: float) -> dict:
-        return material_with_extensions(base, {self.name: self.values(value)})
+    def actual(self, u) -> np.ndarray:
+        u = np.asarray(u, float)
+        if self.scale == "log":
+            return self.low * (self.high / self.low) ** u
+        return self.low + u * (self.high - self.low)
 
-    def grid(self, levels: int) -> np.ndarray:
-        """Sorted grid of the fitted parameter, neutral included (see the module docstring)."""
-        p = self.parameter
-        points = {float(p.neutral)}
-        for far in (p.low, p.high):
-            if far == p.neutral:
-                continue
-            for k in range(int(levels)):
-                u = 2.0 ** -k
-                if p.scale == "log" and p.neutral > 0 and far > 0:
-                    points.add(float(p.neutral * (far / p.neutral) ** u))
-                else:
-                    points.add(float(p.neutral + (far - p.neutral) * u))
-        return np.array(sorted(points))
+    @property
+    def null_coded(self) -> float:
+        return float(self.coded(self.null))
+
+    def is_null(self, value: float) -> bool:
+        return math.isclose(float(value), self.null, rel_tol=1e-12, abs_tol=1e-12 * (self.high - self.low))
+
+    def describe(self) -> dict:
+        return {"kind": self.kind, "name": self.name, "path": self.path, "parameter": self.parameter,
+                "units": self.units, "null": self.null, "range": [self.low, self.high], "scale": self.scale}
 
 
-def candidates_for(names, base_material: dict) -> tuple[list[Candidate], list[dict]]:
-    """Candidates by extension name (None: every registered one) and those skipped, with why.
+def extension_candidate(name: str) -> Candidate:
+    """The registered extension ``name`` as a candidate (its one fitted parameter)."""
+    ext = load_extension(name)
+    fitted = [p for p in ext.parameters if p.fitted]
+    if len(fitted) != 1:
+        raise ValueError(f"extension {name!r} has {len(fitted)} fitted parameters; the diagnosis fits exactly one")
+    p = fitted[0]
+    scale = p.scale if p.scale == "log" and p.low > 0 else "linear"
+    return Candidate("extension", name, f"{MATERIAL_KEY}.{name}.{p.name}", p.name, p.units, float(p.neutral),
+                     float(p.low), float(p.high), scale, ext)
 
-    Skipped: an extension the base model already uses, or one filling a slot the base model's
-    extensions fill (the diagnosis tests adding an effect), and one without exactly one fitted
-    parameter (the grid fit is one-dimensional)."""
-    from fjfsim.extensions import MATERIAL_KEY, available_extensions, load_extension
 
-    names = sorted(available_extensions()) if names is None else list(names)
+def parameter_candidate(path: str, low: float, high: float, base_material: Mapping) -> Candidate:
+    """A base-material parameter as a candidate; its null value is the base material's."""
+    from fjfsim.calibration.simulator import get_path
+
+    try:
+        null = get_path(base_material, path)
+    except (KeyError, TypeError):
+        raise ValueError(f"diagnosis.parameters: the base material has no parameter {path!r}") from None
+    low, high = float(low), float(high)
+    if not low < high:
+        raise ValueError(f"diagnosis.parameters: {path} range [{low:g}, {high:g}] must have low < high")
+    if not low <= null <= high:
+        raise ValueError(f"diagnosis.parameters: {path} range [{low:g}, {high:g}] must hold the base material's "
+                         f"value {null:g}")
+    scale = "log" if low > 0 and high / low >= 10 else "linear"
+    leaf = path.rsplit(".", 1)[-1]
+    return Candidate("parameter", path, path, leaf, UNITS.get(leaf, ""), null, low, high, scale)
+
+
+def candidates_for(extensions, parameters: Sequence[tuple[str, float, float]] | None,
+                   base_material: Mapping) -> tuple[list[Candidate], list[dict]]:
+    """Candidates and those skipped, with why.
+
+    ``extensions``: names (None: every registered one); an extension the base model already uses, or
+    one filling a slot the base model's extensions fill, is skipped (the diagnosis tests adding an
+    effect), and so is one without exactly one fitted parameter. ``parameters``: (path, low, high)."""
+    names = sorted(available_extensions()) if extensions is None else list(extensions)
     in_base = {n: load_extension(n) for n in dict(base_material.get(MATERIAL_KEY) or {})}
     used_slots = {e.slot: n for n, e in in_base.items()}
     chosen, skipped = [], []
+    for path, low, high in parameters or ():
+        chosen.append(parameter_candidate(path, low, high, base_material))
     for name in names:
         ext = load_extension(name)
-        fitted = [p for p in ext.parameters if p.fitted]
         if name in in_base:
             skipped.append({"name": name, "reason": "already in the base model"})
         elif ext.slot in used_slots:
             skipped.append({"name": name, "reason": f"the base model's {used_slots[ext.slot]!r} fills its {ext.slot!r} slot"})
-        elif len(fitted) != 1:
-            skipped.append({"name": name, "reason": f"{len(fitted)} fitted parameters; the diagnosis fits exactly one"})
         else:
-            chosen.append(Candidate(ext, fitted[0]))
+            try:
+                chosen.append(extension_candidate(name))
+            except ValueError as exc:
+                skipped.append({"name": name, "reason": str(exc)})
+    paths = [c.path for c in chosen]
+    if len(set(paths)) != len(paths):
+        raise ValueError(f"diagnosis: candidates must be distinct, got {paths}")
     return chosen, skipped
 
 
-@dataclass
-class ResponseTable:
-    """Simulated mean response of each condition at each grid value: ``means[k, i]`` at ``values[k]``."""
-
-    values: np.ndarray
-    means: np.ndarray
-    _interpolants: list = field(default_factory=list, repr=False)
-
-    def add(self, value: float, means_at_value: np.ndarray) -> None:
-        values = np.append(self.values, float(value))
-        means = np.vstack([self.means, np.asarray(means_at_value, float)[None, :]])
-        order = np.argsort(values)
-        self.values, self.means = values[order], means[order]
-        self._interpolants = []
-
-    def has(self, value: float, rtol: float = 1e-9) -> bool:
-        scale = max(np.ptp(self.values), abs(value), 1e-300)
-        return bool(np.any(np.abs(self.values - value) <= rtol * scale))
-
-    def predict(self, theta) -> np.ndarray:
-        """Interpolated responses at theta: shape (len(theta), n_conditions) (or (n_conditions,) for a scalar)."""
-        if not self._interpolants:
-            self._interpolants = [self._interpolant(i) for i in range(self.means.shape[1])]
-        theta = np.asarray(theta, float)
-        out = np.column_stack([f(np.atleast_1d(theta)) for f in self._interpolants])
-        return out[0] if theta.ndim == 0 else out
-
-    def _interpolant(self, i: int):
-        ok = np.isfinite(self.means[:, i])
-        x, y = self.values[ok], self.means[ok, i]
-        if x.size == 0:
-            return lambda t: np.full(np.shape(t), np.nan)
-        if x.size == 1:
-            return lambda t, c=float(y[0]): np.full(np.shape(t), c)
-        f = PchipInterpolator(x, y, extrapolate=False)
-        lo, hi = float(x[0]), float(x[-1])
-        return lambda t: f(np.clip(t, lo, hi))
+def compatible(model: Sequence[Candidate], candidate: Candidate) -> bool:
+    """Whether ``candidate`` can join ``model``: not in it, and no extension of it fills the same slot."""
+    return candidate not in model and not (candidate.slot and any(c.slot == candidate.slot for c in model))
 
 
-def fit(table: ResponseTable, measured: np.ndarray, variance: np.ndarray, index: np.ndarray,
-        samples_per_interval: int = 32) -> tuple[float, float]:
-    """The parameter minimising S = sum_i (y_i - f_i(theta))^2 / v_i over conditions ``index``
-    (a dense scan of the grid's span, then a bounded Brent refinement): (theta, S)."""
-    grid = table.values
-    dense = np.unique(np.concatenate([np.linspace(a, b, samples_per_interval, endpoint=False)
-                                      for a, b in zip(grid[:-1], grid[1:])] + [grid[-1:]]))
-    y, v = measured[index], variance[index]
+def model_material(base: Mapping, model: Sequence[Candidate], values: Sequence[float]) -> dict:
+    """The material of ``model`` at ``values``: parameters set; each extension switched on (its other
+    parameters at their defaults) only where its value is not neutral."""
+    from fjfsim.calibration.simulator import set_path
 
-    def objective(theta):
-        f = table.predict(np.atleast_1d(theta))[:, index]
-        return np.nansum((y - f) ** 2 / v, axis=1)
-
-    s = objective(dense)
-    j = int(np.argmin(s))
-    lo, hi = dense[max(j - 1, 0)], dense[min(j + 1, dense.size - 1)]
-    best_theta, best_s = float(dense[j]), float(s[j])
-    if hi > lo:
-        res = minimize_scalar(lambda t: float(objective(t)[0]), bounds=(lo, hi), method="bounded",
-                              options={"xatol": 1e-6 * max(np.ptp(grid), 1e-300)})
-        if res.success and res.fun < best_s:
-            best_theta, best_s = float(res.x), float(res.fun)
-    return best_theta, best_s
+    material = copy.deepcopy(dict(base))
+    for cand, value in zip(model, values):
+        if cand.kind == "parameter":
+            set_path(material, cand.path, float(value))
+        elif not cand.is_null(value):
+            section = dict(material.get(MATERIAL_KEY) or {})
+            section[cand.name] = {**cand.extension.defaults, cand.parameter: float(value)}
+            material[MATERIAL_KEY] = section
+    return material
 
 
-def departure(candidate: Candidate, theta: float) -> float:
-    """How far theta is from neutral, as a fraction of the way to the range end on its side."""
-    p = candidate.parameter
-    far = p.high if theta >= p.neutral else p.low
-    if far == p.neutral:
-        return 0.0
-    return abs(theta - p.neutral) / abs(far - p.neutral)
+def shipped_config(relative: str) -> dict:
+    """A shipped config file (``configs/<relative>``) read as Hydra reads it (OmegaConf: ``4.65e5`` is a
+    number, where ``yaml.safe_load`` reads a string)."""
+    from importlib.resources import files
+    from pathlib import Path
+
+    from omegaconf import OmegaConf
+
+    try:
+        folder = files("fjfsim.configs")
+    except ModuleNotFoundError:  # run from a checkout, whose fjfsim/ has no configs/ (mapped in at install)
+        folder = Path(__file__).resolve().parents[2] / "configs"
+    return OmegaConf.to_container(OmegaConf.create((folder / relative).read_text()), resolve=True)
 
 
-def is_neutral(candidate: Candidate, theta: float) -> bool:
-    return math.isclose(theta, candidate.parameter.neutral, rel_tol=0.0,
-                        abs_tol=1e-9 * abs(candidate.parameter.high - candidate.parameter.low))
+def factor_table(name_or_section, use: Sequence[str] | None = None) -> list[tuple[str, float, float]]:
+    """(path, low, high) of calibration factors: a shipped table by name (``configs/calibration/factors/
+    <name>.yaml``) or a ``{label: {path, low, high[, center]}}`` mapping; ``use`` picks labels."""
+    from fjfsim.calibration.strategies import factors_from_config
+
+    section = name_or_section
+    if isinstance(section, str):
+        section = shipped_config(f"calibration/factors/{section}.yaml")
+    return [(f.path, f.low, f.high) for f in factors_from_config(section or {}, use)]

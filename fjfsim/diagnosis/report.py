@@ -1,10 +1,16 @@
-"""diagnosis.json, diagnosis.md and the PNG plots of a diagnosis (matplotlib, Agg)."""
+"""diagnosis.json, diagnosis.md and the PNG plots of a diagnosis (matplotlib, Agg).
+
+The Markdown report opens with the verdict in plain words, then what the data say of each cause, then
+the statistics. Plots: ``conditions.png`` (one panel per condition on its own scale: measured mean +-
+SE, the base model, the final model), ``residuals.png`` (standardised residuals, base and final) and
+``candidates.png`` (each informative candidate's chi^2 profile against the base model, with the chi^2
+an acceptable fit may have and the fitted value's 95 % interval).
+"""
 
 from __future__ import annotations
 
 import json
 import math
-from collections import defaultdict
 from pathlib import Path
 
 from fjfsim.calibration.paper_tables import format_number, markdown_table
@@ -29,92 +35,165 @@ def markdown(r: dict, plots: list[str] = ()) -> str:
     lines = [f"# Diagnosis: {d['name'] or d['source']}", ""]
     if d["synthetic"]:
         lines += ["> **SYNTHETIC DATA** -- simulated \"measurements\", not a physical test.", ""]
+    lines += ["## Verdict", "", f"**{_sentence(r['verdict'])}**", ""]
+    if not r["complete"]:
+        lines += ["The diagnosis is **incomplete**: no simulation of the base model succeeded.", ""]
+    if d["assumed_sd"]:
+        lines += [f"The SD of {', '.join(d['assumed_sd'])} is an **assumption** (the source gives none): every "
+                  "significance below rests on it.", ""]
+    if r["causes"]:
+        lines += ["## What the data say", "", _causes_table(r), ""]
+    if r.get("unexplained"):
+        lines += ["## What remains unexplained", "", _unexplained(r), ""]
+    if r["ambiguity"]:
+        lines += ["## Explanations the data cannot tell apart", ""]
+        for a in r["ambiguity"]:
+            lines += [_ambiguity(a), ""]
+    for e in r.get("reported_errors") or []:
+        if e is r["reported_errors"][0]:
+            lines += ["## Comparisons the source reports without values", ""]
+        lines += [f"- {e['conclusion']} ({e['provenance']})"]
+    if r.get("reported_errors"):
+        lines += [""]
     lines += [f"Data: `{d['source']}`, {d['n_conditions']} measured condition(s).", ""]
     if d.get("description"):
         lines += [d["description"], ""]
     if d.get("provenance"):
         lines += [f"Provenance: {d['provenance']}", ""]
-    lines += ["## Verdict", "", f"**{r['verdict']}**", ""]
-    if r["cause"]:
-        lines += [f"Held-out error (RMS standardised residual): **{r['error_before']:.3g} -> {r['error_after']:.3g}** "
-                  f"({r['gain_abs']:.3g} lower, {r['gain_pct']:.0f} %)."]
-        lines += [""]
-    lines += ["## What the base model gets wrong", "", _conditions_table(r), ""]
+    if not r["complete"]:
+        lines += _simulations(r)
+        return "\n".join(lines)
+    lines += ["## The base model against the data", "", _conditions_table(r), ""]
     g = r["goodness_of_fit"]
     lines += [f"Goodness of fit of the base model: chi^2 = {g['chi2']:.3g} on {g['dof']} degrees of freedom, "
-              f"p = {g['p']:.3g} (chi^2/dof = {g['reduced_chi2']:.3g}).", ""]
-    if r.get("goodness_of_fit_extended"):
-        e = r["goodness_of_fit_extended"]
-        lines += [f"With the cause fitted ({r['cause']}): chi^2 = {e['chi2']:.3g} on {e['dof']} dof, p = {e['p']:.3g}.", ""]
+              f"p = {g['p']:.3g} (an acceptable fit at alpha = {r['settings']['alpha']}: chi^2 <= "
+              f"{r['acceptable_chi2']:.3g})."]
+    if r.get("goodness_of_fit_final") and r["steps"] and r.get("causes"):
+        f = r["goodness_of_fit_final"]
+        lines += [f"With the causes fitted: chi^2 = {f['chi2']:.3g} on {f['dof']} dof, p = {f['p']:.3g}."]
+    lines += [""]
     if r["failed_conditions"]:
         lines += [f"Conditions left out because every base-model run failed: {', '.join(r['failed_conditions'])}.", ""]
     lines += ["### Systematic patterns", "", _patterns_table(r), ""]
     if r["candidates"]:
-        lines += ["## Candidate causes", "", _candidates_table(r), ""]
-        lines += ["Score = held-out error (leave-one-condition-out RMS standardised residual; the base model's is "
-                  f"{r['error_before']:.3g}). Significant: nested F test p below alpha/K and a held-out chi^2 below the "
-                  "base model's.", ""]
+        lines += ["## Each candidate on its own", "", _candidates_table(r), "",
+                  "chi^2 of the base model with that one candidate fitted (alone), its likelihood-ratio test "
+                  "against the base model and its profile-likelihood 95 % interval; uninformative: the whole range "
+                  "moves the chi^2 by less than 1.", ""]
+    if r["steps"]:
+        lines += ["## Selection, step by step", "", _steps_table(r), ""]
     for s in r.get("skipped_candidates") or []:
         lines += [f"- skipped {s['name']}: {s['reason']}"]
-    if r.get("ambiguity"):
-        a = r["ambiguity"]
-        lines += ["", "## Causes the data cannot tell apart", "",
-                  f"{', '.join(a['candidates'])}: {a['criterion']}.", ""]
-        for sep in a["separating"]:
-            lines += [f"Measurements that would separate {sep['between'][0]} and {sep['between'][1]} "
-                      f"({sep['options_simulated']} options simulated with both fitted models):", ""]
-            rows = [[x["scene"], ", ".join(f"{k}={v}" for k, v in x["conditions"].items()) or "(defaults)",
-                     x["observable"], x[sep["between"][0]], x[sep["between"][1]], x["standard_error"],
-                     x["standardised_difference"], x["se_from"]] for x in sep["ranked"]]
-            lines += [markdown_table(["scene", "conditions", "observable", sep["between"][0], sep["between"][1], "SE",
-                                      "difference / SE", "SE from"], rows), ""]
     for p in plots:
-        lines += [f"![{p}]({p})", ""]
-    sims = r["simulations"]
-    lines += ["## Simulations", "",
-              f"{sims['distinct']} distinct simulations used: {sims['new']} run now, {sims['reused']} reused (the result "
-              f"store, or earlier in this run); "
-              f"{sims['failed']} failed twice (left out of the interpolation). Wall time {r['wall_time_s']:.1f} s.", "",
-              "## Method", "", METHOD, ""]
+        lines += ["", f"![{p}]({p})"]
+    lines += [""] + _simulations(r) + ["## Method", "", METHOD, ""]
     return "\n".join(lines)
 
 
+def _sentence(text: str) -> str:
+    return text[:1].upper() + text[1:]
+
+
+def _simulations(r: dict) -> list[str]:
+    sims = r["simulations"]
+    by_scene = ", ".join(f"{n} {scene}" for scene, n in sorted((sims.get("by_scene") or {}).items()))
+    return ["## Simulations", "",
+            f"{sims['distinct']} distinct simulations used ({by_scene}): {sims['new']} run now, {sims['reused']} "
+            f"reused (the result store, or earlier in this run); {sims['failed']} failed twice. Wall time "
+            f"{r['wall_time_s']:.1f} s.", ""]
+
+
 METHOD = """\
-- Residual r = measured mean - simulated mean; its variance v = sd_meas^2 / n + sd_sim^2 / R (measured
-  repeats n, simulation replicates R with distinct seeds; a deterministic condition has sd_sim = 0);
-  z = r / sqrt(v), two-sided p from Student's t with Welch-Satterthwaite degrees of freedom.
-- Goodness of fit: chi^2 = sum of z_eq^2 (z mapped to the normal deviate of the same tail probability)
-  on N degrees of freedom (the base model is not fitted to these data).
-- Patterns: per scene and observable, the weighted mean residual (z test) and the weighted least-squares
-  slope of the residual against each condition variable with three or more values, the other condition
-  variables held fixed (t test, n - 2 dof).
-- Candidates: each extension's fitted parameter on a grid (neutral and 2^-k of the way to each range end),
-  simulated once at every condition; fits minimise sum (y - f(theta))^2 / v on the PCHIP interpolation;
-  the full-data optimum is simulated and added to the grid. Leave-one-condition-out cross-validation
-  (10 folds above 20 conditions) refits without each condition and predicts it.
-- A cause is named when the nested F test of the fitted extension against the base model has
-  p < alpha / K (Bonferroni, K candidates) and its held-out chi^2 is below the base model's; the best such
-  candidate (lowest held-out chi^2) is the cause. Rivals within the chi^2_1 critical value are reported as
-  indistinguishable, with the simulated measurement that would separate them."""
+- Residual r = measured mean - simulated mean; its variance v = sd^2 / n + v_sim (v_sim: the simulated mean's
+  variance, 0 in a deterministic scene); t = r / sqrt(v), two-sided p from Student's t with Welch-Satterthwaite
+  degrees of freedom (the sample SD is an estimate, not the true SD).
+- One chi^2 throughout: each condition adds its Student-t deviance (nu + 1) log(1 + t^2/nu), divided by its
+  Bartlett factor (its mean under the right model), t^2 for a known SD. Fits minimise it; the goodness of fit
+  refers it to chi^2 on N - p dof; a likelihood-ratio test differences it (chi^2_k for k added parameters);
+  a 95 % interval is where its profile stays within 3.84 of the minimum.
+- Candidates: the uncertain base parameters (the calibration factors and ranges) and the model extensions.
+  Each is simulated adaptively: its range ends, then bisection where the chi^2 profile is near its minimum and
+  a response changes by more than half a standard error between simulated values; conditions it cannot move are
+  not simulated again; a candidate whose whole range moves the chi^2 by less than 1 is uninformative.
+- Stepwise selection: the best candidate is added when its likelihood-ratio p is below alpha / K
+  (Bonferroni over the K candidates of the step) and its leave-one-out chi^2 is lower; an extension
+  indistinguishable from a base parameter (chi^2 within chi^2_1(1 - alpha)) yields to it; a cause no longer
+  significant is dropped; pairs are tried when nothing single helps and the model does not fit; each extension
+  must beat the base model with its parameters refitted. Causes are named only if the final model fits.
+- Each cause's gain: held-out error (RMS of leave-one-out standardised residuals) of the final model against
+  the same model without that cause."""
+
+
+def _fmt(x) -> str:
+    return "" if x is None else format_number(x) if isinstance(x, (int, float)) else str(x)
+
+
+def _causes_table(r: dict) -> str:
+    rows = []
+    for c in r["causes"]:
+        p = c["parameter"]
+        lo, hi = c["interval"][p]
+        flags = []
+        if c["multimodal"]:
+            flags.append("multimodal: " + ", ".join(f"{_fmt(a)}-{_fmt(b)}" for a, b in c["interval_pieces"]))
+        if c["at_range_end"]:
+            flags.append(f"at the {c['at_range_end']} end of its range")
+        if c["indistinguishable_from"]:
+            flags.append("cannot be told from " + ", ".join(c["indistinguishable_from"]))
+        was = _fmt(c["base_value"]) if c["kind"] == "parameter" else f"{_fmt(c['neutral'])} (off)"
+        rows.append([("recalibrate " if c["kind"] == "parameter" else "add ") + c["name"], p,
+                     was, _fmt(c["fitted"][p]), f"{_fmt(lo)} - {_fmt(hi)}", c["units"], f"{c['gain_pct']:.0f} %",
+                     "; ".join(flags)])
+    return markdown_table(["cause", "parameter", "was", "fitted", "95 % interval", "units", "own gain", "notes"], rows)
+
+
+def _unexplained(r: dict) -> str:
+    u = r["unexplained"]
+    text = []
+    if u["best_model"]:
+        text.append(f"The best model found adds {', '.join(u['best_model'])} but still does not fit: chi^2 = "
+                    f"{u['goodness_of_fit']['chi2']:.3g} on {u['goodness_of_fit']['dof']} dof "
+                    f"(p = {u['goodness_of_fit']['p']:.2g}). It is not named as the cause.")
+    if u["conditions"]:
+        text.append("Conditions still off: " + ", ".join(f"{c['label']} ({c['z']:+.1f} SE)" for c in u["conditions"]) + ".")
+    return " ".join(text)
+
+
+def _ambiguity(a: dict) -> str:
+    lines = [f"**{a['cause']}** and **{a['rival']}** fit these data equally well (chi^2 {a['chi2']:.3g} vs "
+             f"{a['rival_chi2']:.3g}; the rival fitted at {', '.join(f'{k} = {_fmt(v)}' for k, v in a['rival_fitted'].items())})."]
+    if a["ranked"] or a["unknown_se"]:
+        rows = [[x["scene"], ", ".join(f"{k}={_fmt(v)}" for k, v in x["conditions"].items()) or "(defaults)",
+                 x["observable"], x["final"], x["rival"], x["how_far"], x["se_from"] or "unknown (deterministic scene)"]
+                for x in a["ranked"] + a["unknown_se"]]
+        lines += ["", f"Measurements that would tell them apart ({a['options_simulated']} simulated with both fitted "
+                  f"models, {a['simulations']} simulations; planned repeats {a['planned_repeats']}):", "",
+                  markdown_table(["scene", "conditions", "observable", a["cause"], a["rival"], "separation", "SE from"],
+                                 rows)]
+    if a["scenes_not_reached"]:
+        lines += ["", f"Not searched (simulation budget): {', '.join(a['scenes_not_reached'])}."]
+    return "\n".join(lines)
 
 
 def _conditions_table(r: dict) -> str:
-    cause = r["cause"]
-    headers = ["condition", "measured mean +- SD (n)", "simulated mean +- SD (R)", "residual", "z", "p"]
-    if cause:
-        headers += [f"{cause} (fit)", f"{cause} held-out z"]
+    final = bool(r.get("causes"))
+    headers = ["condition", "measured mean +- SD (n)", "simulated mean +- SD (R)", "residual", "t", "p"]
+    if final:
+        headers += ["fitted model", "its t"]
     rows = []
     for c in r["conditions"]:
-        meas = f"{format_number(c['measured_mean'])} +- {format_number(c['measured_sd'])} ({c['measured_n']})"
+        meas = (f"{format_number(c['measured_mean'])} +- {format_number(c['measured_sd'])}"
+                f"{' (assumed)' if c['sd_assumed'] else ''} ({c['measured_n']})")
         if c["simulated_mean"] is None:
-            rows.append([c["name"] + ": " + c["label"], meas, "failed", "", "", ""] + (["", ""] if cause else []))
+            rows.append([c["name"] + ": " + c["label"], meas, "failed: " + "; ".join(c["failures"][:1]), "", "", ""]
+                        + (["", ""] if final else []))
             continue
         sim = (f"{format_number(c['simulated_mean'])} +- {format_number(c['simulated_sd'])} "
                f"({c['simulated_replicates']}{', deterministic' if c['deterministic'] else ''})")
         row = [c["name"] + ": " + c["label"], meas, sim, c["residual"], c["z"],
                f"{c['p']:.2g}{' *' if c['significant'] else ''}"]
-        if cause:
-            row += [c.get("extended_mean"), c.get("held_out_z")]
+        if final:
+            row += [c.get("final_mean"), c.get("final_z")]
         rows.append(row)
     return markdown_table(headers, rows) + "\n\\* p < alpha (not corrected for the number of conditions)."
 
@@ -135,13 +214,33 @@ def _patterns_table(r: dict) -> str:
 def _candidates_table(r: dict) -> str:
     rows = []
     for c in r["candidates"]:
-        value = c["fitted"][c["parameter"]]
-        rows.append([c["name"], f"{c['parameter']} = {format_number(value)} {c['units']}",
-                     f"{format_number(c['fold_fits']['min'])} .. {format_number(c['fold_fits']['max'])}",
-                     c["chi2"], c["f_test"]["F"], f"{c['f_test']['p']:.2g}", c["cv_chi2"], c["score"],
-                     f"{c['gain_pct']:.0f} %", "yes" if c["significant"] else "no"])
-    return markdown_table(["candidate", "fitted", "fold fits", "chi^2", "F", "p (F)", "held-out chi^2", "score",
-                           "held-out gain", "significant"], rows)
+        if not c["informative"]:
+            rows.append([c["name"], c["kind"], "uninformative", "", "", "", c["simulated_values"]])
+            continue
+        p = c["parameter"]
+        lo, hi = c["interval"][p]
+        note = " (multimodal)" if c["multimodal"] else ""
+        note += f" (at {c['at_range_end']} end)" if c.get("at_range_end") else ""
+        rows.append([c["name"], c["kind"], f"{p} = {_fmt(c['fitted'][p])} {c['units']}{note}", f"{_fmt(lo)} - {_fmt(hi)}",
+                     c["chi2"], f"{c['test']['p']:.2g}", c["simulated_values"]])
+    return markdown_table(["candidate", "kind", "fitted alone", "95 % interval", "chi^2", "p (vs base)",
+                           "values simulated"], rows)
+
+
+def _steps_table(r: dict) -> str:
+    rows = []
+    for s in r["steps"]:
+        if s["kind"] == "dropped":
+            rows.append([s["name"], "dropped", "", "", "", s["reason"]])
+            continue
+        if not s.get("name"):
+            continue
+        rows.append([s["name"], "accepted" if s["accepted"] else "not significant",
+                     f"{s['chi2_before']:.3g} -> {s['chi2']:.3g}", f"{s['test']['p']:.2g} (< {s['threshold']:.2g}?)",
+                     f"{s['cv_chi2_before']:.3g} -> {s['cv_chi2']:.3g}",
+                     (f"preferred over {s['preferred_over']} (indistinguishable)" if s.get("preferred_over") else "")
+                     + ("; rivals: " + ", ".join(x["name"] for x in s["rivals"]) if s.get("rivals") else "")])
+    return markdown_table(["step", "outcome", "chi^2", "p (LR test)", "held-out chi^2", "notes"], rows)
 
 
 # -- plots --------------------------------------------------------------------------------------
@@ -156,27 +255,26 @@ def _plots(r: dict, out: Path) -> list[Path]:
     valid = [c for c in r["conditions"] if c["simulated_mean"] is not None]
     if not valid:
         return paths
-    groups = defaultdict(list)
-    for c in valid:
-        groups[(c["scene"], c["observable"])].append(c)
-    fig, axes = plt.subplots(1, len(groups), figsize=(4.2 * len(groups), 3.6), squeeze=False)
-    for ax, ((scene, observable), conds) in zip(axes[0], groups.items()):
-        var = _varying(conds)
-        x = [float(c["conditions"][var]) for c in conds] if var else list(range(len(conds)))
-        ax.errorbar(x, [c["measured_mean"] for c in conds],
-                    yerr=[c["measured_sd"] / math.sqrt(c["measured_n"]) for c in conds], fmt="ko", capsize=3,
-                    label="measured (+- SE)")
-        ax.errorbar(x, [c["simulated_mean"] for c in conds],
-                    yerr=[(c["simulated_sd"] or 0) / math.sqrt(max(c["simulated_replicates"], 1)) for c in conds],
-                    fmt="s", color="tab:blue", mfc="none", capsize=3, label="base model")
-        if r["cause"]:
-            ax.plot(x, [c.get("extended_mean") for c in conds], "^", color="tab:red", label=f"+ {r['cause']} (fit)")
-        ax.set_xlabel(var or "condition")
-        if not var:
-            ax.set_xticks(x, [c["name"] for c in conds], rotation=30, fontsize=7)
-        ax.set_ylabel(observable)
-        ax.set_title(scene)
-        ax.legend(fontsize=7)
+    final = bool(r.get("causes"))
+    cols = min(4, len(valid))
+    rows = math.ceil(len(valid) / cols)
+    fig, axes = plt.subplots(rows, cols, figsize=(2.9 * cols, 2.5 * rows), squeeze=False)
+    for ax, c in zip(axes.ravel(), valid):
+        se = c["measured_sd"] / math.sqrt(c["measured_n"])
+        ax.errorbar([0], [c["measured_mean"]], yerr=[se], fmt="ko", capsize=4, label="measured +- SE")
+        ax.axhspan(c["measured_mean"] - 2 * se, c["measured_mean"] + 2 * se, color="0.9", zorder=0)
+        ax.plot([1], [c["simulated_mean"]], "s", color="tab:blue", mfc="none", ms=8, label="base model")
+        if final and c.get("final_mean") is not None:
+            ax.plot([2], [c["final_mean"]], "^", color="tab:red", ms=8, label="fitted model")
+        ax.set_xlim(-0.6, 2.6)
+        ax.set_xticks([0, 1, 2], ["data", "base", "fitted" if final else ""], fontsize=7)
+        ax.set_title(f"{c['name']}\nbase t = {c['z']:+.1f}", fontsize=8)
+        ax.tick_params(axis="y", labelsize=7)
+        ax.set_ylabel(c["observable"], fontsize=7)
+    for ax in axes.ravel()[len(valid):]:
+        ax.axis("off")
+    axes.ravel()[0].legend(fontsize=6, loc="best")
+    fig.suptitle("each condition on its own scale (grey: measured mean +- 2 SE)", fontsize=9)
     fig.tight_layout()
     paths.append(out / "conditions.png")
     fig.savefig(paths[-1], dpi=110)
@@ -185,40 +283,48 @@ def _plots(r: dict, out: Path) -> list[Path]:
     fig, ax = plt.subplots(figsize=(max(5, 0.5 * len(valid) + 2), 3.6))
     xs = range(len(valid))
     ax.bar([i - 0.2 for i in xs], [c["z"] for c in valid], 0.4, label="base model")
-    if r["cause"]:
-        ax.bar([i + 0.2 for i in xs], [c.get("held_out_z") or 0 for c in valid], 0.4, color="tab:red",
-               label=f"+ {r['cause']} (held out)")
+    if final:
+        ax.bar([i + 0.2 for i in xs], [c.get("final_z") or 0 for c in valid], 0.4, color="tab:red", label="fitted model")
     for level in (-2, 2):
         ax.axhline(level, color="grey", ls="--", lw=0.8)
     ax.set_xticks(list(xs), [c["name"] for c in valid], rotation=45, ha="right", fontsize=7)
-    ax.set_ylabel("standardised residual z")
+    ax.set_ylabel("standardised residual t")
+    ax.set_yscale("symlog", linthresh=3)
     ax.legend(fontsize=7)
     fig.tight_layout()
     paths.append(out / "residuals.png")
     fig.savefig(paths[-1], dpi=110)
     plt.close(fig)
 
-    if r["candidates"]:
-        cands = r["candidates"]
-        fig, axes = plt.subplots(1, len(cands) + 1, figsize=(3.4 * (len(cands) + 1), 3.3))
-        names = [c["name"] for c in cands]
-        axes[0].bar(["base"] + names, [r["error_before"]] + [c["score"] for c in cands],
-                    color=["grey"] + ["tab:red" if c["significant"] else "tab:blue" for c in cands])
-        axes[0].set_ylabel("held-out error")
-        axes[0].tick_params(axis="x", rotation=40, labelsize=7)
-        for ax, c in zip(axes[1:], cands):
-            ax.plot(c["profile"]["theta"], c["profile"]["chi2"], "-", color="tab:blue")
-            ax.plot(c["grid"], [_at(c, g) for g in c["grid"]], ".", color="k", ms=3)
-            ax.axvline(c["fitted"][c["parameter"]], color="tab:red", lw=0.8)
-            grid = c["grid"]
-            if len(grid) > 2 and grid[0] == c["neutral"] and grid[1] > 0 and grid[-1] / grid[1] > 100:
-                ax.set_xscale("symlog", linthresh=grid[1])
-                ax.set_xlim(grid[0], grid[-1])
-            if min(c["profile"]["chi2"]) > 0:
+    cands = [c for c in r["candidates"] if c["informative"]]
+    if cands:
+        n = len(cands)
+        cols = min(4, n)
+        rows = math.ceil(n / cols)
+        fig, axes = plt.subplots(rows, cols, figsize=(3.3 * cols, 2.8 * rows), squeeze=False)
+        acceptable = r["acceptable_chi2_one"] if r.get("acceptable_chi2_one") else None
+        for ax, c in zip(axes.ravel(), cands):
+            theta, chi2 = c["profile"]["theta"], c["profile"]["chi2"]
+            ax.plot(theta, chi2, "-", color="tab:blue")
+            ax.plot(c["grid"], [_at(theta, chi2, g) for g in c["grid"]], ".", color="k", ms=4, label="simulated")
+            if acceptable:
+                ax.axhline(acceptable, color="tab:green", ls="--", lw=1, label="acceptable fit")
+            ax.axhline(r["goodness_of_fit"]["chi2"], color="grey", ls=":", lw=1, label="base model")
+            p = c["parameter"]
+            lo, hi = c["interval"][p]
+            ax.axvspan(lo, hi, color="tab:red", alpha=0.15)
+            ax.axvline(c["fitted"][p], color="tab:red", lw=0.8)
+            if c["scale"] == "log":
+                ax.set_xscale("log")
+            if min(chi2) > 0:
                 ax.set_yscale("log")
-            ax.set_xlabel(f"{c['parameter']} [{c['units']}]", fontsize=8)
-            ax.set_ylabel("chi^2")
+            ax.set_xlabel(f"{p} [{c['units']}]", fontsize=8)
+            ax.set_ylabel("chi^2", fontsize=8)
             ax.set_title(c["name"], fontsize=9)
+            ax.tick_params(labelsize=7)
+        for ax in axes.ravel()[n:]:
+            ax.axis("off")
+        axes.ravel()[0].legend(fontsize=6)
         fig.tight_layout()
         paths.append(out / "candidates.png")
         fig.savefig(paths[-1], dpi=110)
@@ -226,15 +332,5 @@ def _plots(r: dict, out: Path) -> list[Path]:
     return paths
 
 
-def _at(candidate: dict, theta: float) -> float:
-    pairs = zip(candidate["profile"]["theta"], candidate["profile"]["chi2"])
-    return min(pairs, key=lambda tc: abs(tc[0] - theta))[1]
-
-
-def _varying(conds: list[dict]):
-    best, count = None, 1
-    for key in {k for c in conds for k in c["conditions"]}:
-        values = [c["conditions"].get(key) for c in conds]
-        if all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in values) and len(set(values)) > count:
-            best, count = key, len(set(values))
-    return best
+def _at(theta, chi2, x) -> float:
+    return min(zip(theta, chi2), key=lambda tc: abs(tc[0] - x))[1]

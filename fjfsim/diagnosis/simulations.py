@@ -1,14 +1,15 @@
-"""Simulations of model variants at measured conditions, through the calibration simulator and its store.
+"""Simulations of models at measured conditions, through the calibration simulator and its store.
 
-A *variant* is the base model (``None``) or a candidate extension; a *condition* is a scene with its
-full parameter set (the scene's config updated with the measurement's overrides). Every run goes
-through :class:`fjfsim.calibration.simulator.Simulator` (dedup by spec and seed in the
-:class:`~fjfsim.calibration.store.ResultStore`, a crash retried once, failures as NaN), one
-simulator per (variant, condition, observable) sharing one process pool and one store: runs are
-reused across candidates, folds, observables of one run and later diagnoses of the same conditions.
-The base model is run as a one-point design at its own value of one material entry, so its runs are
-exactly those of the plain base material (and of any candidate at its neutral value: the diagnosis
-takes those from the base).
+A *model* is the base model (``None``) or a tuple of candidates (:mod:`.candidates`: base parameters
+and extensions) with a row of values each; a *condition* is a scene with its full parameter set (the
+scene's config updated with the measurement's overrides). Every run goes through
+:class:`fjfsim.calibration.simulator.Simulator` (dedup by spec and seed in the
+:class:`~fjfsim.calibration.store.ResultStore`, a crash retried once, failures as NaN), one simulator
+per (extensions switched on, condition, observable) sharing one process pool and one store: runs are
+reused across candidates, models, observables of one run and later diagnoses of the same conditions.
+An extension at its neutral value is switched off (:func:`~.candidates.model_material`), so such a
+point is the base model's simulation. The base model is run as a one-point design at its own value of
+one material entry, so its runs are exactly those of the plain base material.
 """
 
 from __future__ import annotations
@@ -22,7 +23,7 @@ import numpy as np
 from fjfsim.calibration.simulator import Observable, Simulator, get_path, local_executor
 from fjfsim.calibration.store import ResultStore
 
-from .candidates import Candidate
+from .candidates import Candidate, model_material
 
 
 def condition_key(scene: str, params: dict, observable: str) -> str:
@@ -78,27 +79,43 @@ class ConditionRunner:
     def __exit__(self, *exc):
         self.close()
 
-    def _simulator(self, candidate: Candidate | None, scene: str, params: dict, observable: str) -> Simulator:
-        key = (None if candidate is None else candidate.name, condition_key(scene, params, observable))
+    def _simulator(self, extensions: tuple[Candidate, ...], scene: str, params: dict, observable: str) -> Simulator:
+        key = (tuple(c.name for c in extensions), condition_key(scene, params, observable))
         if key not in self._simulators:
-            base = self.base_material if candidate is None else candidate.material(
-                self.base_material, candidate.parameter.default)
+            base = model_material(self.base_material, extensions, [c.extension.defaults[c.parameter] for c in extensions])
             obs = Observable(scene, observable, dict(params), name=observable)
             self._simulators[key] = Simulator(base, obs, executor=self.executor, n_jobs=max(self.n_jobs, 1),
                                               **self.options)
         return self._simulators[key]
 
-    def responses(self, candidate: Candidate | None, values, scene: str, params: dict, observable: str,
-                  replicates: int) -> dict:
-        """{"responses": (n_values, replicates) array, NaN where a run failed twice, "keys", "failures"}.
+    def responses(self, model: Candidate | tuple[Candidate, ...] | None, values, scene: str, params: dict,
+                  observable: str, replicates: int) -> dict:
+        """{"responses": (n_rows, replicates) array, NaN where a run failed twice, "seeds", "keys", "failures"}.
 
-        ``values`` are the candidate's fitted-parameter values (ignored for the base model: one point)."""
-        sim = self._simulator(candidate, scene, params, observable)
-        if candidate is None:
-            factors, matrix = [self._identity], [[get_path(self.base_material, self._identity)]]
-        else:
-            factors, matrix = [candidate.path], np.asarray(values, float).reshape(-1, 1)
-        out = sim.evaluate(factors, matrix, replicates=int(replicates))
+        ``model``: None (the base model: one row, ``values`` ignored), a candidate or a tuple of them;
+        ``values``: one row per point, one column per candidate. Rows are simulated in groups of equal
+        extensions switched on (an extension at its neutral value is off)."""
+        model = () if model is None else (model,) if isinstance(model, Candidate) else tuple(model)
+        matrix = np.zeros((1, 0)) if not model else np.asarray(values, float).reshape(-1, len(model))
+        groups: dict[tuple, list[int]] = {}
+        for i, row in enumerate(matrix):
+            on = tuple(c for c, v in zip(model, row) if c.kind == "extension" and not c.is_null(v))
+            groups.setdefault(on, []).append(i)
+        n, reps = len(matrix), int(replicates)
+        out = {"responses": np.full((n, reps), np.nan), "seeds": np.zeros((n, reps), int),
+               "keys": np.empty((n, reps), dtype=object), "failures": []}
+        for on, rows in groups.items():
+            sim = self._simulator(on, scene, params, observable)
+            columns = [j for j, c in enumerate(model) if c.kind == "parameter" or c in on]
+            if columns:
+                factors, sub = [model[j].path for j in columns], matrix[np.ix_(rows, columns)]
+            else:
+                factors, sub = [self._identity], np.full((len(rows), 1), get_path(self.base_material, self._identity))
+            unique, back = np.unique(sub, axis=0, return_inverse=True)  # a repeated row is the same point,
+            part = sim.evaluate(factors, unique, replicates=reps)         # not more replicates (the Simulator's rule)
+            for key in ("responses", "seeds", "keys"):
+                out[key][rows] = part[key][np.ravel(back)]
+            out["failures"] += part["failures"]
         keys = {str(k) for k in np.ravel(out["keys"])}
         self._keys |= keys
         for session in self._sessions:

@@ -1,64 +1,168 @@
 """The statistics of the diagnosis, as plain functions of arrays (no simulation).
 
-Residual of condition i: r_i = y_i - mu_i, measured mean y_i (SD s_i of one repeat, n_i repeats)
-minus simulated mean mu_i (SD s_sim,i over R_i replicates). Its variance is that of a difference
-of two independent means,
+Residual of condition i: r_i = y_i - mu_i, measured mean y_i (sample SD s_i of one repeat, n_i
+repeats) minus the model's mean mu_i (simulated, with variance v_sim,i: s_sim^2 / R over R seeds,
+or a surrogate's predictive variance; 0 for a deterministic scene). Its variance is that of a
+difference of two independent means, v_i = s_i^2 / n_i + v_sim,i, and t_i = r_i / sqrt(v_i).
 
-    v_i = s_i^2 / n_i + s_sim,i^2 / R_i,
+The sample SD is an estimate, so t_i is Student-t, with the Welch-Satterthwaite degrees of freedom
 
-and z_i = r_i / sqrt(v_i). Both SDs are estimated from few repeats, so z_i follows Student's t
-with the Welch-Satterthwaite degrees of freedom
+    nu_i = v_i^2 / ((s_i^2/n_i)^2 / (n_i - 1) + v_sim,i^2 / dof_sim,i),
 
-    nu_i = v_i^2 / ((s_i^2/n_i)^2 / (n_i - 1) + (s_sim,i^2/R_i)^2 / (R_i - 1)),
+a term with n = 1 (an SD given as a known precision) or zero scatter counting as known (nu = inf).
 
-a term with n = 1 (an SD given as a known precision) or with zero scatter (a deterministic
-single-particle scene) counting as known (infinite degrees of freedom). Each z_i is mapped to the
-normal deviate of equal tail probability (z_eq), so the global goodness of fit
-chi^2 = sum z_eq,i^2 has N degrees of freedom (the base model was not fitted to these data).
+**One chi^2 throughout.** Condition i contributes its Student-t deviance, the likelihood-ratio
+statistic of a normal sample whose SD is estimated (-2 log of the t density relative to its peak),
+divided by its Bartlett factor c(nu) = E[(nu + 1) log(1 + T^2 / nu)], T ~ t_nu, so that each term has
+mean 1 under the right model:
+
+    chi2_i = (nu_i + 1) log(1 + t_i^2 / nu_i) / c(nu_i)        (t_i^2 when nu_i = inf)
+
+The sum chi2 = sum_i chi2_i is what every fit minimises, what the goodness of fit refers to
+chi^2 with N - p degrees of freedom (p fitted parameters), what a likelihood-ratio test differences
+(chi^2_k for k added parameters) and what a profile-likelihood interval cuts (chi2_min + the
+chi^2_1 quantile). With sample SDs from 8 repeats the sum of 12 terms matches chi^2_12's quantiles
+within 1 % up to the 99.9th percentile (checked by simulation); s^2/n taken as an exact variance
+instead turns a -1.9 SD draw with a small sample SD into a "5.8 sigma" discrepancy.
 """
 
 from __future__ import annotations
 
 import math
+from functools import lru_cache
 
 import numpy as np
-from scipy import stats
+from scipy import integrate, stats
 
 
-def combined_variance(sd_meas, n_meas, sd_sim, n_sim) -> np.ndarray:
-    """v = sd_meas^2 / n_meas + sd_sim^2 / n_sim [observable units^2]."""
-    return np.asarray(sd_meas, float) ** 2 / np.asarray(n_meas, float) + \
-        np.asarray(sd_sim, float) ** 2 / np.asarray(n_sim, float)
+def combined_variance(sd_meas, n_meas, var_sim) -> np.ndarray:
+    """v = sd_meas^2 / n_meas + var_sim [observable units^2] (var_sim: variance of the model's mean)."""
+    return np.asarray(sd_meas, float) ** 2 / np.asarray(n_meas, float) + np.asarray(var_sim, float)
 
 
-def welch_dof(sd_meas, n_meas, sd_sim, n_sim) -> np.ndarray:
+def welch_dof(sd_meas, n_meas, var_sim, dof_sim) -> np.ndarray:
     """Welch-Satterthwaite degrees of freedom of the residual (inf where every term is known)."""
     a = np.asarray(sd_meas, float) ** 2 / np.asarray(n_meas, float)
-    b = np.asarray(sd_sim, float) ** 2 / np.asarray(n_sim, float)
-    na, nb = np.asarray(n_meas, float), np.asarray(n_sim, float)
+    b = np.asarray(var_sim, float)
+    na, nb = np.asarray(n_meas, float), np.asarray(dof_sim, float)
     with np.errstate(divide="ignore", invalid="ignore"):
         ta = np.where(na > 1, a ** 2 / (na - 1), 0.0)
-        tb = np.where((nb > 1) & (b > 0), b ** 2 / (nb - 1), 0.0)
+        tb = np.where((b > 0) & np.isfinite(nb) & (nb > 0), b ** 2 / nb, 0.0)
         nu = (a + b) ** 2 / (ta + tb)
     return np.where(ta + tb > 0, nu, np.inf)
 
 
+@lru_cache(maxsize=None)
+def _bartlett(nu: float) -> float:
+    norm = math.exp(math.lgamma((nu + 1) / 2) - math.lgamma(nu / 2)) / math.sqrt(nu * math.pi)
+
+    def density(t):  # (nu + 1) log(1 + t^2/nu) times Student's t density
+        q = math.log1p(t * t / nu)
+        return (nu + 1.0) * q * norm * math.exp(-0.5 * (nu + 1.0) * q)
+
+    return 2.0 * integrate.quad(density, 0.0, np.inf, limit=200)[0]
+
+
+_LOG_NU = np.linspace(0.0, math.log(1e6), 481)
+
+
+@lru_cache(maxsize=1)
+def _bartlett_table() -> np.ndarray:
+    return np.array([_bartlett(float(math.exp(x))) for x in _LOG_NU])
+
+
+def bartlett_factor(nu) -> np.ndarray:
+    """c(nu) = E[(nu + 1) log(1 + T^2 / nu)] for T ~ t_nu (1 for nu = inf; 1.22 for nu = 7), interpolated
+    in log nu from a table of quadratures (nu >= 1; within 1e-4 of the quadrature)."""
+    nu = np.asarray(nu, float)
+    finite = np.isfinite(nu) & (nu < 1e6)
+    x = np.log(np.clip(np.where(finite, nu, 1.0), 1.0, 1e6))
+    return np.where(finite, np.interp(x, _LOG_NU, _bartlett_table()), 1.0)
+
+
+def chi2_terms(residual, variance, dof) -> np.ndarray:
+    """Each condition's chi^2 contribution (see the module docstring); NaN residuals give NaN."""
+    t2 = np.asarray(residual, float) ** 2 / np.asarray(variance, float)
+    dof = np.broadcast_to(np.asarray(dof, float), t2.shape)
+    finite = np.isfinite(dof) & (dof <= 1e6)
+    safe = np.where(finite, dof, 1.0)
+    deviance = np.where(finite, (safe + 1.0) * np.log1p(t2 / safe) / bartlett_factor(safe), t2)
+    return deviance
+
+
+def chi2(residual, variance, dof, axis=-1) -> np.ndarray:
+    """sum of :func:`chi2_terms` over conditions (the last axis); NaN terms (failed runs) are skipped."""
+    return np.nansum(chi2_terms(residual, variance, dof), axis=axis)
+
+
 def residual_significance(residual, variance, dof) -> dict:
-    """z = r / sqrt(v), two-sided p from Student's t with ``dof`` (normal where inf), and z_eq."""
+    """t = r / sqrt(v), its two-sided p from Student's t with ``dof`` (normal where inf), and its chi^2 term."""
     residual, variance, dof = (np.asarray(x, float) for x in (residual, variance, dof))
-    z = residual / np.sqrt(variance)
-    p = np.where(np.isinf(dof), 2 * stats.norm.sf(np.abs(z)), 2 * stats.t.sf(np.abs(z), np.where(np.isinf(dof), 1, dof)))
-    z_eq = np.sign(z) * stats.norm.isf(np.clip(p, 1e-300, 1.0) / 2)
-    return {"z": z, "p": p, "z_equivalent": z_eq}
+    t = residual / np.sqrt(variance)
+    p = np.where(np.isinf(dof), 2 * stats.norm.sf(np.abs(t)),
+                 2 * stats.t.sf(np.abs(t), np.where(np.isinf(dof), 1, dof)))
+    return {"z": t, "p": p, "chi2": chi2_terms(residual, variance, dof)}
 
 
-def goodness_of_fit(z_equivalent) -> dict:
-    """chi^2 = sum z_eq^2 with N degrees of freedom, its p-value and chi^2 / dof."""
-    z = np.asarray(z_equivalent, float)
-    chi2 = float(np.sum(z ** 2))
-    dof = int(z.size)
-    return {"chi2": chi2, "dof": dof, "p": float(stats.chi2.sf(chi2, dof)) if dof else math.nan,
-            "reduced_chi2": chi2 / dof if dof else math.nan}
+def goodness_of_fit(chi2_value: float, n_conditions: int, n_fitted: int = 0) -> dict:
+    """chi^2 on N - p degrees of freedom, its p-value and chi^2 / dof."""
+    dof = int(n_conditions) - int(n_fitted)
+    p = float(stats.chi2.sf(chi2_value, dof)) if dof > 0 else math.nan
+    return {"chi2": float(chi2_value), "dof": dof, "p": p,
+            "reduced_chi2": float(chi2_value) / dof if dof > 0 else math.nan}
+
+
+def acceptable_chi2(n_conditions: int, n_fitted: int, alpha: float) -> float:
+    """The largest chi^2 a model with ``n_fitted`` parameters may have and still fit at level alpha."""
+    dof = int(n_conditions) - int(n_fitted)
+    return float(stats.chi2.isf(alpha, dof)) if dof > 0 else math.nan
+
+
+def likelihood_ratio_test(chi2_null: float, chi2_model: float, extra_parameters: int) -> dict:
+    """Delta chi^2 = chi2_null - chi2_model for a model with k more fitted parameters, on chi^2_k.
+
+    (For an extension whose neutral value is a range end the null distribution is the mixture
+    1/2 chi^2_0 + 1/2 chi^2_1; referring it to chi^2_1 is conservative.)"""
+    k = int(extra_parameters)
+    delta = max(float(chi2_null) - float(chi2_model), 0.0)
+    return {"delta_chi2": delta, "k": k, "p": float(stats.chi2.sf(delta, k)) if k > 0 else math.nan}
+
+
+def profile_interval(theta, profile, level: float = 0.95) -> dict:
+    """Profile-likelihood confidence set {theta: profile(theta) <= min + chi^2_1(level)}.
+
+    ``theta`` sorted, ``profile`` the chi^2 minimised over the other parameters. Returns the hull
+    ``interval`` [lo, hi], its disjoint ``pieces`` (more than one: ``multimodal``), the ``local_minima``
+    inside the set, and whether it reaches either end of the scanned range (``open_low``,
+    ``open_high``: the data do not bound it there)."""
+    theta, profile = np.asarray(theta, float), np.asarray(profile, float)
+    cut = float(np.nanmin(profile)) + float(stats.chi2.isf(1.0 - level, 1))
+    inside = profile <= cut
+    pieces, start = [], None
+    for k, flag in enumerate(inside):
+        if flag and start is None:
+            start = k
+        if start is not None and (not flag or k == len(inside) - 1):
+            end = k if flag else k - 1
+            pieces.append([_crossing(theta, profile, start, -1, cut), _crossing(theta, profile, end, +1, cut)])
+            start = None
+    minima = [float(theta[k]) for k in range(len(theta)) if inside[k]
+              and (k == 0 or profile[k] <= profile[k - 1]) and (k == len(theta) - 1 or profile[k] < profile[k + 1])]
+    return {"interval": [pieces[0][0], pieces[-1][1]], "pieces": pieces, "multimodal": len(pieces) > 1,
+            "local_minima": minima, "open_low": bool(inside[0]), "open_high": bool(inside[-1]), "cut": cut,
+            "level": level}
+
+
+def _crossing(theta, profile, k, direction, cut) -> float:
+    """Where the profile crosses ``cut`` between point k (inside) and its neighbour in ``direction``."""
+    j = k + direction
+    if j < 0 or j >= len(theta):
+        return float(theta[k])
+    a, b = profile[k], profile[j]
+    if not np.isfinite(b) or b == a:
+        return float(theta[k])
+    f = (cut - a) / (b - a)
+    return float(theta[k] + min(max(f, 0.0), 1.0) * (theta[j] - theta[k]))
 
 
 def trend(x, residual, standard_error) -> dict:
@@ -96,23 +200,6 @@ def bias(residual, standard_error) -> dict:
     mean_se = float(1.0 / math.sqrt(np.sum(w)))
     return {"mean_residual": mean, "mean_residual_se": mean_se, "z": mean / mean_se,
             "p": float(2 * stats.norm.sf(abs(mean / mean_se)))}
-
-
-def nested_f_test(chi2_base: float, chi2_model: float, extra_parameters: int, n: int) -> dict:
-    """F = ((chi2_base - chi2_model) / k) / (chi2_model / (n - k)) for a model with k more fitted
-    parameters than the base, on F(k, n - k); the known-variance likelihood-ratio p (chi^2_k of
-    the difference) alongside. The F form divides by the extended model's own residual scatter, so a
-    measurement SD stated too small does not turn noise into a cause."""
-    k = int(extra_parameters)
-    delta = max(float(chi2_base) - float(chi2_model), 0.0)
-    out = {"delta_chi2": delta, "k": k, "dof_denominator": n - k, "F": math.nan, "p": math.nan,
-           "p_likelihood_ratio": float(stats.chi2.sf(delta, k)) if k > 0 else math.nan}
-    if n - k < 1 or k < 1:
-        return out
-    scale = max(float(chi2_model), 1e-12) / (n - k)
-    f = (delta / k) / scale
-    out.update(F=float(f), p=float(stats.f.sf(f, k, n - k)))
-    return out
 
 
 def folds(n: int, loo_up_to: int = 20, k: int = 10) -> list[np.ndarray]:

@@ -1,28 +1,33 @@
-"""Synthetic "measured" data: the simulator with one hidden extension switched on, plus measurement noise.
+"""Synthetic "measured" data: the simulator with hidden changes to the base model, plus measurement noise.
 
-Used by ``tools/make_demo_dataset.py`` (the shipped demonstration dataset), the tests and the benchmark.
-Each condition's "true" value is the hidden model's simulated response; ``n`` repeats are drawn
-from N(true, sd^2) with a seeded generator and the file holds their sample mean and sample SD,
-as a lab would report them. Nothing of the hidden effect is written into the rows unless
-``provenance`` says it (the tests withhold it).
+Used by ``tools/make_demo_dataset.py`` (the shipped demonstration datasets), the tests and the
+benchmark. A hidden change is an extension switched on (by name, at a value of its fitted parameter)
+or a base parameter set to another value (by material path), or several of them. Each condition's
+"true" value is the changed model's simulated response (the mean over ``replicates`` seeds of the
+runner: give a stochastic scene's truth a runner with another ``base_seed`` than the diagnosis's, or the
+diagnosis would be handed its own seeds' mean); ``n`` repeats are
+drawn from N(true, sd^2) with a seeded generator and the file holds their sample mean and sample SD, as
+a lab would report them. Nothing of the hidden change is written into the rows unless ``provenance``
+says it (the tests withhold it).
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from collections.abc import Mapping
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
-from fjfsim.extensions import load_extension
-
-from .candidates import Candidate
 from fjfsim.measured import Dataset, MeasuredCondition, scene_config
+
+from .candidates import Candidate, extension_candidate, parameter_candidate, shipped_config
 from .simulations import ConditionRunner
 
 
 @dataclass(frozen=True)
 class ConditionTemplate:
-    """A condition to "measure": scene, overrides, observable, the noise SD of one repeat and repeats."""
+    """A condition to "measure": scene, overrides, observable, the noise SD of one repeat (in the observable's
+    units, or as a fraction of the true value if ``relative``) and repeats."""
 
     name: str
     scene: str
@@ -30,6 +35,7 @@ class ConditionTemplate:
     sd: float
     n: int = 5
     conditions: dict = field(default_factory=dict)
+    relative: bool = False
 
 
 DEMO_CONDITIONS: tuple[ConditionTemplate, ...] = (
@@ -49,46 +55,74 @@ speeds it up, cohesion slows it), a sphere rolling from rest on a 3 and 4.5 deg 
 out on the level from 0.5 m/s (EPSD rolling resistance lets it start faster and stop sooner; cohesion
 slows both). About 3 s of simulation in all (2 CPU cores)."""
 
+BENCH_CONDITIONS: tuple[ConditionTemplate, ...] = tuple(replace(t, n=8) for t in DEMO_CONDITIONS) + (
+    ConditionTemplate("roll_level_1m_s", "roll", "distance_m", 0.03, 8,
+                      {"incline_deg": 0.0, "initial_speed_m_s": 1.0, "duration_s": 3.0}),
+)
+"""The benchmark's 12 conditions of n = 8: the demonstration's, and a second level roll-out from 1 m/s."""
+
+LEVEL_ROLLS: tuple[ConditionTemplate, ...] = tuple(
+    ConditionTemplate(f"roll_level_{v:g}m_s", "roll", "distance_m", 0.02 * v / 0.5, 8,
+                      {"incline_deg": 0.0, "initial_speed_m_s": v, "duration_s": 3.0}) for v in (0.3, 0.6, 0.9))
+"""Three level roll-outs: cohesion and rolling resistance both shorten them alike (an ambiguity case)."""
+
+
+SMALL_HEAP = {"n_particles": 300, "cylinder_inner_diameter_m": 0.16, "cylinder_height_m": 0.6, "disc_diameter_m": 0.3}
+"""A small real repose heap at the paper's lift speed: the calibration benchmark's (300 fruit, 160 mm cylinder,
+300 mm disc) instead of the paper's 2000 fruit in a 250 mm cylinder on a 450 mm disc."""
+SMALL_GROOVE = {"n_particles": 100, "chute_length_m": 0.6, "reservoir_length_m": 0.2}
+"""A small guide-groove batch: 100 fruit (~0.6 kg) behind the gate of a 0.6 m chute instead of 300 on 1 m."""
+
+BULK_CONDITIONS: tuple[ConditionTemplate, ...] = (
+    ConditionTemplate("repose_angle", "repose", "angle_of_repose_deg", 1.5, 3, dict(SMALL_HEAP)),
+    ConditionTemplate("repose_height", "repose", "heap_height_m", 0.05, 3, dict(SMALL_HEAP), relative=True),
+    *(ConditionTemplate(f"groove_{a}deg", "groove", "mass_flow_rate_kg_s", 0.05, 3,
+                        {**SMALL_GROOVE, "incline_deg": float(a)}, relative=True) for a in (15, 25, 35)),
+)
+"""The bulk tests labs run, on the small variants: a repose heap (angle, and its height from the same runs;
+SD 1.5 deg and 5 %, n = 3) and the guide-groove flow rate at 15, 25 and 35 deg (SD 5 %, n = 3)."""
+
 
 def shipped_material(name: str = "paper_calibrated") -> dict:
-    """A shipped material config (configs/material/<name>.yaml) read as Hydra reads it (OmegaConf: ``4.65e5``
-    is a number; ``yaml.safe_load`` would read it as a string and the result store key would differ)."""
-    from importlib.resources import files
-    from pathlib import Path
-
-    from omegaconf import OmegaConf
-
-    try:
-        folder = files("fjfsim.configs")
-    except ModuleNotFoundError:  # run from a checkout, whose fjfsim/ has no configs/ (mapped in at install)
-        folder = Path(__file__).resolve().parents[2] / "configs"
-    text = (folder / "material" / f"{name}.yaml").read_text()
-    return OmegaConf.to_container(OmegaConf.create(text), resolve=True)
+    """A shipped material config (configs/material/<name>.yaml) read as Hydra reads it."""
+    return shipped_config(f"material/{name}.yaml")
 
 
-def hidden_candidate(extension: str, parameter: str | None = None) -> Candidate:
-    ext = load_extension(extension)
-    fitted = [p for p in ext.parameters if p.fitted] if parameter is None else [ext.parameter(parameter)]
-    return Candidate(ext, fitted[0])
+def hidden_model(hidden: Mapping[str, float], base_material: Mapping) -> tuple[tuple[Candidate, ...], list[float]]:
+    """The candidates and values of hidden changes ``{extension name or material path: value}``."""
+    from fjfsim.calibration.simulator import get_path
+    from fjfsim.extensions import available_extensions
+
+    model, values = [], []
+    for name, value in hidden.items():
+        if name in available_extensions():
+            model.append(extension_candidate(name))
+        else:
+            base = get_path(base_material, name)
+            lo, hi = min(base, float(value)), max(base, float(value))
+            model.append(parameter_candidate(name, lo - 1e-9 * max(abs(lo), 1), hi + 1e-9 * max(abs(hi), 1),
+                                             base_material))
+        values.append(float(value))
+    return tuple(model), values
 
 
-def synthetic_dataset(runner: ConditionRunner, templates=DEMO_CONDITIONS, hidden: tuple[str, float] | None = None,
-                      *, noise_seed: int = 0, replicates: int = 1, name: str = "synthetic",
-                      provenance: str = "synthetic: simulated, with measurement noise", description: str = "") -> Dataset:
-    """A dataset simulated with ``hidden = (extension, value of its fitted parameter)`` (None: the base
-    model) at ``templates``, with seeded Gaussian measurement noise."""
+def synthetic_dataset(runner: ConditionRunner, templates=DEMO_CONDITIONS, hidden: Mapping[str, float] | None = None,
+                      *, noise_seed: int = 0, replicates: int = 1, name: str = "synthetic", provenance: str = "synthetic: simulated, with measurement noise",
+                      description: str = "") -> Dataset:
+    """A dataset simulated with the hidden changes ``hidden`` (None or {}: the base model) at ``templates``,
+    with seeded Gaussian measurement noise."""
     rng = np.random.default_rng(noise_seed)
-    candidate = None if hidden is None else hidden_candidate(hidden[0])
+    model, values = hidden_model(hidden or {}, runner.base_material)
     rows = []
     for t in templates:
         params = {**scene_config(t.scene), **t.conditions}
-        values = None if candidate is None else [hidden[1]]
-        run = runner.responses(candidate, values, t.scene, params, t.observable, replicates)["responses"][0]
+        run = runner.responses(model or None, [values], t.scene, params, t.observable, replicates)["responses"][0]
         if not np.isfinite(run).any():
             raise RuntimeError(f"synthetic data: every simulation of {t.name} failed")
         truth = float(np.nanmean(run))
-        draws = truth + rng.normal(0.0, t.sd, t.n)
-        sd = float(np.std(draws, ddof=1)) if t.n >= 2 else float(t.sd)
+        noise = t.sd * abs(truth) if t.relative else t.sd
+        draws = truth + rng.normal(0.0, noise, t.n)
+        sd = float(np.std(draws, ddof=1)) if t.n >= 2 else float(noise)
         rows.append(MeasuredCondition(t.name, t.scene, t.observable, float(draws.mean()), sd, int(t.n),
                                       dict(t.conditions), provenance))
     return Dataset(tuple(rows), name=name, synthetic=True, provenance=provenance, description=description)

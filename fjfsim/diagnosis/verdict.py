@@ -1,29 +1,24 @@
-"""Diagnose a model against measured data: what it gets wrong, which extension explains it, the gain.
+"""Diagnose a model against measured data: what it gets wrong, which causes explain it, the gain.
 
-1. **What is wrong.** The base model runs at every measured condition with ``replicates`` seeds
-   (a condition whose replicates agree exactly is deterministic: a single-particle scene). Per
-   condition: simulated and measured mean +- SD, the residual r = y - mu, z = r / sqrt(v) with
-   v = s^2/n + s_sim^2/R and its two-sided p (:mod:`fjfsim.diagnosis.statistics`); the global
-   goodness of fit chi^2 (N degrees of freedom); per (scene, observable) the mean residual and the
-   weighted trend of the residual against each condition variable that takes >= 3 values while the
-   group's other condition variables stay fixed.
-2. **The cause.** Each candidate extension (:mod:`fjfsim.diagnosis.candidates`) is simulated on a
-   grid of its fitted parameter at all conditions (deterministic conditions with one seed), and fitted
-   by weighted least squares, S(theta) = sum (y - f(theta))^2 / v, on the PCHIP interpolation of the
-   grid; the full-data optimum is then simulated and added to the grid (``refine_rounds``).
-   Cross-validation: leave one condition out (k interleaved folds above ``loo_up_to`` conditions),
-   fitting on the rest and predicting the held-out one. A candidate is **significant** when
-   (a) the nested F test of its full fit against the base model, F = (S_0 - S_1) / (S_1 / (N - 1)),
-   has p < alpha / K (Bonferroni over the K candidates), and (b) its held-out chi^2 is below the base
-   model's (the penalty for the fitted parameter: a fit to noise predicts held-out conditions worse).
-   The cause is the significant candidate with the lowest held-out chi^2; none significant: no
-   cause. Significant rivals whose held-out chi^2 is within the chi^2_1 critical value at alpha of
-   the best cannot be told apart: the diagnosis simulates both fitted models at candidate conditions
-   (the measured ones, every observable of their scene, and each condition variable beyond and between
-   its measured values) and names the one with the largest standardised difference.
-3. **The gain.** Held-out error = RMS of the held-out standardised residuals, sqrt(chi^2_cv / N):
-   before (the base model: nothing is fitted, so its held-out residuals are its residuals) and after
-   (the cause, each condition predicted from a fit without it), absolute and in %.
+1. **What is wrong.** The base model runs at every measured condition (:meth:`.selection.Problem.run_base`:
+   one seed in a deterministic scene, ``replicates`` in a stochastic one). Per condition: simulated and
+   measured mean +- SD, the residual r = y - mu, t = r / sqrt(v) with v = s^2/n + v_sim, its two-sided
+   p (Student t, Welch-Satterthwaite dof) and its chi^2 term (:mod:`.statistics`: one chi^2
+   throughout); the goodness of fit (chi^2 on N dof); per (scene, observable) the mean residual and the
+   weighted trend of the residual against each condition variable with >= 3 values (others fixed).
+2. **The causes.** Candidates are the uncertain base parameters (by default the calibration factors of
+   ``configs/calibration/factors/table2.yaml``, in their ranges) and the registered model extensions
+   (:mod:`.candidates`); the null model refits nothing. Stepwise selection (:func:`.selection.select`)
+   with adaptive designs names a cause only on a likelihood-ratio test at a Bonferroni level and a lower
+   held-out chi^2; a mis-set parameter beats an extension that cannot be told from it; each extension
+   must beat the base model with its parameters refitted. The causes are *named* only if the final model
+   fits (goodness of fit not rejected at alpha); otherwise the report says what remains unexplained, and
+   only a mis-set base parameter is still named (a recalibration the data support even if something else
+   is also wrong; a new effect is claimed only if it explains the data).
+3. **What they say.** Each cause's fitted value with its profile-likelihood 95 % interval (a
+   multimodal profile flagged), its own gain -- the held-out error (RMS held-out standardised residual)
+   of the final model against the same model without it -- and the rivals the data cannot tell apart
+   from it, with the measurement that would (:mod:`.separation`).
 """
 
 from __future__ import annotations
@@ -32,17 +27,28 @@ import copy
 import math
 import time
 from collections import defaultdict
-from dataclasses import asdict, dataclass, fields
+from collections.abc import Mapping
+from dataclasses import asdict, dataclass, field, fields
 
 import numpy as np
 from scipy import stats
 
 from fjfsim.materials import check_count, materials_from_config
+from fjfsim.measured import Dataset, check_conditions, scene_config
 
 from . import statistics as st
-from .candidates import Candidate, ResponseTable, candidates_for, fit, is_neutral
-from fjfsim.measured import Dataset, check_conditions, scene_config, scene_observables
+from .candidates import Candidate, candidates_for, factor_table, model_material
+from .selection import Fit, Problem, select
+from .separation import separate
 from .simulations import ConditionRunner
+
+
+class DiagnosisFailed(RuntimeError):
+    """No verdict can be made (every base-model simulation failed); ``result`` holds what is known."""
+
+    def __init__(self, message: str, result: dict):
+        super().__init__(message)
+        self.result = result
 
 
 @dataclass(frozen=True)
@@ -50,183 +56,218 @@ class DiagnosisSettings:
     """Settings of :func:`diagnose` (``diagnosis.*`` in configs/task/diagnose.yaml)."""
 
     replicates: int = 3
-    """Seeds per condition for the base model (candidates: the same, or 1 at deterministic conditions)."""
+    """Seeds per condition of a stochastic scene (a deterministic one runs one seed)."""
     alpha: float = 0.05
     candidates: tuple | None = None
-    """Extension names; None: every registered extension."""
-    grid_levels: int = 10
-    """Grid points per side of neutral: 1, 1/2, ..., 2^-(levels-1) of the way to the range end."""
-    refine_rounds: int = 3
+    """Extension names; None: every registered extension; (): none."""
+    parameters: object = "table2"
+    """Base-parameter candidates: a calibration factor table by name (configs/calibration/factors/<name>.yaml),
+    a ``{label: {path, low, high}}`` mapping, or None for none."""
+    use: tuple | None = None
+    """Labels of the factor table to use (None: all)."""
+    max_points: int = 12
+    """Most simulated values per candidate profile (the range ends and the null value included)."""
+    refine_rounds: int = 4
+    refine_top: int = 3
+    max_causes: int = 3
+    pair_alpha_fraction: float = 0.2
     loo_up_to: int = 20
     folds: int = 10
     min_conditions: int = 3
     """Fewer valid conditions than this: residuals and goodness of fit only, no cause analysis."""
-    separation_relative_se: float = 0.05
-    """Assumed SE of a future measurement of an observable the data do not hold, relative to its value."""
-    separation_top: int = 5
+    separation: Mapping = field(default_factory=dict)
+    """Search for the measurement that tells indistinguishable causes apart (:mod:`.separation`)."""
+
+    def __post_init__(self):
+        from .separation import separation_settings
+
+        object.__setattr__(self, "separation", separation_settings(self.separation))
 
 
-def settings_from_mapping(section: dict | None) -> DiagnosisSettings:
+def settings_from_mapping(section: Mapping | None) -> DiagnosisSettings:
     section = dict(section or {})
     known = {f.name for f in fields(DiagnosisSettings)}
     unknown = sorted(set(section) - known)
     if unknown:
         raise ValueError(f"diagnosis: unknown setting(s) {unknown}; known: {sorted(known)}")
-    if section.get("candidates") is not None:
-        section["candidates"] = tuple(str(c) for c in section["candidates"])
+    for key in ("candidates", "use"):
+        if section.get(key) is not None:
+            if isinstance(section[key], str) or not hasattr(section[key], "__iter__"):
+                raise ValueError(f"diagnosis.{key} = {section[key]!r} must be a list of names")
+            section[key] = tuple(str(c) for c in section[key])
     s = DiagnosisSettings(**section)
-    for name in ("replicates", "grid_levels", "loo_up_to", "folds", "min_conditions", "separation_top"):
+    for name in ("replicates", "loo_up_to", "folds", "min_conditions", "refine_top", "max_causes"):
         check_count(f"diagnosis.{name}", getattr(s, name), 1)
+    check_count("diagnosis.max_points", s.max_points, 3)
     check_count("diagnosis.refine_rounds", s.refine_rounds, 0)
-    if not 0 < float(s.alpha) < 1:
+    if isinstance(s.alpha, bool) or not isinstance(s.alpha, (int, float)) or not 0 < float(s.alpha) < 1:
         raise ValueError(f"diagnosis.alpha = {s.alpha!r} must be in (0, 1)")
-    if not float(s.separation_relative_se) > 0:
-        raise ValueError(f"diagnosis.separation_relative_se = {s.separation_relative_se!r} must be positive")
+    if isinstance(s.pair_alpha_fraction, bool) or not isinstance(s.pair_alpha_fraction, (int, float)) \
+            or not 0 <= float(s.pair_alpha_fraction) < 1:
+        raise ValueError(f"diagnosis.pair_alpha_fraction = {s.pair_alpha_fraction!r} must be in [0, 1)")
+    if s.parameters is not None and not isinstance(s.parameters, (str, Mapping)):
+        raise ValueError(f"diagnosis.parameters = {s.parameters!r}: a factor table name, a mapping or null")
     return s
 
 
 def check_inputs(dataset: Dataset, base_material: dict, settings: DiagnosisSettings):
     """Everything that can be wrong before a simulation: the material, the conditions' ranges, the candidates."""
+    from fjfsim.calibration.strategies import CalibrationError
+
     materials = materials_from_config(copy.deepcopy(dict(base_material)))
     check_conditions(dataset, materials)
-    return candidates_for(settings.candidates, dict(base_material))
+    try:
+        parameters = [] if settings.parameters is None else factor_table(settings.parameters, settings.use)
+    except (CalibrationError, FileNotFoundError, OSError) as exc:
+        raise ValueError(f"diagnosis.parameters: {exc}") from None
+    candidates, skipped = candidates_for(settings.candidates, parameters, dict(base_material))
+    for c in candidates:
+        for value in (c.low, c.high):  # a range end the engine refuses stops here, named
+            materials_from_config(model_material(base_material, (c,), (value,)))
+    return candidates, skipped
 
 
 def diagnose(dataset: Dataset, base_material: dict, runner: ConditionRunner,
              settings: DiagnosisSettings = DiagnosisSettings(), log=print) -> dict:
-    """The diagnosis of ``base_material`` against ``dataset`` (see the module docstring) as a JSON-ready dict."""
+    """The diagnosis of ``base_material`` against ``dataset`` (see the module docstring) as a JSON-ready dict.
+    Raises :class:`DiagnosisFailed` when every base-model simulation failed."""
     t0 = time.perf_counter()
     session = runner.session()
     s = settings
     candidates, skipped = check_inputs(dataset, base_material, s)
     rows = list(dataset.rows)
     params = [{**scene_config(r.scene), **r.conditions} for r in rows]
-    log(f"[diagnose] base model at {len(rows)} conditions x {s.replicates} seeds")
-    base_runs = [runner.responses(None, None, r.scene, p, r.observable, s.replicates) for r, p in zip(rows, params)]
-    table = _condition_table(rows, params, base_runs, s)
+    problem = Problem(rows, params, runner, s, log)
+    log(f"[diagnose] base model at {len(rows)} conditions")
+    problem.run_base()
+    table = _condition_table(problem)
     valid = [i for i, c in enumerate(table) if c["simulated_mean"] is not None]
     failed = [table[i]["name"] for i in range(len(rows)) if i not in valid]
-    y = np.array([rows[i].mean for i in valid])
-    v = np.array([table[i]["variance"] for i in valid])
-    mu0 = np.array([table[i]["simulated_mean"] for i in valid])
-    z_eq = np.array([table[i]["z_equivalent"] for i in valid])
-    gof = st.goodness_of_fit(z_eq)
-    patterns = _patterns(rows, params, table, valid, s.alpha)
-    chi2_base = float(np.sum((y - mu0) ** 2 / v))
-    n = len(valid)
-    error_before = math.sqrt(chi2_base / n) if n else math.nan
     out = {
+        "complete": True,
         "dataset": {"name": dataset.name, "source": dataset.source, "synthetic": dataset.synthetic,
-                    "provenance": dataset.provenance, "description": dataset.description, "n_conditions": len(rows)},
-        "settings": {k: (list(v_) if isinstance(v_, tuple) else v_) for k, v_ in asdict(s).items()},
-        "conditions": table, "failed_conditions": failed, "goodness_of_fit": gof, "patterns": patterns,
-        "cause": None, "candidates": [], "skipped_candidates": skipped, "ambiguity": None,
-        "error_before": error_before, "error_after": error_before, "gain_abs": 0.0, "gain_pct": 0.0,
-        "error_definition": "held-out RMS of standardised residuals, sqrt(sum z_cv^2 / N) (dimensionless)",
+                    "provenance": dataset.provenance, "description": dataset.description, "n_conditions": len(rows),
+                    "assumed_sd": [r.name for r in rows if r.sd_assumed]},
+        "settings": _settings_dict(s),
+        "conditions": table, "failed_conditions": failed, "cause": None, "causes": [], "candidates": [],
+        "skipped_candidates": skipped, "steps": [], "ambiguity": [], "unexplained": None,
+        "reported_errors": [_reported(e) for e in dataset.reported_errors],
+        "error_definition": "held-out RMS of standardised residuals, sqrt(sum chi2_cv / N) (dimensionless)",
     }
+    if not valid:
+        why = sorted({f for c in table for f in c["failures"]})
+        out.update(complete=False, goodness_of_fit=None, patterns=[], error_before=math.nan, error_after=math.nan,
+                   gain_pct=0.0)
+        out["verdict"] = ("no diagnosis: every simulation of the base model failed, so nothing can be compared "
+                          f"with the data. Why: {'; '.join(why[:5]) or 'unknown'}")
+        _finish(out, problem, session, t0, log)
+        raise DiagnosisFailed(out["verdict"], out)
+    problem.restrict(valid)
+    base = problem.null_fit()
+    n = problem.N
+    gof = st.goodness_of_fit(base.chi2, n)
+    out["goodness_of_fit"] = gof
+    out["acceptable_chi2"] = st.acceptable_chi2(n, 0, s.alpha)
+    out["acceptable_chi2_one"] = st.acceptable_chi2(n, 1, s.alpha)
+    out["patterns"] = _patterns(problem, [table[i] for i in valid], s.alpha)
+    out["error_before"] = out["error_after"] = math.sqrt(base.chi2 / n)
+    out["gain_pct"] = 0.0
     if n < s.min_conditions or not candidates:
-        why = (f"{n} valid condition(s): the cause analysis needs at least {s.min_conditions} (cross-validation)"
-               if n < s.min_conditions else "no candidate extension to test")
-        out["verdict"] = _verdict_without_candidates(gof, s.alpha, why)
-        return _finish(out, runner, session, t0, log)
+        why = (f"{n} valid condition(s): naming a cause needs at least {s.min_conditions} (cross-validation)"
+               if n < s.min_conditions else "no candidate cause to test")
+        out["verdict"] = _verdict_without_candidates(gof, s.alpha, why, out)
+        return _finish(out, problem, session, t0, log)
 
-    folds = st.folds(n, s.loo_up_to, s.folds)
-    grid_reps = [1 if table[i]["deterministic"] else s.replicates for i in valid]
-    results = []
-    for cand in candidates:
-        log(f"[diagnose] candidate {cand.name}: grid of {cand.parameter.name}")
-        responses = ResponseTable(np.array([cand.parameter.neutral]), mu0[None, :].copy())
-        grid = [g for g in cand.grid(s.grid_levels) if not is_neutral(cand, g)]
-        _simulate_points(runner, cand, grid, rows, params, valid, grid_reps, responses)
-        results.append(_score(cand, responses, y, v, chi2_base, folds, s, runner, rows, params, valid, grid_reps,
-                              len(candidates), log))
-    results.sort(key=lambda c: c["cv_chi2"])
-    out["candidates"] = [{k: c[k] for k in c if not k.startswith("_")} for c in results]
-    significant = [c for c in results if c["significant"]]
-    cause = significant[0] if significant else None
-    if cause is None:
-        out["verdict"] = _verdict_no_cause(gof, s.alpha, results)
-        return _finish(out, runner, session, t0, log)
-
-    out["cause"] = cause["name"]
-    out["fitted"] = cause["fitted"]
-    out["error_after"] = cause["held_out_error"]
-    out["gain_abs"] = error_before - cause["held_out_error"]
-    out["gain_pct"] = 100.0 * (1.0 - cause["held_out_error"] / error_before) if error_before > 0 else 0.0
-    after = cause["_full_prediction"]
-    held = cause["_held_out_prediction"]
+    selection = select(problem, candidates, s, log)
+    final: Fit = selection["final"]
+    out["candidates"] = _candidate_table(problem, candidates, selection, base)
+    out["steps"] = [_step_dict(st_) for st_ in selection["steps"]]
+    out["replaced_extensions"] = selection["replaced"]
+    final_gof = st.goodness_of_fit(final.chi2, n, len(final.model))
+    out["goodness_of_fit_final"] = final_gof
     for j, i in enumerate(valid):
-        table[i]["extended_mean"] = float(after[j])
-        table[i]["extended_z"] = float((y[j] - after[j]) / math.sqrt(v[j]))
-        table[i]["held_out_mean"] = float(held[j])
-        table[i]["held_out_z"] = float((y[j] - held[j]) / math.sqrt(v[j]))
-    out["goodness_of_fit_extended"] = {"chi2": cause["chi2"], "dof": n - 1,
-                                       "p": float(stats.chi2.sf(cause["chi2"], n - 1)) if n > 1 else math.nan}
-    limit = float(stats.chi2.isf(s.alpha, 1))
-    rivals = [c for c in significant[1:] if c["cv_chi2"] - cause["cv_chi2"] < limit]
-    if rivals:
-        log(f"[diagnose] {cause['name']} and {[r['name'] for r in rivals]} within noise: searching a separating measurement")
-        out["ambiguity"] = {
-            "candidates": [cause["name"]] + [r["name"] for r in rivals],
-            "criterion": f"held-out chi^2 within {limit:.2f} (chi^2_1 critical value at alpha = {s.alpha}) of the best",
-            "separating": [_separation(cause, r, runner, rows, params, valid, table, s) for r in rivals],
-        }
-    out["verdict"] = _verdict_cause(out, cause, s)
-    return _finish(out, runner, session, t0, log)
+        table[i]["final_mean"] = float(final.means[j])
+        table[i]["final_z"] = float((problem.y[j] - final.means[j])
+                                    / math.sqrt(problem.measured_variance[j] + final.variances[j]))
+        if final.held_out is not None:
+            table[i]["held_out_mean"] = float(final.held_out[j])
+    if final.model:
+        intervals = problem.intervals(final)
+        causes = []
+        for j, cand in enumerate(final.model):
+            without = problem.cross_validate(problem.fit(tuple(c for c in final.model if c is not cand),
+                                                          start=np.delete(final.u, j)))
+            causes.append(_cause_dict(cand, final, intervals[j], without, problem))
+        rivals = _rivals(problem, final, selection["steps"], s)
+        out["ambiguity"] = [separate(problem, final, cand, rival_fit, s.separation, log) for cand, rival_fit in rivals]
+        for cause in causes:
+            cause["indistinguishable_from"] = [a["rival"] for a in out["ambiguity"] if a["cause"] == cause["name"]]
+        out["error_after"] = math.sqrt(final.cv_chi2 / n)
+        out["gain_pct"] = 100.0 * (1.0 - out["error_after"] / out["error_before"]) if out["error_before"] > 0 else 0.0
+        named = causes if final_gof["p"] >= s.alpha else [c for c in causes if c["kind"] == "parameter"]
+        if final_gof["p"] < s.alpha:
+            out["unexplained"] = _unexplained(problem, final, [table[i] for i in valid], causes, final_gof)
+        if named:
+            out["causes"] = named
+            out["cause"] = named[0]["name"]
+        else:
+            out["error_after"], out["gain_pct"] = out["error_before"], 0.0
+    elif gof["p"] < s.alpha:
+        out["unexplained"] = _unexplained(problem, final, [table[i] for i in valid], [], gof)
+    out["verdict"] = _verdict(out, problem, s)
+    return _finish(out, problem, session, t0, log)
 
 
 # -- per condition ------------------------------------------------------------------------------
 
-def _condition_table(rows, params, base_runs, s: DiagnosisSettings) -> list[dict]:
+def _condition_table(problem: Problem) -> list[dict]:
     table = []
-    for r, p, run in zip(rows, params, base_runs):
+    for i, (r, run) in enumerate(zip(problem.rows, problem.base_runs)):
         reps = run["responses"][0]
         ok = reps[np.isfinite(reps)]
         entry = {"name": r.name, "scene": r.scene, "observable": r.observable, "conditions": dict(r.conditions),
                  "label": r.label(), "measured_mean": r.mean, "measured_sd": r.sd, "measured_n": r.n,
-                 "provenance": r.provenance, "simulated_mean": None, "simulated_sd": None,
+                 "sd_assumed": r.sd_assumed, "provenance": r.provenance, "simulated_mean": None, "simulated_sd": None,
                  "simulated_replicates": int(ok.size), "failed_replicates": int(reps.size - ok.size),
-                 "deterministic": False, "seeds": [int(x) for x in run["seeds"][0]],
+                 "deterministic": bool(not problem.stochastic[i]), "seeds": [int(x) for x in run["seeds"][0]],
                  "failures": [f.error.splitlines()[0] for f in run["failures"]]}
         if ok.size:
-            deterministic = bool(ok.size >= 2 and np.ptp(ok) <= 1e-12 * max(abs(float(ok.mean())), 1e-300))
-            sd_sim = 0.0 if deterministic or ok.size < 2 else float(np.std(ok, ddof=1))
-            variance = float(st.combined_variance(r.sd, r.n, sd_sim, max(ok.size, 1)))
-            dof = float(st.welch_dof(r.sd, r.n, sd_sim, max(ok.size, 1)))
+            var_sim = float(problem.base_variances[i]) if np.isfinite(problem.base_variances[i]) else 0.0
+            variance = float(problem.measured_variance[i] + var_sim)
+            dof = float(st.welch_dof(r.sd, r.n, var_sim, problem.sim_dof[i]))
             residual = r.mean - float(ok.mean())
             sig = st.residual_significance(residual, variance, dof)
-            entry.update(simulated_mean=float(ok.mean()), simulated_sd=sd_sim,
-                         deterministic=deterministic,
+            entry.update(simulated_mean=float(ok.mean()),
+                         simulated_sd=0.0 if ok.size < 2 else float(np.std(ok, ddof=1)),
                          residual=residual, standard_error=math.sqrt(variance), variance=variance, dof=dof,
-                         z=float(sig["z"]), p=float(sig["p"]), z_equivalent=float(sig["z_equivalent"]),
-                         significant=bool(sig["p"] < s.alpha))
+                         z=float(sig["z"]), p=float(sig["p"]), chi2=float(sig["chi2"]),
+                         significant=bool(sig["p"] < problem.s.alpha))
         table.append(entry)
     return table
 
 
-def _patterns(rows, params, table, valid, alpha) -> list[dict]:
+def _patterns(problem: Problem, table, alpha) -> list[dict]:
     groups = defaultdict(list)
-    for i in valid:
-        groups[(rows[i].scene, rows[i].observable)].append(i)
+    for j, r in enumerate(problem.rows):
+        groups[(r.scene, r.observable)].append(j)
     out = []
     for (scene, observable), idx in groups.items():
-        r = np.array([table[i]["residual"] for i in idx])
-        se = np.array([table[i]["standard_error"] for i in idx])
+        r = np.array([table[j]["residual"] for j in idx])
+        se = np.array([table[j]["standard_error"] for j in idx])
         entry = {"scene": scene, "observable": observable, "n": len(idx), **st.bias(r, se), "trends": []}
         entry["systematic_offset"] = bool(entry["p"] < alpha)
-        variables = sorted({k for i in idx for k, val in params[i].items() if _is_number(val)})
+        params = [problem.params[j] for j in idx]
+        variables = sorted({k for p in params for k, val in p.items() if _is_number(val)})
         for var in variables:
-            # hold the other condition variables fixed: the largest subset of the group that shares them
             subsets = defaultdict(list)
-            for i in idx:
-                subsets[repr(sorted((k, val) for k, val in params[i].items() if k != var))].append(i)
+            for pos, p in enumerate(params):  # hold the other condition variables fixed
+                subsets[repr(sorted((k, val) for k, val in p.items() if k != var))].append(pos)
             sub = max(subsets.values(), key=len)
-            x = np.array([float(params[i][var]) for i in sub])
+            x = np.array([float(params[pos][var]) for pos in sub])
             if len(np.unique(x)) < 3:
                 continue
-            pos = [idx.index(i) for i in sub]
-            t = st.trend(x, r[pos], se[pos])
-            t.update(variable=var, conditions=[rows[i].name for i in sub],
+            t = st.trend(x, r[sub], se[sub])
+            t.update(variable=var, conditions=[problem.rows[idx[pos]].name for pos in sub],
                      significant=bool(np.isfinite(t["p"]) and t["p"] < alpha))
             entry["trends"].append(t)
         out.append(entry)
@@ -237,210 +278,212 @@ def _is_number(value) -> bool:
     return isinstance(value, (int, float)) and not isinstance(value, bool)
 
 
-# -- candidates ---------------------------------------------------------------------------------
+# -- causes -------------------------------------------------------------------------------------
 
-def _simulate_points(runner, cand, values, rows, params, valid, grid_reps, responses: ResponseTable):
-    if not values:
-        return
-    means = np.full((len(values), len(valid)), np.nan)
-    for j, i in enumerate(valid):
-        run = runner.responses(cand, values, rows[i].scene, params[i], rows[i].observable, grid_reps[j])
-        means[:, j] = _row_means(run["responses"])
-    for value, row in zip(values, means):
-        responses.add(value, row)
-
-
-def _profile(responses: ResponseTable, y, v, points: int = 81) -> dict:
-    """chi^2 of the interpolated model over the grid's span (for the report's plot)."""
-    lo, hi = responses.values[0], responses.values[-1]
-    theta = np.unique(np.concatenate([np.linspace(lo, hi, points), responses.values]))
-    chi2 = np.nansum((y[None, :] - responses.predict(theta)) ** 2 / v[None, :], axis=1)
-    return {"theta": theta.tolist(), "chi2": chi2.tolist()}
+def _cause_dict(cand: Candidate, final: Fit, interval: dict, without: Fit, problem: Problem) -> dict:
+    value = float(final.values[list(final.model).index(cand)])
+    gain = 100.0 * (1.0 - math.sqrt(final.cv_chi2 / without.cv_chi2)) if without.cv_chi2 > 0 else 0.0
+    lo, hi = interval["interval"]
+    return {"kind": cand.kind, "name": cand.name, "path": cand.path, "parameter": cand.parameter,
+            "units": cand.units, "base_value": cand.null if cand.kind == "parameter" else None,
+            "neutral": cand.null if cand.kind == "extension" else None,
+            "fitted": {cand.parameter: value}, "interval": {cand.parameter: [lo, hi]},
+            "interval_pieces": interval["pieces"], "multimodal": interval["multimodal"],
+            "local_minima": interval["local_minima"], "at_range_end": interval["at_range_end"],
+            "range": [cand.low, cand.high], "open_low": interval["open_low"], "open_high": interval["open_high"],
+            "gain_pct": gain, "cv_chi2_without": without.cv_chi2, "cv_chi2_with": final.cv_chi2,
+            "test_without": st.likelihood_ratio_test(without.chi2, final.chi2, 1), "profile": interval["profile"]}
 
 
-def _row_means(responses: np.ndarray) -> np.ndarray:
-    """Mean over the replicates of each row, ignoring failed (NaN) runs; NaN where all failed."""
-    ok = np.isfinite(responses)
-    counts = ok.sum(axis=1)
-    sums = np.where(ok, responses, 0.0).sum(axis=1)
-    return np.where(counts > 0, sums / np.maximum(counts, 1), np.nan)
-
-
-def _score(cand: Candidate, responses: ResponseTable, y, v, chi2_base, folds, s, runner, rows, params, valid,
-           grid_reps, n_candidates, log) -> dict:
-    n = len(y)
-    everything = np.arange(n)
-    theta, chi2 = fit(responses, y, v, everything)
-    refined = []
-    for _ in range(s.refine_rounds):
-        if chi2_base - chi2 < 1.0 or responses.has(theta) or is_neutral(cand, theta):
-            break
-        _simulate_points(runner, cand, [theta], rows, params, valid, grid_reps, responses)
-        refined.append(theta)
-        new_theta, chi2 = fit(responses, y, v, everything)
-        moved = abs(new_theta - theta)
-        theta = new_theta
-        if moved <= 0.02 * abs(theta - cand.parameter.neutral):
-            break
-    held = np.full(n, np.nan)
-    fold_thetas = []
-    for h in folds:
-        train = np.setdiff1d(everything, h)
-        t_h, _ = fit(responses, y, v, train)
-        fold_thetas.append(t_h)
-        held[h] = responses.predict(t_h)[h]
-    cv_chi2 = float(np.nansum((y - held) ** 2 / v))
-    full = responses.predict(theta)
-    f_test = st.nested_f_test(chi2_base, chi2, 1, n)
-    threshold = s.alpha / n_candidates
-    significant = bool(np.isfinite(f_test["p"]) and f_test["p"] < threshold and cv_chi2 < chi2_base)
-    p = cand.parameter
-    entry = {
-        "name": cand.name, "parameter": p.name, "units": p.units, "neutral": p.neutral, "range": [p.low, p.high],
-        "fitted": {p.name: theta}, "fixed": {k: val for k, val in cand.extension.defaults.items() if k != p.name},
-        "fold_fits": {"min": float(np.min(fold_thetas)), "max": float(np.max(fold_thetas))},
-        "chi2": float(chi2), "chi2_base": chi2_base, "bic": float(chi2 + math.log(n)),
-        "bic_base": chi2_base, "f_test": f_test, "p_threshold": threshold,
-        "cv_chi2": cv_chi2, "cv_chi2_base": chi2_base,
-        "held_out_error": math.sqrt(cv_chi2 / n), "score": math.sqrt(cv_chi2 / n),
-        "gain_pct": 100.0 * (1.0 - math.sqrt(cv_chi2 / chi2_base)) if chi2_base > 0 else 0.0,
-        "significant": significant, "grid": [float(x) for x in responses.values], "refined_at": refined,
-        "profile": _profile(responses, y, v),
-        "_full_prediction": full, "_held_out_prediction": held, "_responses": responses,
-    }
-    log(f"[diagnose]   {cand.name}: {p.name} = {theta:.4g}, chi2 {chi2_base:.1f} -> {chi2:.1f}, "
-        f"held-out chi2 {cv_chi2:.1f}, F p = {f_test['p']:.2g}{' (significant)' if significant else ''}")
-    return entry
-
-
-# -- ambiguity ----------------------------------------------------------------------------------
-
-def _separation(best: dict, rival: dict, runner, rows, params, valid, table, s: DiagnosisSettings) -> dict:
-    from fjfsim.extensions import load_extension
-
-    models = []
-    for c in (best, rival):
-        ext = load_extension(c["name"])
-        cand = Candidate(ext, ext.parameter(c["parameter"]))
-        models.append((cand, c["fitted"][c["parameter"]]))
-    deterministic = defaultdict(lambda: True)
-    measured_se = defaultdict(list)
-    for i in valid:
-        deterministic[rows[i].scene] &= table[i]["deterministic"]
-        measured_se[(rows[i].scene, rows[i].observable)].append(table[i]["standard_error"])
-    options = []
-    for scene, conditions, origin in _candidate_conditions(rows, params, valid):
-        for observable in scene_observables(scene):
-            options.append((scene, conditions, observable, origin))
-    scored = []
-    for scene, conditions, observable, origin in options:
-        reps = 1 if deterministic[scene] else s.replicates
-        means = []
-        for cand, theta in models:
-            run = runner.responses(cand, [theta], scene, conditions, observable, reps)["responses"][0]
-            means.append(float(np.nanmean(run)) if np.isfinite(run).any() else math.nan)
-        if not all(map(math.isfinite, means)):
-            continue
-        if measured_se[(scene, observable)]:
-            se, se_from = float(np.median(measured_se[(scene, observable)])), "the data's SE of this observable"
+def _candidate_table(problem: Problem, candidates, selection, base: Fit) -> list[dict]:
+    """Every candidate on its own against the base model: its fit, interval and whether it informs."""
+    out = []
+    for cand in candidates:
+        prof = problem.profile(cand)
+        u, c = problem.profile_chi2(prof)
+        theta = problem.actual(cand, u)
+        informative = cand in selection["informative"]
+        fit = selection["singles"].get(cand)
+        entry = {**cand.describe(), "informative": informative, "simulated_values": len(prof.u),
+                 "sensitive_conditions": [problem.rows[i].name for i in np.flatnonzero(prof.sensitive)],
+                 "profile": {"theta": theta.tolist(), "chi2": c.tolist()},
+                 "grid": problem.actual(cand, prof.u).tolist()}
+        if informative and fit is not None:
+            interval = st.profile_interval(theta, c)
+            test = st.likelihood_ratio_test(base.chi2, fit.chi2, 1)
+            entry.update(fitted={cand.parameter: float(fit.values[-1])}, chi2=fit.chi2, test=test,
+                         interval={cand.parameter: interval["interval"]}, multimodal=interval["multimodal"],
+                         interval_pieces=interval["pieces"],
+                         at_range_end=_range_end(cand, float(fit.values[-1]), c, u))
         else:
-            se = s.separation_relative_se * max(abs(means[0]), abs(means[1]), 1e-12)
-            se_from = f"assumed {100 * s.separation_relative_se:g} % of the value"
-        scored.append({"scene": scene, "conditions": _overrides(scene, conditions), "observable": observable,
-                       "origin": origin, best["name"]: means[0], rival["name"]: means[1],
-                       "difference": means[0] - means[1], "standard_error": se, "se_from": se_from,
-                       "standardised_difference": abs(means[0] - means[1]) / se})
-    scored.sort(key=lambda d: -d["standardised_difference"])
-    top = scored[: s.separation_top]
-    return {"between": [best["name"], rival["name"]], "best": top[0] if top else None, "ranked": top,
-            "options_simulated": len(scored)}
-
-
-def _candidate_conditions(rows, params, valid):
-    """The measured conditions, then each numeric condition variable beyond and between its measured values."""
-    from fjfsim.scenes import RunContext, load_scene
-
-    seen, out = set(), []
-    by_scene = defaultdict(list)
-    for i in valid:
-        by_scene[rows[i].scene].append(params[i])
-    for scene, plist in by_scene.items():
-        for p in plist:
-            key = repr(sorted(p.items(), key=lambda kv: kv[0]))
-            if key not in seen:
-                seen.add(key)
-                out.append((scene, p, "measured condition"))
-        overridden = {k for i in valid if rows[i].scene == scene for k, val in rows[i].conditions.items()
-                      if _is_number(val)}
-        for var in sorted(overridden):
-            measured = sorted({float(p[var]) for p in plist})
-            lo, hi = measured[0], measured[-1]
-            span = (hi - lo) or abs(hi) or 1.0
-            new = {lo - span / 2, hi + span / 2} | {0.5 * (a + b) for a, b in zip(measured[:-1], measured[1:])}
-            if lo >= 0:
-                new = {x for x in new if x >= 0}
-            for x in sorted(new - set(measured)):
-                template = min(plist, key=lambda p: abs(float(p[var]) - x))
-                cand = {**template, var: x}
-                key = repr(sorted(cand.items(), key=lambda kv: kv[0]))
-                if key in seen:
-                    continue
-                seen.add(key)
-                try:
-                    load_scene(scene)(cand, RunContext(materials=None))
-                except Exception:  # noqa: BLE001 - outside the scene's allowed range: not a candidate
-                    continue
-                out.append((scene, cand, f"new value of {var}"))
+            entry.update(fitted=None, interval=None, chi2=base.chi2, test=None, multimodal=False,
+                         note="uninformative: its whole range moves the chi^2 by less than 1; the data do not "
+                              "constrain it")
+        out.append(entry)
+    out.sort(key=lambda e: (not e["informative"], e["chi2"]))
     return out
 
 
-def _overrides(scene: str, conditions: dict) -> dict:
-    defaults = scene_config(scene)
-    return {k: val for k, val in conditions.items() if defaults.get(k) != val}
+def _range_end(cand, value, chi2, u) -> str | None:
+    j = int(np.argmin(chi2))
+    if j == 0 and u[0] <= 1e-9:
+        return "low"
+    if j == len(u) - 1 and u[-1] >= 1 - 1e-9:
+        return "high"
+    return None
+
+
+def _rivals(problem: Problem, final: Fit, steps, s) -> list[tuple]:
+    """(cause, fitted rival model) for each rival the data cannot tell from a cause of the final model."""
+    limit = float(stats.chi2.isf(s.alpha, 1))
+    out = []
+    for step in steps:
+        if step.get("kind") != "single" or not step.get("accepted") or step["candidate"] not in final.model:
+            continue
+        cand = step["candidate"]
+        j = list(final.model).index(cand)
+        for rival in step["rivals"]:
+            rc = next(c for c in problem.profiles if c.name == rival["name"])
+            if rc in final.model:
+                continue
+            model = tuple(rc if c is cand else c for c in final.model)
+            if any(a is not b and a.slot and a.slot == b.slot for a in model for b in model):
+                continue
+            start = final.u.copy()
+            start[j] = problem._axis_optimum((rc,))[0]
+            fit = problem.fit(model, start=start)
+            if fit.chi2 - final.chi2 < limit:
+                out.append((cand, fit))
+    return out
+
+
+def _unexplained(problem: Problem, fit: Fit, table, causes, gof) -> dict:
+    z = (problem.y - fit.means) / np.sqrt(problem.variance(fit.variances))
+    worst = np.argsort(-np.abs(z))[: min(5, problem.N)]
+    return {"best_model": [c["name"] for c in causes], "goodness_of_fit": gof,
+            "partial_causes": causes,
+            "conditions": [{"name": table[j]["name"], "label": table[j]["label"], "z": float(z[j])}
+                           for j in worst if abs(z[j]) >= 2]}
+
+
+def _step_dict(step: dict) -> dict:
+    out = {k: v for k, v in step.items() if not k.startswith("_") and k not in ("candidate", "candidates", "rivals")}
+    if "rivals" in step:
+        out["rivals"] = [{"name": r["name"], "kind": r["kind"], "chi2": r["chi2"]} for r in step["rivals"]]
+    if "candidates" in step:
+        out["names"] = [c.name for c in step["candidates"]]
+    return out
 
 
 # -- verdicts -----------------------------------------------------------------------------------
 
-def _verdict_without_candidates(gof, alpha, why) -> str:
-    fit_text = _gof_text(gof)
-    if gof["p"] < alpha:
-        return f"significant discrepancy ({fit_text}); {why}"
-    return f"no significant discrepancy ({fit_text}); {why}"
+def _value(x: float) -> str:
+    return f"{x:.3g}"
 
 
-def _verdict_no_cause(gof, alpha, results) -> str:
-    best = results[0]
-    why = (f"the best candidate, {best['name']}, has F-test p = {best['f_test']['p']:.3g} (needs < "
-           f"{best['p_threshold']:.3g}) and held-out chi^2 {best['cv_chi2']:.3g} vs the base model's {best['cv_chi2_base']:.3g}")
-    if gof["p"] < alpha:
-        return f"significant discrepancy ({_gof_text(gof)}) that no candidate extension explains beyond noise; {why}"
+def _cause_text(c: dict) -> str:
+    value = c["fitted"][c["parameter"]]
+    lo, hi = c["interval"][c["parameter"]]
+    units = "" if c["units"] in ("", "-") else f" {c['units']}"
+    span = f"{_value(value)}{units} ({_value(lo)}-{_value(hi)})"
+    extra = ""
+    if c["multimodal"]:
+        extra += f"; its profile has {len(c['interval_pieces'])} separate minima: " + ", ".join(
+            f"{_value(a)}-{_value(b)}" for a, b in c["interval_pieces"])
+    if c["at_range_end"]:
+        extra += f"; at the {c['at_range_end']} end of its range [{_value(c['range'][0])}, {_value(c['range'][1])}]: " \
+                 "the data may want a value beyond it"
+    if c["kind"] == "parameter":
+        return f"recalibrate {c['name']}: {span} instead of {_value(c['base_value'])}{extra}"
+    return f"add {c['name']} with {c['parameter']} = {span}{extra}"
+
+
+def _verdict(out: dict, problem: Problem, s) -> str:
+    gof, n = out["goodness_of_fit"], problem.N
+    if out["causes"]:
+        parts = [_cause_text(c) for c in out["causes"]]
+        kinds = {c["kind"] for c in out["causes"]}
+        head = ("the data say a base parameter is mis-set, no extension needed" if kinds == {"parameter"}
+                else "the data say the model misses a physical effect" if kinds == {"extension"}
+                else "the data say the model misses a physical effect and a base parameter is mis-set")
+        text = f"{head}: {'; '.join(parts)}."
+        g = out["goodness_of_fit_final"]
+        fits = "fits" if not out["unexplained"] else "still does not fit"
+        text += (f" Held-out error {out['error_before']:.3g} -> {out['error_after']:.3g} "
+                 f"({out['gain_pct']:.0f} % lower); each cause's own gain: "
+                 + ", ".join(f"{c['name']} {c['gain_pct']:.0f} %" for c in out["causes"])
+                 + f"; the fitted model {fits} (chi^2 = {g['chi2']:.3g} on {g['dof']} dof, p = {g['p']:.2g}).")
+        if out["unexplained"]:
+            u = out["unexplained"]
+            others = [n for n in u["best_model"] if n not in {c["name"] for c in out["causes"]}]
+            text += (" A discrepancy remains" + (f" (the best model found adds {', '.join(others)}, not named: it "
+                                                  "does not explain the data)" if others else "")
+                     + ": still off " + (", ".join(f"{c['name']} ({c['z']:+.1f} SE)" for c in u["conditions"])
+                                        or "no single condition") + ".")
+        for a in out["ambiguity"]:
+            text += f" These data cannot tell {a['cause']} from {a['rival']}"
+            best = a.get("best")
+            if best:
+                cond = ", ".join(f"{k}={v:g}" if _is_number(v) else f"{k}={v}" for k, v in best["conditions"].items())
+                text += (f"; the measurement that would: {best['scene']} {best['observable']}"
+                         + (f" at {cond}" if cond else "") + f" ({best['how_far']})")
+            text += "."
+        return text
+    if out["unexplained"]:
+        u = out["unexplained"]
+        best = u["best_model"]
+        worst = ", ".join(f"{c['name']} ({c['z']:+.1f} SE)" for c in u["conditions"]) or "no single condition"
+        if best:
+            return (f"a discrepancy no candidate explains: the best model found (base + {', '.join(best)}) still does "
+                    f"not fit (chi^2 = {u['goodness_of_fit']['chi2']:.3g} on {u['goodness_of_fit']['dof']} dof, p = "
+                    f"{u['goodness_of_fit']['p']:.2g}); still off: {worst}. Base model: {_gof_text(gof)}.")
+        return (f"a significant discrepancy ({_gof_text(gof)}) that no candidate explains beyond noise; "
+                f"most off: {worst}.")
     return (f"no significant discrepancy: the base model agrees with the data ({_gof_text(gof)}) and no candidate "
-            f"extension improves it beyond noise; {why}")
+            "improves it beyond noise; no recalibration or extension needed.")
 
 
-def _verdict_cause(out, cause, s) -> str:
-    p = cause["parameter"]
-    text = (f"cause: {cause['name']} ({p} = {cause['fitted'][p]:.4g} {cause['units']}); held-out error "
-            f"{out['error_before']:.3g} -> {out['error_after']:.3g} ({out['gain_pct']:.0f} % lower); "
-            f"F test p = {cause['f_test']['p']:.2g} < {cause['p_threshold']:.3g}")
-    if out["ambiguity"]:
-        others = out["ambiguity"]["candidates"][1:]
-        sep = [a["best"] for a in out["ambiguity"]["separating"] if a["best"]]
-        text += f"; cannot be told apart from {', '.join(others)} with these data"
-        if sep:
-            b = sep[0]
-            cond = ", ".join(f"{k}={v}" for k, v in b["conditions"].items())
-            text += (f"; the measurement that would: {b['scene']} {b['observable']}" + (f" at {cond}" if cond else "")
-                     + f" ({b['standardised_difference']:.1f} SE apart)")
-    return text
+def _verdict_without_candidates(gof, alpha, why, out) -> str:
+    text = (f"significant discrepancy ({_gof_text(gof)})" if gof["p"] < alpha
+            else f"no significant discrepancy ({_gof_text(gof)})")
+    if out["dataset"]["assumed_sd"]:
+        text += f" -- with an assumed SD for {', '.join(out['dataset']['assumed_sd'])}"
+    return f"{text}; {why}."
 
 
 def _gof_text(gof) -> str:
-    return f"chi^2 = {gof['chi2']:.3g} on {gof['dof']} dof, p = {gof['p']:.3g}"
+    return f"chi^2 = {gof['chi2']:.3g} on {gof['dof']} dof, p = {gof['p']:.2g}"
 
 
-def _finish(out, runner, session, t0, log) -> dict:
-    out["simulations"] = runner.end(session)
+def _reported(e) -> dict:
+    """A relative error the source reports without values, and what can honestly be said of it."""
+    where = (", ".join(f"{k} = {v}" for k, v in e.conditions.items()) if e.conditions else e.over) or "its conditions"
+    return {"scene": e.scene, "observable": e.observable, "statistic": e.statistic, "conditions": dict(e.conditions),
+            "over": e.over, "relative_error_pct": e.relative_error_pct, "compared": e.compared,
+            "provenance": e.provenance,
+            "conclusion": (f"{e.compared or 'the source'}: {e.relative_error_pct:g} % ({e.statistic.replace('_', ' ')}, "
+                           f"{where}). Without the simulated and measured values, their SD or the number of repeats, "
+                           "no residual of this model can be formed from it and its significance is unknown; it bounds "
+                           "how closely the source's own calibrated model reproduced the test, nothing more.")}
+
+
+def _settings_dict(s: DiagnosisSettings) -> dict:
+    out = {}
+    for k, v in asdict(s).items():
+        out[k] = list(v) if isinstance(v, tuple) else v
+    return out
+
+
+def _finish(out, problem: Problem, session, t0, log) -> dict:
+    """Simulation counts (used by this diagnosis, by scene; run now; reused; failed twice) and wall time."""
+    runner = problem.runner
+    by_scene: dict[str, int] = defaultdict(int)
+    for row in runner.store.get_many(sorted(problem.used_keys)).values():
+        by_scene[row.spec["scene"]] += 1
+    new = runner.end(session)["new"]
+    used = len(problem.used_keys)
+    out["simulations"] = {"distinct": used, "new": new, "reused": max(used - new, 0),
+                          "failed": len(problem.failures & problem.used_keys), "by_scene": dict(by_scene)}
     out["wall_time_s"] = time.perf_counter() - t0
     log(f"[diagnose] {out['verdict']}")
     return out

@@ -6,7 +6,8 @@
 The base model is ``material`` (with any ``+extension=...`` switched on); every condition is its
 scene's shipped config with the row's overrides. Writes diagnosis.json, diagnosis.md and PNG plots
 into Hydra's run dir. Bad input (data file, material, settings) exits with status 2 before any
-simulation.
+simulation; a diagnosis in which every simulation of the base model failed writes what it knows
+(``complete: false``, why the runs failed) and exits with status 1.
 """
 
 from __future__ import annotations
@@ -20,7 +21,7 @@ from omegaconf import OmegaConf
 from ..calibration.store import ResultStore
 from ..diagnosis import ConditionRunner, DataError, diagnose, load_dataset, settings_from_mapping
 from ..diagnosis.report import write
-from ..diagnosis.verdict import check_inputs
+from ..diagnosis.verdict import DiagnosisFailed, check_inputs
 from ..extensions import material_of_config
 from ..materials import ParameterError, check_count
 
@@ -46,7 +47,13 @@ def run(cfg):
                          rayleigh_fraction=cfg.timestep.rayleigh_fraction,
                          solver=OmegaConf.to_container(cfg.solver, resolve=True), device=cfg.device,
                          output_dir=out / "simulations") as runner:
-        result = diagnose(dataset, material, runner, settings)
+        try:
+            result = diagnose(dataset, material, runner, settings)
+        except DiagnosisFailed as exc:
+            files_out = write(exc.result, out)
+            print(f"diagnose: {exc}", file=sys.stderr)
+            print(f"  outputs: {files_out['json']}, {files_out['markdown']}", file=sys.stderr)
+            sys.exit(1)
     files_out = write(result, out)
     print(f"diagnose: {result['verdict']}")
     print(f"  error before {result['error_before']:.3g}, after {result['error_after']:.3g} "
