@@ -43,3 +43,11 @@ def respond(scene, p, material, output_dir, *, seed, rayleigh_fraction, solver, 
 def failing(scene, p, material, output_dir, *, seed, rayleigh_fraction, solver, device):
     """Every run blows up."""
     return {"complete": False, "error": "blown up at step 7: particle 0 faster than solver.max_speed_m_s"}
+
+
+def heap(scene, p, material, output_dir, *, seed, rayleigh_fraction, solver, device):
+    """A repose heap whose angle rises with FJF-FJF friction, with seed-to-seed scatter of 2 deg."""
+    import numpy as np
+
+    angle = 20.0 + 12.0 * material["fjf_fjf"]["static_friction"] + np.random.default_rng(seed).normal(0.0, 2.0)
+    return {"complete": True, "angle_of_repose_deg": float(angle), "heap_height_m": 0.1}

@@ -188,3 +188,18 @@ def test_a_single_condition_gets_its_residual_and_significance_but_no_cause(tmp_
     (row,) = result["conditions"]
     assert row["residual"] == pytest.approx(0.30 - row["simulated_mean"]) and row["p"] < 0.01
     assert "needs at least 3" in result["verdict"]
+
+
+def test_cli_a_diagnosis_whose_every_simulation_failed_exits_1_and_says_why(tmp_path):
+    """A roll at 0.5 m/s with solver.max_speed_m_s = 0.01: every run blows up. No verdict such as "no
+    significant discrepancy" with exit 0: exit status 1, complete false and the runs' own error."""
+    path = write(tmp_path, [{"scene": "roll", "conditions": {"incline_deg": 0.0, "initial_speed_m_s": 0.5},
+                             "observable": "distance_m", "mean": 0.5, "sd": 0.01, "n": 5, "provenance": "hand-made"}])
+    out = tmp_path / "run"
+    proc = subprocess.run([sys.executable, "-m", "fjfsim.cli", "task=diagnose", f"data={path}", "diagnosis.store=null",
+                           "diagnosis.n_jobs=1", "solver.max_speed_m_s=0.01", f"hydra.run.dir={out}"],
+                          capture_output=True, text=True, cwd=tmp_path)
+    assert proc.returncode == 1, proc.stderr[-2000:]
+    assert "every simulation of the base model failed" in proc.stderr and "max_speed" in proc.stderr
+    result = json.loads((out / "diagnosis.json").read_text())
+    assert result["complete"] is False and result["cause"] is None and "no significant" not in result["verdict"]

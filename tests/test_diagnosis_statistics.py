@@ -195,3 +195,21 @@ def test_two_causes_with_one_fingerprint_are_reported_indistinguishable_with_the
     fitted = cause["fitted"]
     assert fitted == pytest.approx({"energy_density": 2e3}, rel=0.1) if cause["name"] == "cohesion" \
         else fitted == pytest.approx({"speed_exponent": 0.5}, rel=0.1)
+
+
+def test_the_papers_data_give_a_residual_with_its_assumed_sd_and_say_what_the_flow_errors_allow(tmp_path):
+    """data=paper on a stand-in heap: one condition (a residual, no cause), its SD said to be assumed, and the
+    flow test's relative errors read as what they are: no values to compare this model with."""
+    from analytic_scenes import heap
+    from fjfsim.diagnosis.report import markdown
+
+    with ConditionRunner(BASE, ResultStore(tmp_path / "s.sqlite"), n_jobs=1, run_fn=heap, output_dir=tmp_path) as r:
+        result = diagnose(load_dataset("paper"), BASE, r, SETTINGS, **QUIET)
+    (row,) = result["conditions"]
+    assert row["sd_assumed"] and not row["deterministic"] and row["simulated_replicates"] == SETTINGS.replicates
+    assert result["cause"] is None and "needs at least 3" in result["verdict"] and "assumed SD" in result["verdict"]
+    conclusion = result["reported_errors_conclusion"]
+    assert "2.4 % (incline_deg = 20) to 11.38 % (incline_deg = 15)" in conclusion and "5.84 %" in conclusion
+    assert "neither confirmed nor contradicted" in conclusion
+    report = markdown(result)
+    assert "**assumption**" in report and conclusion in report

@@ -18,6 +18,7 @@ and holds the answer under ``hidden_effect`` (which the reader drops: no diagnos
 from __future__ import annotations
 
 import argparse
+import textwrap
 from pathlib import Path
 
 import yaml
@@ -49,7 +50,7 @@ def main(argv=None):
     hidden = {k: float(v) for k, v in (p.split("=") for p in pairs)}
     base = shipped_material("paper_calibrated")
     model, _ = hidden_model(hidden, base)
-    effect = "; ".join(f"{c.name} with {c.parameter} = {hidden[c.name]:g} {c.units}" +
+    effect = "; ".join(f"{c.name} with {c.parameter} = {hidden[c.name]:g}{'' if c.units == '-' else ' ' + c.units}" +
                        (f" (neutral {c.null:g})" if c.kind == "extension" else f" (base {c.null:g})") for c in model) \
         or "none (the base model itself: a null dataset)"
     command = f"tools/make_demo_dataset.py{' --bulk' if args.bulk else ''} --hidden {' '.join(pairs)} " \
@@ -74,9 +75,10 @@ def main(argv=None):
     for row in doc["measurements"]:
         row["mean"], row["sd"] = float(f"{row['mean']:.6g}"), float(f"{row['sd']:.4g}")
     doc["hidden_effect"] = {c.name: hidden[c.name] for c in model} or "none"
-    header = (f"# SYNTHETIC demonstration dataset -- not measurements. Made by {command};\n"
-              f"# rerun it to reproduce this file. Hidden effect: {effect} (also under hidden_effect, which the\n"
-              "# diagnosis never reads: the reader drops it).\n")
+    header = textwrap.fill(f"SYNTHETIC demonstration dataset -- not measurements. Made by {command}; rerun it to "
+                           f"reproduce this file. Hidden effect: {effect} (also under hidden_effect, which the "
+                           "diagnosis never reads: the reader drops it).", 110, initial_indent="# ",
+                           subsequent_indent="# ") + "\n"
     out = args.out or MEASURED / f"{name}.yaml"
     out.parent.mkdir(parents=True, exist_ok=True)
     out.write_text(header + yaml.safe_dump(doc, sort_keys=False, width=110))

@@ -49,11 +49,11 @@ def markdown(r: dict, plots: list[str] = ()) -> str:
         lines += ["## Explanations the data cannot tell apart", ""]
         for a in r["ambiguity"]:
             lines += [_ambiguity(a), ""]
-    for e in r.get("reported_errors") or []:
-        if e is r["reported_errors"][0]:
-            lines += ["## Comparisons the source reports without values", ""]
-        lines += [f"- {e['conclusion']} ({e['provenance']})"]
     if r.get("reported_errors"):
+        lines += ["## Comparisons the source reports without values", "", r["reported_errors_conclusion"], ""]
+        lines += [f"- {e['compared'] or 'the source'}: {e['relative_error_pct']:g} % ({e['statistic'].replace('_', ' ')}"
+                  f"{', ' + ', '.join(f'{k} = {v}' for k, v in e['conditions'].items()) if e['conditions'] else ''}"
+                  f"{', ' + e['over'] if e['over'] else ''}; {e['provenance']})" for e in r["reported_errors"]]
         lines += [""]
     lines += [f"Data: `{d['source']}`, {d['n_conditions']} measured condition(s).", ""]
     if d.get("description"):
@@ -111,15 +111,18 @@ METHOD = """\
   Bartlett factor (its mean under the right model), t^2 for a known SD. Fits minimise it; the goodness of fit
   refers it to chi^2 on N - p dof; a likelihood-ratio test differences it (chi^2_k for k added parameters);
   a 95 % interval is where its profile stays within 3.84 of the minimum.
+- Patterns: per scene and observable, the weighted mean residual (t test, Satterthwaite dof) and the weighted
+  slope of the residual against each condition variable with three or more values, the others fixed.
 - Candidates: the uncertain base parameters (the calibration factors and ranges) and the model extensions.
-  Each is simulated adaptively: its range ends, then bisection where the chi^2 profile is near its minimum and
-  a response changes by more than half a standard error between simulated values; conditions it cannot move are
-  not simulated again; a candidate whose whole range moves the chi^2 by less than 1 is uninformative.
+  Each is simulated adaptively: its range ends, then bisection where its chi^2 profile is near its minimum and
+  a response changes by more than one standard error between simulated values; a condition it cannot move is not
+  simulated again; a candidate whose whole range moves the chi^2 by less than 1 is uninformative.
 - Stepwise selection: the best candidate is added when its likelihood-ratio p is below alpha / K
-  (Bonferroni over the K candidates of the step) and its leave-one-out chi^2 is lower; an extension
-  indistinguishable from a base parameter (chi^2 within chi^2_1(1 - alpha)) yields to it; a cause no longer
-  significant is dropped; pairs are tried when nothing single helps and the model does not fit; each extension
-  must beat the base model with its parameters refitted. Causes are named only if the final model fits.
+  (Bonferroni over the K candidates of the step) and its leave-one-out chi^2 is lower, a step after the first
+  only while the model does not fit; an extension indistinguishable from a base parameter (chi^2 within
+  chi^2_1(1 - alpha)) yields to it; a cause no longer significant is dropped; pairs are tried when nothing single
+  helps and the model does not fit; each extension must beat base parameters refitted in its place. Causes are
+  named only if the final model fits (mis-set parameters also when it does not).
 - Each cause's gain: held-out error (RMS of leave-one-out standardised residuals) of the final model against
   the same model without that cause."""
 
@@ -221,7 +224,8 @@ def _candidates_table(r: dict) -> str:
         lo, hi = c["interval"][p]
         note = " (multimodal)" if c["multimodal"] else ""
         note += f" (at {c['at_range_end']} end)" if c.get("at_range_end") else ""
-        rows.append([c["name"], c["kind"], f"{p} = {_fmt(c['fitted'][p])} {c['units']}{note}", f"{_fmt(lo)} - {_fmt(hi)}",
+        units = "" if c["units"] in ("", "-") else " " + c["units"]
+        rows.append([c["name"], c["kind"], f"{p} = {_fmt(c['fitted'][p])}{units}{note}", f"{_fmt(lo)} - {_fmt(hi)}",
                      c["chi2"], f"{c['test']['p']:.2g}", c["simulated_values"]])
     return markdown_table(["candidate", "kind", "fitted alone", "95 % interval", "chi^2", "p (vs base)",
                            "values simulated"], rows)
@@ -273,9 +277,10 @@ def _plots(r: dict, out: Path) -> list[Path]:
         ax.set_ylabel(c["observable"], fontsize=7)
     for ax in axes.ravel()[len(valid):]:
         ax.axis("off")
-    axes.ravel()[0].legend(fontsize=6, loc="best")
-    fig.suptitle("each condition on its own scale (grey: measured mean +- 2 SE)", fontsize=9)
-    fig.tight_layout()
+    handles, labels = axes.ravel()[0].get_legend_handles_labels()
+    fig.legend(handles, labels, loc="upper right", fontsize=7, ncol=3)
+    fig.suptitle("each condition on its own scale (grey: measured mean +- 2 SE)", fontsize=9, x=0.3)
+    fig.tight_layout(rect=(0, 0, 1, 0.95))
     paths.append(out / "conditions.png")
     fig.savefig(paths[-1], dpi=110)
     plt.close(fig)

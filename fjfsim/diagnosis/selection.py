@@ -109,6 +109,7 @@ class Problem:
         self.replicates = np.ones(self.N, int)
         self._ss = np.zeros(self.N)
         self._df = np.zeros(self.N)
+        self._pooled: set = set()
         self.profiles: dict[Candidate, Profile] = {}
         self.joint: dict[tuple, list[JointPoint]] = {}
         self.base_means = np.full(self.N, np.nan)
@@ -173,7 +174,7 @@ class Problem:
         responses = np.full((1, self.N, int(self.replicates.max())), np.nan)
         for i, run in enumerate(runs):
             responses[0, i, : run["responses"].shape[1]] = run["responses"][0]
-        means, variances = self._summarise(responses, np.arange(self.N))
+        means, variances = self._summarise(responses, np.arange(self.N), {i: _run_keys(run) for i, run in enumerate(runs)})
         self.base_means, self.base_variances = means[0], variances[0]
         self.base_runs = runs
         return runs
@@ -207,7 +208,7 @@ class Problem:
         responses = np.full((len(u), self.N, int(self.replicates.max())), np.nan)
         for i, run in zip(conditions, runs):
             responses[:, i, : run["responses"].shape[1]] = run["responses"]
-        return self._summarise(responses, conditions)
+        return self._summarise(responses, conditions, {i: _run_keys(run) for i, run in zip(conditions, runs)})
 
     def _responses(self, model: tuple, values: np.ndarray, i: int) -> dict:
         """The runner's responses of condition i, remembered per runner (a later diagnosis of the same
@@ -232,8 +233,9 @@ class Problem:
         u = np.asarray(u, float)
         return np.where(np.abs(u - cand.null_coded) < 1e-12, cand.null, cand.actual(np.clip(u, 0.0, 1.0)))
 
-    def _summarise(self, responses, conditions):
-        """Means over replicates; variance of a mean: 0 (deterministic) or the pooled replicate variance / R."""
+    def _summarise(self, responses, conditions, keys):
+        """Means over replicates; variance of a mean: 0 (deterministic) or the replicate variance pooled over
+        every distinct set of runs of the condition (``keys[i][row]``: its simulation keys), / R."""
         m, n = responses.shape[:2]
         means, variances = np.full((m, n), np.nan), np.full((m, n), np.nan)
         for i in conditions:
@@ -243,8 +245,10 @@ class Problem:
             with np.errstate(invalid="ignore"):
                 means[:, i] = np.where(count > 0, np.nansum(np.where(ok, reps, 0.0), axis=1) / np.maximum(count, 1), np.nan)
             if self.stochastic[i]:
-                for row, c in zip(reps, count):
-                    if c >= 2:
+                for k, (row, c) in enumerate(zip(reps, count)):
+                    ident = (i, keys[i][k])
+                    if c >= 2 and ident not in self._pooled:  # each set of runs pooled once
+                        self._pooled.add(ident)
                         good = row[np.isfinite(row)]
                         self._ss[i] += float(np.sum((good - good.mean()) ** 2))
                         self._df[i] += c - 1
@@ -529,6 +533,11 @@ def _at_end(u_fit: float, prof, u) -> str | None:
     if u_fit >= 1 - 1e-3 and prof[-1] <= np.min(prof) + 1e-9:
         return "high"
     return None
+
+
+def _run_keys(run: dict) -> list[tuple]:
+    """Per row of a runner's responses, its simulation keys."""
+    return [tuple(str(k) for k in row) for row in run["keys"]]
 
 
 def _key(model) -> tuple:

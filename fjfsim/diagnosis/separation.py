@@ -5,15 +5,17 @@ candidate measurements: every registered scene (or ``scenes``), each observable 
 measured conditions of that scene and along each condition variable it declares
 (``Scene.conditions``: a lab's practical range) in ``points`` even steps, the other parameters at
 the scene's measured template (or its shipped config with ``scene_overrides``). Measured scenes come
-first; the search stops at ``max_simulations`` and says which scenes it did not reach.
+first, then the others by their ``n_particles`` (a single particle first, a heap last); the search stops
+at ``max_simulations`` and says which scenes it did not reach.
 
 The standard error of a planned measurement of ``planned_repeats`` repeats comes from simulated
 replicates where the scene is stochastic (its seed-to-seed SD stands for the test-to-test scatter of
 a heap: SE^2 = sd^2 / repeats + the two models' simulation variances), from the data's SD of that
 observable where the scene is deterministic and measured; else it is unknown, and the report gives the
 difference and the instrument SD that would resolve it (difference / 3 x sqrt(repeats)). The proposal is the
-option with the largest standardised difference if it reaches :data:`RESOLVED`, else the one with the largest
-relative difference among those of unknown SE.
+option with the largest standardised difference if it reaches :data:`RESOLVED`, else the one of unknown SE with
+the largest difference relative to the largest value of its observable across the search (so a micrometre
+drift where every drift is small does not win on its 17 %).
 """
 
 from __future__ import annotations
@@ -63,7 +65,10 @@ def candidate_measurements(problem, settings) -> tuple[list[tuple], list[str]]:
         if r.scene not in measured:
             measured.append(r.scene)
     scenes = settings["scenes"] if settings["scenes"] is not None else sorted(available_scenes())
-    order = [s for s in measured if s in scenes] + [s for s in scenes if s not in measured]
+    unmeasured = sorted((s for s in scenes if s not in measured),  # cheapest first: fewest particles
+                        key=lambda s: float({**scene_config(s), **settings["scene_overrides"].get(s, {})}
+                                            .get("n_particles", 1)))
+    order = [s for s in measured if s in scenes] + unmeasured
     options, skipped, seen = [], [], set()
     for scene in order:
         cls = load_scene(scene)
@@ -129,6 +134,12 @@ def separate(problem, final, cause, rival_fit, settings, log=print) -> dict:
                 continue
             results.append(_option(scene, params, origin, o, a, b, stochastic[scene], measured_sd.get((scene, o)),
                                    settings["planned_repeats"]))
+    spans: dict = {}
+    for x in results:  # an unknown-SE difference counts against the observable's size across the search
+        key = (x["scene"], x["observable"])
+        spans[key] = max(spans.get(key, 0.0), abs(x["final"]), abs(x["rival"]))
+    for x in results:
+        x["relative_difference"] = abs(x["difference"]) / max(spans[(x["scene"], x["observable"])], 1e-300)
     known = sorted([x for x in results if x["standardised_difference"] is not None],
                    key=lambda x: -x["standardised_difference"])
     unknown = sorted([x for x in results if x["standardised_difference"] is None],
@@ -158,7 +169,7 @@ def _option(scene, params, origin, observable, a, b, stochastic, sds, repeats) -
     if z is not None:
         how = f"{z:.1f} SE apart with {repeats} repeats"
     else:
-        how = (f"{abs(difference):.3g} apart ({100 * abs(difference) / scale:.1f} %); an SD below "
+        how = (f"{abs(difference):.3g} apart ({100 * abs(difference) / scale:.1f} % of either); an SD below "
                f"{abs(difference) / 3 * math.sqrt(repeats):.2g} resolves it in {repeats} repeats")
     defaults = scene_config(scene)
     return {"scene": scene, "conditions": {k: v for k, v in params.items() if defaults.get(k) != v},

@@ -192,14 +192,20 @@ def trend(x, residual, standard_error) -> dict:
     return out
 
 
-def bias(residual, standard_error) -> dict:
-    """Weighted mean residual of a group and its significance (z test with the stated SEs)."""
+def bias(residual, standard_error, dof=None) -> dict:
+    """Weighted mean residual of a group (weights 1/se^2) and its two-sided t test; the mean's degrees of
+    freedom by Satterthwaite from the residuals' own ``dof`` (inf: a z test, as for known SDs)."""
     r, se = np.asarray(residual, float), np.asarray(standard_error, float)
+    dof = np.full(r.shape, np.inf) if dof is None else np.asarray(dof, float)
     w = 1.0 / se ** 2
     mean = float(np.sum(w * r) / np.sum(w))
     mean_se = float(1.0 / math.sqrt(np.sum(w)))
-    return {"mean_residual": mean, "mean_residual_se": mean_se, "z": mean / mean_se,
-            "p": float(2 * stats.norm.sf(abs(mean / mean_se)))}
+    share = (w / np.sum(w)) ** 2 * se ** 2  # each residual's part of the mean's variance
+    with np.errstate(divide="ignore"):
+        nu = float(np.sum(share) ** 2 / np.sum(np.where(np.isfinite(dof), share ** 2 / dof, 0.0)))
+    t = mean / mean_se
+    p = 2 * stats.norm.sf(abs(t)) if not math.isfinite(nu) else 2 * stats.t.sf(abs(t), nu)
+    return {"mean_residual": mean, "mean_residual_se": mean_se, "z": t, "dof": nu, "p": float(p)}
 
 
 def folds(n: int, loo_up_to: int = 20, k: int = 10) -> list[np.ndarray]:

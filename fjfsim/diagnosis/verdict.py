@@ -152,6 +152,7 @@ def diagnose(dataset: Dataset, base_material: dict, runner: ConditionRunner,
         "conditions": table, "failed_conditions": failed, "cause": None, "causes": [], "candidates": [],
         "skipped_candidates": skipped, "steps": [], "ambiguity": [], "unexplained": None,
         "reported_errors": [_reported(e) for e in dataset.reported_errors],
+        "reported_errors_conclusion": _reported_conclusion(dataset.reported_errors),
         "error_definition": "held-out RMS of standardised residuals, sqrt(sum chi2_cv / N) (dimensionless)",
     }
     if not valid:
@@ -214,6 +215,10 @@ def diagnose(dataset: Dataset, base_material: dict, runner: ConditionRunner,
             out["error_after"], out["gain_pct"] = out["error_before"], 0.0
     elif gof["p"] < s.alpha:
         out["unexplained"] = _unexplained(problem, final, [table[i] for i in valid], [], gof)
+    out["range_limited"] = [
+        {"name": c["name"], "end": c["at_range_end"], "range": c["range"], "fitted_alone": c["fitted"], "test": c["test"]}
+        for c in out["candidates"] if c["kind"] == "parameter" and c.get("at_range_end") and c["test"]
+        and c["test"]["p"] < s.alpha and c["name"] not in {x["name"] for x in out["causes"]}]
     out["verdict"] = _verdict(out, problem, s)
     return _finish(out, problem, session, t0, log)
 
@@ -254,7 +259,8 @@ def _patterns(problem: Problem, table, alpha) -> list[dict]:
     for (scene, observable), idx in groups.items():
         r = np.array([table[j]["residual"] for j in idx])
         se = np.array([table[j]["standard_error"] for j in idx])
-        entry = {"scene": scene, "observable": observable, "n": len(idx), **st.bias(r, se), "trends": []}
+        dof = np.array([table[j]["dof"] for j in idx])
+        entry = {"scene": scene, "observable": observable, "n": len(idx), **st.bias(r, se, dof), "trends": []}
         entry["systematic_offset"] = bool(entry["p"] < alpha)
         params = [problem.params[j] for j in idx]
         variables = sorted({k for p in params for k, val in p.items() if _is_number(val)})
@@ -420,6 +426,11 @@ def _verdict(out: dict, problem: Problem, s) -> str:
                                                   "does not explain the data)" if others else "")
                      + ": still off " + (", ".join(f"{c['name']} ({c['z']:+.1f} SE)" for c in u["conditions"])
                                         or "no single condition") + ".")
+        for r in out.get("range_limited", []) if "extension" in kinds else []:
+            lo, hi = r["range"]
+            text += (f" Note: {r['name']} fitted alone sits at the {r['end']} end of its range [{_value(lo)}, "
+                     f"{_value(hi)}] with the data pulling beyond it: if such a value is possible, recalibrating it may "
+                     "explain the data instead (widen its range in diagnosis.parameters to test that).")
         for a in out["ambiguity"]:
             text += f" These data cannot tell {a['cause']} from {a['rival']}"
             best = a.get("best")
@@ -456,15 +467,35 @@ def _gof_text(gof) -> str:
 
 
 def _reported(e) -> dict:
-    """A relative error the source reports without values, and what can honestly be said of it."""
-    where = (", ".join(f"{k} = {v}" for k, v in e.conditions.items()) if e.conditions else e.over) or "its conditions"
+    """A relative error the source reports without values (its conclusion: :func:`_reported_conclusion`)."""
     return {"scene": e.scene, "observable": e.observable, "statistic": e.statistic, "conditions": dict(e.conditions),
             "over": e.over, "relative_error_pct": e.relative_error_pct, "compared": e.compared,
-            "provenance": e.provenance,
-            "conclusion": (f"{e.compared or 'the source'}: {e.relative_error_pct:g} % ({e.statistic.replace('_', ' ')}, "
-                           f"{where}). Without the simulated and measured values, their SD or the number of repeats, "
-                           "no residual of this model can be formed from it and its significance is unknown; it bounds "
-                           "how closely the source's own calibrated model reproduced the test, nothing more.")}
+            "provenance": e.provenance}
+
+
+def _reported_conclusion(errors) -> str | None:
+    """What relative errors without values allow one to conclude, per scene and observable."""
+    if not errors:
+        return None
+    texts = []
+    for scene, observable in dict.fromkeys((e.scene, e.observable) for e in errors):
+        group = [e for e in errors if (e.scene, e.observable) == (scene, observable)]
+        at = sorted((e for e in group if e.statistic == "at_condition"), key=lambda e: e.relative_error_pct)
+        mean = next((e for e in group if e.statistic == "mean_absolute"), None)
+        compared = group[0].compared or "the source's model against its test"
+        parts = []
+        if at:
+            where = lambda e: ", ".join(f"{k} = {v}" for k, v in e.conditions.items())  # noqa: E731
+            parts.append(f"within {at[0].relative_error_pct:g} % ({where(at[0])}) to {at[-1].relative_error_pct:g} % "
+                         f"({where(at[-1])})")
+        if mean:
+            parts.append(f"{mean.relative_error_pct:g} % on average over {mean.over or 'its conditions'}")
+        texts.append(f"{scene} {observable}: {compared} agreed {' and '.join(parts)}. Neither that model's values nor "
+                     "the measured ones are given, nor the test's SD or repeats: this model cannot be compared with the "
+                     "test, so it is neither confirmed nor contradicted by it, and whether the largest miss is beyond "
+                     "the test's own scatter cannot be said. It shows only that a calibration on the other data left "
+                     "misses of that size in this test.")
+    return " ".join(texts)
 
 
 def _settings_dict(s: DiagnosisSettings) -> dict:

@@ -1,13 +1,14 @@
-# SYNTHETIC demonstration dataset -- not measurements. Made by tools/make_demo_dataset.py
-# (--hidden cohesion=2000 --noise-seed 2026); rerun it to reproduce this file.
-# Hidden effect: cohesion with energy_density = 2000 J/m^3 (neutral 0).
+# SYNTHETIC demonstration dataset -- not measurements. Made by tools/make_demo_dataset.py --hidden
+# cohesion=2000 --noise-seed 2026; rerun it to reproduce this file. Hidden effect: cohesion with
+# energy_density = 2000 J/m^3 (neutral 0) (also under hidden_effect, which the diagnosis never reads: the
+# reader drops it).
 dataset: demo_synthetic
 synthetic: true
 description: 'Demonstration dataset for `fjfsim task=diagnose data=demo_synthetic`. NOT MEASURED DATA. Hidden effect:
   cohesion with energy_density = 2000 J/m^3 (neutral 0). Conditions: single-particle impacts, a sliding clump on
   an incline and a rolling sphere (fjfsim.diagnosis.synthetic.DEMO_CONDITIONS).'
 provenance: 'SYNTHETIC, made by tools/make_demo_dataset.py --hidden cohesion=2000 --noise-seed 2026: simulated with
-  material paper_calibrated and the hidden extension cohesion with energy_density = 2000 J/m^3 (neutral 0); each
+  material paper_calibrated and the hidden change(s) cohesion with energy_density = 2000 J/m^3 (neutral 0); each
   condition''s value drawn n times from N(simulated, sd^2) (seeded), sample mean and SD written'
 measurements:
 - name: impact_0.1m_s
@@ -112,3 +113,5 @@ measurements:
   mean: 0.480749
   sd: 0.01426
   n: 10
+hidden_effect:
+  cohesion: 2000.0
