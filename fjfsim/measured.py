@@ -164,9 +164,9 @@ def shipped_path(name: str) -> Path | None:
 def load_dataset(path: str | Path) -> Dataset:
     """Read and validate a measured-data file (.yaml/.yml or .csv), or a shipped one by name
     (:func:`shipped_path`, used when no file of that name exists); see the module docstring."""
-    path = Path(path)
+    path, source = Path(path), str(path)
     if not path.exists() and shipped_path(str(path)) is not None:
-        path = shipped_path(str(path))
+        path, source = shipped_path(str(path)), f"fjfsim/data/measured/{path}.yaml (shipped)"
     try:
         size = path.stat().st_size
         if size > MAX_FILE_BYTES:
@@ -183,7 +183,7 @@ def load_dataset(path: str | Path) -> Dataset:
         doc = yaml.safe_load(text)
     except yaml.YAMLError as exc:
         raise DataError(f"measured-data file {path} is not valid YAML: {brief(str(exc))}") from None
-    return dataset_from_mapping(doc, source=str(path))
+    return dataset_from_mapping(doc, source=source)
 
 
 def dataset_from_mapping(doc, source: str = "<data>") -> Dataset:

@@ -203,3 +203,17 @@ def test_cli_a_diagnosis_whose_every_simulation_failed_exits_1_and_says_why(tmp_
     assert "every simulation of the base model failed" in proc.stderr and "max_speed" in proc.stderr
     result = json.loads((out / "diagnosis.json").read_text())
     assert result["complete"] is False and result["cause"] is None and "no significant" not in result["verdict"]
+
+
+@pytest.mark.parametrize("change, message", [
+    ({"statistic": "median"}, "statistic 'median'; choose one of"),
+    ({"scene": "groove", "observable": "angle_of_repose_deg"}, "is not a registered scene measuring"),
+    ({"conditions": {}}, "'at_condition' needs 'conditions'"),
+    ({"relative_error_pct": -1.0}, "must be >= 0"),
+])
+def test_a_reported_error_without_values_is_validated_like_a_row(tmp_path, change, message):
+    error = {"scene": "groove", "observable": "mass_flow_rate_kg_s", "statistic": "at_condition",
+             "conditions": {"incline_deg": 15}, "relative_error_pct": 11.38} | change
+    with pytest.raises(DataError, match="reported error 1") as err:
+        load_dataset(write(tmp_path, [GOOD_ROW], reported_errors=[error]))
+    assert message in str(err.value)

@@ -213,3 +213,19 @@ def test_the_papers_data_give_a_residual_with_its_assumed_sd_and_say_what_the_fl
     assert "neither confirmed nor contradicted" in conclusion
     report = markdown(result)
     assert "**assumption**" in report and conclusion in report
+
+
+def test_an_extension_the_data_cannot_tell_from_a_mis_set_parameter_yields_to_it_and_is_reported_as_a_rival(runner):
+    """On inclines alone a kinetic-friction ratio r is a static friction r mu_s: with mu_s 0.27 hidden, both fit
+    exactly. The diagnosis names the parameter (no new physics for a mis-set value) and says which extension
+    it cannot be told from."""
+    inclines = tuple(ConditionTemplate(f"incline_{a}", "incline", "acceleration_m_s2", 0.1, 8, {"incline_deg": float(a)})
+                     for a in (20, 25, 30, 35))
+    settings = DiagnosisSettings(parameters={"G": {"path": "fjf_steel.static_friction", "low": 0.2, "high": 0.7}},
+                                 candidates=("kinetic_friction",), separation={"scenes": ["incline"]})
+    result = analytic(runner, {"fjf_steel.static_friction": 0.27}, settings=settings, templates=inclines)
+    (cause,) = result["causes"]
+    assert (cause["kind"], cause["name"]) == ("parameter", "fjf_steel.static_friction"), result["verdict"]
+    assert cause["indistinguishable_from"] == ["kinetic_friction"]
+    step = next(s for s in result["steps"] if s.get("accepted"))
+    assert step["preferred_over"] == "kinetic_friction"

@@ -16,7 +16,7 @@ data: ???                   # measured-data file, or the name of a shipped one (
 diagnosis:
   use: null                 # labels of diagnosis.parameters to use (e.g. [D, G]); null: all; []: no base parameters
   candidates: null          # extension names to test; null: every registered extension; []: none
-  replicates: 3             # seeds per condition of a stochastic scene (a deterministic scene runs one)
+  replicates: 3             # seeds per condition of a stochastic scene, >= 2 (a deterministic scene runs one)
   alpha: 0.05               # chance of naming a cause when the base model is right (split over steps and candidates)
   pair_alpha_fraction: 0.2  # the part of alpha spent on pairs of causes that only work together
   max_causes: 3             # most causes named

@@ -78,8 +78,9 @@ def markdown(r: dict, plots: list[str] = ()) -> str:
     if r["candidates"]:
         lines += ["## Each candidate on its own", "", _candidates_table(r), "",
                   "chi^2 of the base model with that one candidate fitted (alone), its likelihood-ratio test "
-                  "against the base model and its profile-likelihood 95 % interval; uninformative: the whole range "
-                  "moves the chi^2 by less than 1.", ""]
+                  "against the base model (times the number of separate minima of its chi^2 profile: each is a chance "
+                  "to fit noise) and its profile-likelihood 95 % interval; uninformative: the whole range moves the "
+                  "chi^2 by less than 1.", ""]
     if r["steps"]:
         lines += ["## Selection, step by step", "", _steps_table(r), ""]
     for s in r.get("skipped_candidates") or []:
@@ -225,9 +226,11 @@ def _candidates_table(r: dict) -> str:
         note = " (multimodal)" if c["multimodal"] else ""
         note += f" (at {c['at_range_end']} end)" if c.get("at_range_end") else ""
         units = "" if c["units"] in ("", "-") else " " + c["units"]
+        t = c["test"]
         rows.append([c["name"], c["kind"], f"{p} = {_fmt(c['fitted'][p])}{units}{note}", f"{_fmt(lo)} - {_fmt(hi)}",
-                     c["chi2"], f"{c['test']['p']:.2g}", c["simulated_values"]])
-    return markdown_table(["candidate", "kind", "fitted alone", "95 % interval", "chi^2", "p (vs base)",
+                     c["chi2"], f"{t['p']:.2g}" + (f" x {t['local_minima']}" if t["local_minima"] > 1 else ""),
+                     c["simulated_values"]])
+    return markdown_table(["candidate", "kind", "fitted alone", "95 % interval", "chi^2", "p vs base (x minima)",
                            "values simulated"], rows)
 
 

@@ -6,15 +6,17 @@ at every condition, beside the base model's runs at its null value. A condition 
 not move at either end (bit for bit: the candidate does not enter its physics, as friction in a normal
 impact) is *insensitive* to it and never simulated for it again; every other condition is simulated
 at every new value (a response need not be monotone: EPSD rolling from rest on 4.5 deg travels as far
-at compliance 0 and 20 and 6 % less at 10). A candidate whose whole range moves the chi^2 by less than 1 is *uninformative*: the
-data cannot constrain it (reported as such, never as a fitted range end). Otherwise the profile is
-refined by bisection where it informs: an interval between two simulated values is split while it
-reaches within ``MARGIN`` (2 x chi^2_1(0.95)) of the profile's minimum -- the fit, its 95 % interval
-and any second minimum -- and some condition's response (for a stochastic scene, its smoothed
-surrogate) changes across it by more than ``RESOLUTION`` standard errors of the residual, until
-``max_points`` values are simulated.
-Bisection of 0, 1 and the null value gives one lattice of points, so datasets with the same
-conditions share their simulations through the result store.
+at compliance 0 and 20 and 6 % less at 10). A candidate whose whole range moves the chi^2 by less
+than 1 is *uninformative*: the data cannot constrain it (reported as such, never as a fitted range end).
+A candidate that may matter (:meth:`Problem.promising`: the chi^2 lower bound of some interval between
+simulated values -- each response anywhere between its values at the ends -- beats the base model by
+half the step's significance threshold) is refined by bisection where it informs: an interval is split
+while its lower bound is within ``MARGIN`` (chi^2_1(0.95) + 1) of the profile's minimum -- the fit,
+its 95 % interval and any second minimum -- and some condition's response (for a stochastic scene, its
+smoothed surrogate) changes across it by more than ``RESOLUTION`` standard errors of the residual, until
+``max_points`` values are simulated; the others are refined only if a fit needs them. Bisection of
+0, 1 and the null value gives one lattice of points, so datasets with the same conditions share their
+simulations through the result store.
 
 **Fits** (:meth:`Problem.fit`) minimise the chi^2 (:mod:`.statistics`) on the model's surrogate
 (:mod:`.surrogate`), then simulate the optimum -- snapped to a lattice 1/32 as fine as its distance
@@ -29,8 +31,9 @@ first only while the model with the causes chosen so far does not fit (goodness 
    one slot) is fitted together with the causes already chosen, first on the surrogates, then the
    best few (``refine_top``) with simulations. The best is accepted when its likelihood-ratio test
    against the current model has p < alpha_1 / K (Bonferroni over the K candidates of the step;
-   alpha_1 = (1 - ``pair_alpha_fraction``) alpha) and its leave-one-condition-out chi^2 is below the
-   current model's. *Parsimony*: an extension whose chi^2 is within the chi^2_1(1 - alpha) critical
+   alpha_1 = (1 - ``pair_alpha_fraction``) alpha; p times the number of separate minima of the candidate's
+   chi^2 profile, :meth:`Problem.local_minima`) and its leave-one-condition-out chi^2 is below the current
+   model's. *Parsimony*: an extension whose chi^2 is within the chi^2_1(1 - alpha) critical
    value of a base parameter's cannot be told from a mis-set parameter, and the parameter is taken.
 2. *Backward*: a cause that no longer improves the model significantly (p >= alpha) once a later one
    is in is dropped.
@@ -58,6 +61,7 @@ from itertools import combinations
 
 import numpy as np
 from scipy import stats
+from scipy.signal import find_peaks
 
 from . import statistics as st
 from .candidates import Candidate, compatible
@@ -287,6 +291,15 @@ class Problem:
         if self.promising(cand):
             self.refine(prof)
         return prof
+
+    def local_minima(self, cand: Candidate) -> int:
+        """Separate minima of the candidate's chi^2 profile from the base model (each rising by at least 1 to
+        both sides): a profile with m minima is m chances to fit noise, so its test's p is multiplied by m
+        (a Bonferroni within the candidate; a wiggly response -- the time step changing with the shear
+        modulus -- is not one parameter's worth of freedom)."""
+        _, c = self.profile_chi2(self.profile(cand), 401)
+        peaks, _ = find_peaks(-np.concatenate([[np.inf], c, [np.inf]]), prominence=1.0)
+        return max(1, len(peaks))
 
     def profile_chi2(self, prof: Profile, points: int = 801) -> tuple[np.ndarray, np.ndarray]:
         u = np.unique(np.concatenate([np.linspace(0.0, 1.0, points), prof.u]))
@@ -626,10 +639,14 @@ def _forward(problem, current: Fit, pool, threshold, rival_limit, s, log) -> dic
             best = param
     fit = problem.cross_validate(fits[best])
     test = st.likelihood_ratio_test(current.chi2, fit.chi2, 1)
-    accepted = bool(test["p"] < threshold and fit.cv_chi2 < current.cv_chi2)
+    minima = problem.local_minima(best)
+    test["local_minima"] = minima
+    test["p_adjusted"] = min(1.0, minima * test["p"])
+    accepted = bool(test["p_adjusted"] < threshold and fit.cv_chi2 < current.cv_chi2)
     rivals = [c for c in order if c is not best and fits[c].chi2 - fit.chi2 < rival_limit]
     log(f"[diagnose]   step {len(current.model) + 1}: best {best.name} = {fit.values[-1]:.4g}, chi2 "
-        f"{current.chi2:.1f} -> {fit.chi2:.1f}, p = {test['p']:.2g} (needs < {threshold:.2g}), held-out chi2 "
+        f"{current.chi2:.1f} -> {fit.chi2:.1f}, p = {test['p']:.2g} x {minima} minima (needs < {threshold:.2g}), "
+        f"held-out chi2 "
         f"{current.cv_chi2:.1f} -> {fit.cv_chi2:.1f}{' accepted' if accepted else ''}")
     return {"kind": "single", "accepted": accepted, "name": best.name, "candidate": best, "test": test,
             "threshold": threshold, "n_tested": len(pool), "chi2_before": current.chi2, "chi2": fit.chi2,

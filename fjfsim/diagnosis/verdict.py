@@ -56,7 +56,7 @@ class DiagnosisSettings:
     """Settings of :func:`diagnose` (``diagnosis.*`` in configs/task/diagnose.yaml)."""
 
     replicates: int = 3
-    """Seeds per condition of a stochastic scene (a deterministic one runs one seed)."""
+    """Seeds per condition of a stochastic scene, >= 2 (a deterministic one runs one seed)."""
     alpha: float = 0.05
     candidates: tuple | None = None
     """Extension names; None: every registered extension; (): none."""
@@ -96,8 +96,9 @@ def settings_from_mapping(section: Mapping | None) -> DiagnosisSettings:
                 raise ValueError(f"diagnosis.{key} = {section[key]!r} must be a list of names")
             section[key] = tuple(str(c) for c in section[key])
     s = DiagnosisSettings(**section)
-    for name in ("replicates", "loo_up_to", "folds", "min_conditions", "refine_top", "max_causes"):
+    for name in ("loo_up_to", "folds", "min_conditions", "refine_top", "max_causes"):
         check_count(f"diagnosis.{name}", getattr(s, name), 1)
+    check_count("diagnosis.replicates", s.replicates, 2)  # a stochastic scene's scatter needs two seeds
     check_count("diagnosis.max_points", s.max_points, 3)
     check_count("diagnosis.refine_rounds", s.refine_rounds, 0)
     if isinstance(s.alpha, bool) or not isinstance(s.alpha, (int, float)) or not 0 < float(s.alpha) < 1:
@@ -317,6 +318,8 @@ def _candidate_table(problem: Problem, candidates, selection, base: Fit) -> list
         if informative and fit is not None:
             interval = st.profile_interval(theta, c)
             test = st.likelihood_ratio_test(base.chi2, fit.chi2, 1)
+            test["local_minima"] = problem.local_minima(cand)
+            test["p_adjusted"] = min(1.0, test["local_minima"] * test["p"])
             entry.update(fitted={cand.parameter: float(fit.values[-1])}, chi2=fit.chi2, test=test,
                          interval={cand.parameter: interval["interval"]}, multimodal=interval["multimodal"],
                          interval_pieces=interval["pieces"],
