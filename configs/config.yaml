@@ -10,9 +10,10 @@ seed: 0            # controls every random choice of a run
 device: cpu        # or cuda / cuda:0 where a GPU is present
 
 timestep:
-  # dt = fraction x Rayleigh time step of the smallest sphere element. The paper used 0.22; why fjfsim's default
-  # differs, with the evidence: docs/physics.md, "Time step".
-  rayleigh_fraction: 0.11
+  # dt = fraction x Rayleigh time step of the smallest sphere element, in (0, 0.5]. null: the engine's default
+  # (fjfsim.simulation.DEFAULT_RAYLEIGH_FRACTION; each results.json records the fraction used). Its evidence:
+  # docs/physics.md, "Time step".
+  rayleigh_fraction: null
 
 solver:
   skin_fraction: 0.25       # Verlet skin as a fraction of the largest sphere radius

@@ -50,6 +50,7 @@ dict; it must be picklable for a process pool. If it has a ``check(scene, scene_
 from __future__ import annotations
 
 import copy
+import threading
 import traceback
 from collections.abc import Callable, Mapping, Sequence
 from concurrent.futures import Future
@@ -61,7 +62,7 @@ import numpy as np
 from fjfsim.calibration.store import ResultStore, simulation_key, simulation_spec
 from fjfsim.checks import check_count
 from fjfsim.interrupts import worker_pool
-from fjfsim.simulation import DEFAULT_RAYLEIGH_FRACTION
+from fjfsim.simulation import validate_rayleigh_fraction
 
 MAX_ATTEMPTS = 2
 """A crashed simulation is run at most twice (retried once)."""
@@ -244,7 +245,7 @@ class SimulationBatch:
         store: ResultStore | None = None,
         run_fn: Callable | None = None,
         output_dir: str | Path = "outputs/simulations",
-        rayleigh_fraction: float = DEFAULT_RAYLEIGH_FRACTION,
+        rayleigh_fraction: float | None = None,
         solver: Mapping | None = None,
         device: str = "cpu",
         n_jobs: int = 2,
@@ -254,7 +255,7 @@ class SimulationBatch:
         self.store = store
         self.run_fn = SceneRunner() if run_fn is None else run_fn
         self.output_dir = Path(output_dir)
-        self.rayleigh_fraction = float(rayleigh_fraction)
+        self.rayleigh_fraction = validate_rayleigh_fraction(rayleigh_fraction)  # None: the engine's default
         self.solver = dict(solver or {})
         self.device = device
         self.n_jobs = check_count("n_jobs", n_jobs)
@@ -271,6 +272,8 @@ class SimulationBatch:
         self.store_hits = 0
         self.failures: list[Failure] = []
         self.calls = 0
+        self._lock = threading.RLock()
+        self._inflight: dict[str, threading.Event] = {}
 
     # -- life cycle ----------------------------------------------------------------------------
 
@@ -288,9 +291,10 @@ class SimulationBatch:
 
     @property
     def executor(self):
-        if self._executor is None:
-            self._executor = local_executor(self.n_jobs)
-        return self._executor
+        with self._lock:
+            if self._executor is None:
+                self._executor = local_executor(self.n_jobs)
+            return self._executor
 
     # -- running -------------------------------------------------------------------------------
 
@@ -312,7 +316,8 @@ class SimulationBatch:
         Returns {"responses": (n, r) floats, NaN where a run failed twice, "seeds", "keys" (n, r),
         "failures": this call's :class:`Failure` list}; ``points`` (one dict per row, e.g. factor values)
         label the failures."""
-        self.calls += 1
+        with self._lock:
+            self.calls += 1
         seeds = np.atleast_2d(np.asarray(seeds, dtype=int))
         if len(seeds) != len(materials):
             raise ValueError(f"need one row of seeds per material, got {seeds.shape} for {len(materials)} materials")
@@ -326,7 +331,8 @@ class SimulationBatch:
                 key = simulation_key(spec)
                 keys[i, r] = key
                 jobs.setdefault(key, {"spec": spec, "material": material, "point": dict(points[i])})
-        self.used_keys.update(jobs)
+        with self._lock:
+            self.used_keys.update(jobs)
         self._resolve(jobs, observable)
         responses = np.full(seeds.shape, np.nan)
         failures: dict[str, Failure] = {}
@@ -336,8 +342,9 @@ class SimulationBatch:
                 responses[i, r] = float(results[observable.key])
             else:
                 failures[key] = Failure(key, jobs[key]["point"], int(seeds[i, r]), observable.label, error, attempts)
-        known = {f.key for f in self.failures}
-        self.failures.extend(f for k, f in failures.items() if k not in known)
+        with self._lock:
+            known = {f.key for f in self.failures}
+            self.failures.extend(f for k, f in failures.items() if k not in known)
         return {"responses": responses, "seeds": seeds, "keys": keys, "failures": list(failures.values())}
 
     def results(self, keys) -> dict:
@@ -352,18 +359,42 @@ class SimulationBatch:
     # -- internals -----------------------------------------------------------------------------
 
     def _resolve(self, jobs: dict[str, dict], obs: Observable) -> None:
-        """Fill self._memory for every key of ``jobs``: memory, then store, then simulation."""
-        missing = [k for k in jobs if k not in self._memory
-                   or self._memory[k][0] == "ok" and obs.key not in self._memory[k][1]]
-        stored = self.store.get_many(missing) if self.store is not None and missing else {}
+        """Fill self._memory for every key of ``jobs``: memory, then store, then simulation.
+
+        Safe to call from several threads at once (a diagnosis runs its conditions side by side): a key
+        another thread is already simulating is waited for, not run twice."""
+        while True:
+            with self._lock:
+                missing = [k for k in jobs if k not in self._memory
+                           or self._memory[k][0] == "ok" and obs.key not in self._memory[k][1]]
+                if not missing:
+                    return
+                mine = [k for k in missing if k not in self._inflight]
+                others = [self._inflight[k] for k in missing if k in self._inflight]
+                for key in mine:
+                    self._inflight[key] = threading.Event()
+            try:
+                self._simulate(mine, jobs, obs)
+            finally:
+                with self._lock:
+                    for key in mine:
+                        self._inflight.pop(key).set()
+            for event in others:
+                event.wait()
+            if not others:
+                return
+
+    def _simulate(self, keys: list[str], jobs: dict[str, dict], obs: Observable) -> None:
+        stored = self.store.get_many(keys) if self.store is not None and keys else {}
         pending = []
-        for key in missing:
+        for key in keys:
             row = stored.get(key)
             usable = row is not None and (row.ok and obs.key in (row.results or {}) or
                                           not row.ok and not self.retry_failed)
             if usable:
-                self.store_hits += 1
-                self._memory[key] = (row.status, row.results, row.error, row.attempts)
+                with self._lock:
+                    self.store_hits += 1
+                    self._memory[key] = (row.status, row.results, row.error, row.attempts)
             else:
                 pending.append(key)
         attempts = {key: 0 for key in pending}
@@ -372,16 +403,18 @@ class SimulationBatch:
             pending = []
             for key, future in futures.items():
                 attempts[key] += 1
-                self.attempts += 1
                 try:
                     status, results, error = future.result()
                 except Exception as exc:  # noqa: BLE001 - a worker that died: the same as a crash
                     status, results, error = "failed", None, f"{type(exc).__name__}: {exc}"
+                with self._lock:
+                    self.attempts += 1
                 if status == "failed" and attempts[key] < MAX_ATTEMPTS:
                     pending.append(key)
                     continue
-                self.new_simulations += 1
-                self._memory[key] = (status, results, error, attempts[key])
+                with self._lock:
+                    self.new_simulations += 1
+                    self._memory[key] = (status, results, error, attempts[key])
                 if self.store is not None:
                     self.store.put(jobs[key]["spec"], status, results=results, error=error, attempts=attempts[key])
 

@@ -46,7 +46,10 @@ class SimulationBlowUp(RuntimeError):
 
 
 def validate_rayleigh_fraction(rayleigh_fraction) -> float:
-    """The time-step fraction, checked to lie in (0, 0.5]."""
+    """The time-step fraction, checked to lie in (0, 0.5]; None is :data:`DEFAULT_RAYLEIGH_FRACTION`
+    (what ``timestep.rayleigh_fraction: null`` in the config means)."""
+    if rayleigh_fraction is None:
+        return DEFAULT_RAYLEIGH_FRACTION
     return check_range("timestep.rayleigh_fraction", rayleigh_fraction, 0.0, MAX_STABLE_RAYLEIGH_FRACTION, low_open=True)
 
 

@@ -32,7 +32,7 @@ def test_the_full_run_is_two_calibrate_tasks_on_both_cores_sharing_one_store(tmp
 
 
 def test_summary_per_strategy_with_the_verification_and_the_ratio(tmp_path):
-    (target,) = load_targets("paper_repose", 0.5, 0.0)
+    (target,) = load_targets("paper", 0.5, 0.0)
     material = shipped_config("material/paper_calibrated")
     synthetic = SyntheticSimulator(small_heap_offset_deg=-3.0, small_heap_noise_factor=2.0)
     full = Observable("repose", "angle_of_repose_deg", {"n_particles": 2000}, "full")

@@ -21,7 +21,7 @@ from fjfsim.simulation import DEFAULT_RAYLEIGH_FRACTION
 MATERIAL = shipped_config("material/paper_calibrated")
 FACTORS = shipped_factors("table2")
 ANGLE = Observable("repose", "angle_of_repose_deg")
-# The paper's rule (|5-seed mean - 29.85| <= 0.5) and the measured SD the shipped paper_repose assumes.
+# The paper's rule (|5-seed mean - 29.85| <= 0.5) and the measured SD the shipped paper assumes.
 TARGET = Target("angle_of_repose_deg", 29.85, 0.5, sd=1.0, n=3, confidence=0.0)
 CODING = table2_coding()
 
@@ -264,7 +264,7 @@ def test_a_measurement_not_in_the_data_file_is_named(tmp_path):
 
 
 def test_the_shipped_paper_measurement_is_the_default_target_and_its_sd_is_labelled_assumed():
-    (shipped,) = load_targets("paper_repose", 0.5, 0.9)
+    (shipped,) = load_targets("paper", 0.5, 0.9)
     assert (shipped.value, shipped.n, shipped.scene) == (29.85, 3, "repose")
     assert "assumed" in shipped.notes and "assumed" in shipped.describe()
 

@@ -24,7 +24,7 @@ def test_every_calibration_config_composes_and_builds_its_settings(strategy):
     factors = factors_from_config(section["factors"], section["use"])
     assert [f.label for f in factors] == (["A", "D", "G"] if strategy == "multi" else list("ABCDEFGH"))
     assert section["store"] and section["n_jobs"] == 2 and section["executor"] == "local"
-    assert section["data"] == ("m.yaml" if strategy == "multi" else "paper_repose")
+    assert section["data"] == ("m.yaml" if strategy == "multi" else "paper")
     if strategy != "multi":
         assert list(section["fidelities"]) == ["full"]
 
@@ -39,7 +39,7 @@ def test_calibrate_defaults_to_the_paper_workflow_and_multi_needs_a_data_file():
 def test_calibrate_bayes_with_the_repose_scene_composes():
     assert "repose" in available_scenes()  # the built-in scenes are registered (entry points of the install)
     cfg = composed("task=calibrate", "calibration=bayes", "+scene=repose")
-    assert cfg.scene.name == "repose" and cfg.calibration.data == "paper_repose"
+    assert cfg.scene.name == "repose" and cfg.calibration.data == "paper"
     assert cfg.scene.sizes.length_mean_m > 0  # the scene's config, not the bare string "repose"
 
 

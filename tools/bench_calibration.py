@@ -1,7 +1,7 @@
 """Calibration benchmark: simulations each strategy needs to reach a verified calibration, with the same
 target, verification rule and factor ranges (the paper's Table 2, all 8 factors).
 
-The target is the shipped measurement ``paper_repose`` (29.85 deg, n = 3, SD 1.0 deg ASSUMED: the paper
+The target is the shipped measurement ``paper`` (29.85 deg, n = 3, SD 1.0 deg ASSUMED: the paper
 gives none); ``--target`` replaces its value (a reachable one for a small DEM heap). The verification
 (``fjfsim.calibration.target.verify``) uses 5 seeds (as the paper; bayes: ``--verification-seeds``) and
 ``--confidence``: 0 (default) is the paper's own rule |mean - target| <= tolerance, so that the counts
@@ -167,7 +167,7 @@ def main(argv=None) -> int:
     parser.add_argument("--reps", type=int, default=50)
     parser.add_argument("--first-rep", type=int, default=0, help="repetition number of the first repetition "
                         "(its seeds: base seed 1000 x rep, strategy seed rep)")
-    parser.add_argument("--data", default="paper_repose", help="measured-data file (or shipped name) of the target")
+    parser.add_argument("--data", default="paper", help="measured-data file (or shipped name) of the target")
     parser.add_argument("--target", type=float, default=None, help="replace the measured value (e.g. a reachable one)")
     parser.add_argument("--tolerance", type=float, default=0.5)
     parser.add_argument("--confidence", type=float, default=0.0,

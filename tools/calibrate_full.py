@@ -1,5 +1,5 @@
 """Full-scale calibration demonstration: the paper's workflow and the Bayesian strategy side by side on the
-repose heap, target the paper's 29.85 deg (``fjfsim/data/measured/paper_repose.yaml``).
+repose heap, target the paper's 29.85 deg (``fjfsim/data/measured/paper.yaml``).
 
 Each strategy is one ``fjfsim task=calibrate`` run (both cores: ``calibration.n_jobs=2``), sharing one result
 store:

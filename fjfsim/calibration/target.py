@@ -2,7 +2,7 @@
 
 A target is one row of a measured-data file, in the format the diagnosis reads
 (:mod:`fjfsim.diagnosis.data`: scene, conditions, observable, mean, SD of one repeat, n repeats,
-provenance; the shipped ``paper_repose`` is the paper's 29.85 deg, n = 3, with an SD the paper does
+provenance; the shipped ``paper`` is the paper's 29.85 deg, n = 3, with an SD the paper does
 not give: assumed, and labelled so in the file and in every report), plus the acceptance criterion: a
 ``tolerance`` on the simulated mean and the ``confidence`` with which it must hold.
 

@@ -1,12 +1,13 @@
-"""Simulations of model variants at measured conditions, through the run layer (:mod:`fjfsim.batch`) and its store.
+"""Simulations of models at measured conditions, through the run layer (:mod:`fjfsim.batch`) and its store.
 
-A *variant* is the base model (``None``) or a candidate extension; a *condition* is a scene with its
-full parameter set (the scene's config updated with the measurement's overrides). Every run goes
-through one :class:`fjfsim.batch.SimulationBatch` (dedup by spec and seed in the
+A *model* is the base model (``None``) or a tuple of candidates (:mod:`.candidates`: base parameters
+and extensions) with a row of values each; a *condition* is a scene with its full parameter set (the
+scene's config updated with the measurement's overrides). Every run goes through one
+:class:`fjfsim.batch.SimulationBatch` (dedup by spec and seed in the
 :class:`~fjfsim.calibration.store.ResultStore`, a crash retried once, failures as NaN, one process
-pool): runs are reused across candidates, folds, observables of one run and later diagnoses of the
-same conditions. The base model's runs are those of the plain base material (and of any candidate at
-its neutral value: the diagnosis takes those from the base).
+pool): runs are reused across candidates, models, observables of one run and later diagnoses of the
+same conditions. An extension at its neutral value is switched off (:func:`~.candidates.model_material`),
+so such a point is the base model's simulation. Every point runs the same seeds (common random numbers).
 """
 
 from __future__ import annotations
@@ -18,25 +19,34 @@ import numpy as np
 
 from fjfsim.batch import Observable, SimulationBatch, replicate_seeds
 from fjfsim.calibration.store import ResultStore
-from fjfsim.simulation import DEFAULT_RAYLEIGH_FRACTION
 
-from .candidates import Candidate
+from .candidates import Candidate, model_material
 
 
 class ConditionRunner:
     """Responses of the base model and of candidate variants at conditions (see the module docstring)."""
 
     def __init__(self, base_material: dict, store: ResultStore, *, n_jobs: int = 2, base_seed: int = 0,
-                 rayleigh_fraction: float = DEFAULT_RAYLEIGH_FRACTION, solver: dict | None = None, device: str = "cpu",
+                 rayleigh_fraction: float | None = None, solver: dict | None = None, device: str = "cpu",
                  output_dir: str | Path = "outputs/diagnosis/simulations", run_fn=None):
         self.base_material = copy.deepcopy(dict(base_material))
         self.store = store
         self.base_seed = int(base_seed)
         self.batch = SimulationBatch(store=store, run_fn=run_fn, output_dir=output_dir,
-                                     rayleigh_fraction=float(rayleigh_fraction), solver=dict(solver or {}),
+                                     rayleigh_fraction=rayleigh_fraction, solver=dict(solver or {}),
                                      device=device, n_jobs=max(int(n_jobs), 1))
         self._keys: set[str] = set()
         self._sessions: list[dict] = []
+
+    @property
+    def n_jobs(self) -> int:
+        """Simulations run at once (the batch's process pool)."""
+        return self.batch.n_jobs
+
+    @property
+    def executor(self):
+        """The batch's process pool (shared by the threads that run conditions side by side)."""
+        return self.batch.executor
 
     def close(self) -> None:
         self.batch.close()
@@ -47,20 +57,24 @@ class ConditionRunner:
     def __exit__(self, *exc):
         self.close()
 
-    def responses(self, candidate: Candidate | None, values, scene: str, params: dict, observable: str,
-                  replicates: int) -> dict:
-        """{"responses": (n_values, replicates) array, NaN where a run failed twice, "keys", "failures"}.
+    def responses(self, model: Candidate | tuple[Candidate, ...] | None, values, scene: str, params: dict,
+                  observable: str, replicates: int) -> dict:
+        """{"responses": (n_rows, replicates) array, NaN where a run failed twice, "seeds", "keys", "failures"}.
 
-        ``values`` are the candidate's fitted-parameter values (ignored for the base model: one point)."""
+        ``model``: None (the base model: one row, ``values`` ignored), a candidate or a tuple of them;
+        ``values``: one row per point, one column per candidate. A repeated row is the same point (the
+        same runs), not more replicates."""
+        model = () if model is None else (model,) if isinstance(model, Candidate) else tuple(model)
+        matrix = np.zeros((1, 0)) if not model else np.asarray(values, float).reshape(-1, len(model))
+        unique, back = np.unique(matrix, axis=0, return_inverse=True)
+        materials = [model_material(self.base_material, model, row) for row in unique]
+        points = [{c.path: float(v) for c, v in zip(model, row)} for row in unique]
+        seeds = replicate_seeds(unique, int(replicates), self.base_seed)
         obs = Observable(scene, observable, dict(params), name=observable)
-        if candidate is None:
-            matrix, materials, points = np.zeros((1, 0)), [self.base_material], [{}]
-        else:
-            matrix = np.asarray(values, float).reshape(-1, 1)
-            materials = [candidate.material(self.base_material, v) for v in matrix[:, 0]]
-            points = [{candidate.path: float(v)} for v in matrix[:, 0]]
-        seeds = replicate_seeds(matrix, int(replicates), self.base_seed)
-        out = self.batch.run(obs, materials, seeds, points)
+        part = self.batch.run(obs, materials, seeds, points)
+        back = np.ravel(back)
+        out = {key: part[key][back] for key in ("responses", "seeds", "keys")}
+        out["failures"] = part["failures"]
         keys = {str(k) for k in np.ravel(out["keys"])}
         self._keys |= keys
         for session in self._sessions:

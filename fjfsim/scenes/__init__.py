@@ -137,6 +137,11 @@ class Scene(ABC):
     summary_keys: tuple[str, ...] = ()
     """Further results keys ``task=simulate`` prints after the observables (e.g. the single angles of a heap)."""
 
+    conditions: dict[str, tuple[float, float]] = {}
+    """Condition variables a lab varies in this test and their practical range (SI, within what ``validate``
+    allows), e.g. ``{"incline_deg": (15.0, 35.0)}``: where a diagnosis looks for a measurement that would
+    tell two explanations apart."""
+
     def __init_subclass__(cls, **kwargs):
         super().__init_subclass__(**kwargs)
         if cls.main_observable is None and cls.observables:

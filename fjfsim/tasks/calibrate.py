@@ -2,7 +2,7 @@
 
 Reads the ``calibration`` config section (configs/calibration/<name>.yaml), the base ``material``,
 the target(s) from the measured-data file ``calibration.data`` (the diagnosis' format; default the
-paper's repose angle, ``fjfsim/data/measured/paper_repose.yaml``), each run on its row's scene --
+paper's repose angle, ``fjfsim/data/measured/paper.yaml``), each run on its row's scene --
 the ``+scene=<name>`` config when it is that scene, else the scene's shipped config -- with the row's
 conditions and, for ``bayes``, each fidelity's overrides (``calibration/fidelities=<name>``). It runs
 the strategy on a :class:`~fjfsim.calibration.simulator.Simulator` backed by the result store at the
@@ -38,6 +38,7 @@ from ..errors import IncompleteResult, UserError, message_of
 from ..extensions import material_of_config
 from ..runner import check_writable
 from ..scenes import available_scenes, load_scene, scene_config
+from ..simulation import validate_rayleigh_fraction
 
 MATERIAL_NAME = re.compile(r"[A-Za-z0-9_][A-Za-z0-9_-]*")
 """What ``calibration.material_name`` may be: a file name in material/ and a Hydra choice, never a path."""
@@ -126,7 +127,7 @@ def _prepare(cfg, c: dict, out: Path):
     store = ResultStore(c["store"]) if c.get("store") else None
     simulator = Simulator(
         material_of_config(cfg), observables, store=store, run_fn=run_fn,
-        output_dir=out / "simulations", base_seed=int(cfg.seed), rayleigh_fraction=cfg.timestep.rayleigh_fraction,
+        output_dir=out / "simulations", base_seed=int(cfg.seed), rayleigh_fraction=validate_rayleigh_fraction(cfg.timestep.rayleigh_fraction),
         solver=OmegaConf.to_container(cfg.solver, resolve=True), device=cfg.device, n_jobs=c["n_jobs"],
         executor=make_executor(c.get("executor", "local"), c["n_jobs"], c.get("executor_options")),
         retry_failed=c.get("retry_failed", False),

@@ -1,18 +1,18 @@
 """``task=diagnose``: diagnose the model against measured data (:mod:`fjfsim.diagnosis`).
 
-    fjfsim task=diagnose data=<file.yaml|file.csv>        # or a shipped one: data=demo_synthetic, data=paper_repose
+    fjfsim task=diagnose data=<file.yaml|file.csv>        # or a shipped one: data=demo_synthetic, data=paper
     fjfsim task=diagnose data=my.yaml material=my_material +extension=cohesion   # diagnose an extended model
 
 The base model is ``material`` (with any ``+extension=...`` switched on); every condition is its
 scene's shipped config with the row's overrides. Writes diagnosis.json, diagnosis.md and PNG plots
 into Hydra's run dir. Bad input (data file, material, settings) exits with status 2 before any
-simulation.
+simulation; a diagnosis in which every simulation of the base model failed writes what it knows
+(``complete: false``, why the runs failed) and exits with status 1.
 """
 
 from __future__ import annotations
 
 import sys
-from importlib.resources import files
 from pathlib import Path
 
 from hydra.core.hydra_config import HydraConfig
@@ -21,15 +21,10 @@ from omegaconf import OmegaConf
 from ..calibration.store import ResultStore
 from ..diagnosis import ConditionRunner, DataError, diagnose, load_dataset, settings_from_mapping
 from ..diagnosis.report import write
-from ..diagnosis.verdict import check_inputs
+from ..simulation import validate_rayleigh_fraction
+from ..diagnosis.verdict import DiagnosisFailed, check_inputs
 from ..extensions import material_of_config
 from ..checks import ParameterError, check_count
-
-
-def shipped_data(name: str) -> Path | None:
-    """The shipped measured-data file ``fjfsim/data/measured/<name>.yaml``, if there is one."""
-    path = files("fjfsim.data") / "measured" / f"{name}.yaml"
-    return Path(str(path)) if path.is_file() else None
 
 
 def run(cfg):
@@ -39,11 +34,8 @@ def run(cfg):
     try:
         if OmegaConf.is_missing(cfg, "data"):
             raise DataError("no measured data; add data=<file.yaml|file.csv> (shipped: data=demo_synthetic, "
-                            "data=paper_repose)")
-        path = Path(str(cfg.data))
-        if not path.exists() and shipped_data(str(cfg.data)) is not None:
-            path = shipped_data(str(cfg.data))
-        dataset = load_dataset(path)
+                            "data=paper)")
+        dataset = load_dataset(str(cfg.data))
         settings = settings_from_mapping(c)
         material = material_of_config(cfg)
         check_inputs(dataset, material, settings)
@@ -53,10 +45,16 @@ def run(cfg):
         print(f"error: {exc}", file=sys.stderr)
         sys.exit(2)
     with ConditionRunner(material, store, n_jobs=n_jobs, base_seed=int(cfg.seed),
-                         rayleigh_fraction=cfg.timestep.rayleigh_fraction,
+                         rayleigh_fraction=validate_rayleigh_fraction(cfg.timestep.rayleigh_fraction),
                          solver=OmegaConf.to_container(cfg.solver, resolve=True), device=cfg.device,
                          output_dir=out / "simulations") as runner:
-        result = diagnose(dataset, material, runner, settings)
+        try:
+            result = diagnose(dataset, material, runner, settings)
+        except DiagnosisFailed as exc:
+            files_out = write(exc.result, out)
+            print(f"diagnose: {exc}", file=sys.stderr)
+            print(f"  outputs: {files_out['json']}, {files_out['markdown']}", file=sys.stderr)
+            sys.exit(1)
     files_out = write(result, out)
     print(f"diagnose: {result['verdict']}")
     print(f"  error before {result['error_before']:.3g}, after {result['error_after']:.3g} "

@@ -108,6 +108,7 @@ class GrooveScene(Scene):
     name = "groove"
     observables = {"mass_flow_rate_kg_s": "kg/s"}
     main_observable = "mass_flow_rate_kg_s"
+    conditions = {"incline_deg": (15.0, 35.0)}  # the paper's range
 
     def validate(self):
         p = self.params

@@ -43,6 +43,7 @@ class ImpactScene(Scene):
     name = "impact"
     observables = {"restitution_measured": "-", "contact_duration_s": "s", "max_overlap_m": "m"}
     main_observable = "restitution_measured"
+    conditions = {"impact_speed_m_s": (0.05, 5.0)}  # drop heights of 0.1 mm to 1.3 m
 
     def validate(self):
         p = self.params

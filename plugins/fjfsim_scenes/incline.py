@@ -24,6 +24,7 @@ class InclineScene(Scene):
     observables = {"acceleration_m_s2": "m/s^2", "drift_m": "m"}
     main_observable = "acceleration_m_s2"
     summary_keys = ("slid",)
+    conditions = {"incline_deg": (5.0, 45.0)}
 
     def validate(self):
         p = self.params

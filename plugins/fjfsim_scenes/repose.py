@@ -93,6 +93,7 @@ class ReposeScene(Scene):
     observables = {"angle_of_repose_deg": "deg", "heap_height_m": "m"}
     main_observable = "angle_of_repose_deg"
     summary_keys = ("angles_deg",)
+    conditions = {"lift_speed_m_s": (0.01, 0.1)}
 
     def validate(self):
         p = self.params

@@ -27,6 +27,7 @@ class RollScene(Scene):
     observables = {"acceleration_m_s2": "m/s^2", "distance_m": "m"}
     main_observable = "acceleration_m_s2"
     summary_keys = ("stopped",)
+    conditions = {"incline_deg": (0.0, 10.0), "initial_speed_m_s": (0.0, 1.0)}
 
     def validate(self):
         p = self.params

@@ -1,8 +1,8 @@
 # Keys every calibration strategy shares (merged into calibration/<strategy>.yaml).
 # The target: a row of a measured-data file in the diagnosis' format (fjfsim/diagnosis/data.py: scene, conditions,
 # observable, mean, sd, n, provenance), a path or the name of a shipped file (fjfsim/data/measured/<name>.yaml).
-# paper_repose is the paper's 29.85 deg (n = 3); the paper gives no SD: the file's 1.0 deg is an assumption, so labelled.
-data: paper_repose
+# paper is the paper's 29.85 deg (n = 3); the paper gives no SD: the file's 1.0 deg is an assumption, so labelled.
+data: paper
 measurement: null         # row name of the target; null: the file's only row (multi: every row, or a list of names)
 tolerance: 0.5            # accepted |verified mean - measured mean| (observable units; multi: a number, {row: number},
                           # or null: each row's standard error sd / sqrt(n))
