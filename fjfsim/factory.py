@@ -210,9 +210,9 @@ class ParticleFactory:
         if want <= 0:
             return 0
         x, r, _ = sim.active_spheres()
-        placed_x, placed_r = list(x.astype(float)), list(r.astype(float))
-        tree = cKDTree(np.asarray(placed_x)) if placed_x else None
-        r_max_existing = max(placed_r) if placed_r else 0.0
+        placed_x, placed_r = np.asarray(x, float).reshape(-1, 3), np.asarray(r, float)
+        tree = cKDTree(placed_x) if len(placed_x) else None
+        r_max_existing = float(placed_r.max()) if len(placed_r) else 0.0
         new_x, new_r = [], []
         accepted_shapes, positions, orientations = [], [], []
         for shape in self._next_shapes(want):
@@ -223,7 +223,7 @@ class ParticleFactory:
                 xs = rotate(q, shape.offsets) + c
                 if tree is not None:
                     hits = tree.query_ball_point(xs, shape.radii + r_max_existing)
-                    if any(np.any(np.linalg.norm(np.asarray(placed_x)[h] - x, axis=1) < r + np.asarray(placed_r)[h])
+                    if any(np.any(np.linalg.norm(placed_x[h] - x, axis=1) < r + placed_r[h])
                            for x, r, h in zip(xs, shape.radii, hits) if h):
                         continue
                 if new_x:

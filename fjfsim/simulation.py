@@ -56,14 +56,16 @@ def validate_rayleigh_fraction(rayleigh_fraction) -> float:
 def time_step(model: Model, rayleigh_fraction: float, materials=None, min_radius: float | None = None) -> float:
     """dt = fraction x min over particle materials of the Rayleigh time step of the smallest sphere element [s].
 
-    ``min_radius`` overrides the smallest radius (a factory knows its smallest possible sphere before
-    inserting any). The fraction must lie in (0, 0.5].
+    ``min_radius`` overrides the smallest radius and ``materials`` the particle materials (a factory knows both
+    before inserting any body). The fraction must lie in (0, 0.5].
     """
     f = validate_rayleigh_fraction(rayleigh_fraction)
     r = min_radius if min_radius is not None else model.min_radius
     if not (r > 0 and math.isfinite(r)):
         raise ValueError("cannot size the time step: the model has no sphere yet and no min_radius was given")
-    names = materials or sorted(set(model.body_material_names)) or [m.name for m in model.materials.materials]
+    names = materials or sorted(set(model.body_material_names))
+    if not names:  # walls' materials (steel) would give a step a hundred times too short
+        raise ValueError("cannot size the time step: the model has no body yet; pass materials=[the particles' material]")
     return f * min(rayleigh_time_step(model.materials.materials[model.materials.index(n)], r) for n in names)
 
 

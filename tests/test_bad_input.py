@@ -105,6 +105,24 @@ def test_unstable_time_step_fraction_is_rejected(fraction):
         time_step(model, fraction)
 
 
+def test_time_step_of_a_model_without_bodies_is_sized_by_the_particles_material_not_by_a_wall():
+    """A factory's model has walls and no body before its first insertion: the step is the fruit's Rayleigh step
+    (with the material named), never the steel wall's, which is a hundred times shorter."""
+    import trimesh
+
+    from fjfsim.materials import rayleigh_time_step
+    from fjfsim.model import Wall
+
+    mats = paper_calibrated_materials()
+    b = ModelBuilder(mats)
+    b.add_wall(Wall.from_trimesh("plate", trimesh.creation.box(extents=(0.3, 0.3, 0.02)), "steel"))
+    model = b.finalize("cpu", body_capacity=4, sphere_capacity=4)
+    with pytest.raises(ValueError, match="materials="):
+        time_step(model, 0.1, min_radius=0.008)
+    fjf = mats.materials[mats.index("fjf")]
+    assert time_step(model, 0.1, materials=["fjf"], min_radius=0.008) == pytest.approx(0.1 * rayleigh_time_step(fjf, 0.008))
+
+
 def test_blown_up_simulation_stops_with_step_time_particle_and_keeps_last_valid_state():
     """A pile of spheres on a plate with a time step far beyond the stable range must stop, not write garbage."""
     import trimesh

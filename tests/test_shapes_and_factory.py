@@ -99,7 +99,7 @@ def make_factory_sim(seed, rate=1000.0, total=60):
                               np.random.default_rng(seed))
     nb, ns = factory.capacity()
     model = b.finalize("cpu", body_capacity=nb, sphere_capacity=ns)
-    sim = Simulation(model, time_step(model, 0.22, min_radius=sizes.extreme_radii()[0]))
+    sim = Simulation(model, time_step(model, 0.22, materials=["fjf"], min_radius=sizes.extreme_radii()[0]))
     return sim, factory
 
 

@@ -55,7 +55,7 @@ def build(case: str, seed: int, device: str):
         factory = ParticleFactory(sizes, region, 1000.0, n, "fjf", rng)
         nb, ns = factory.capacity()
         model = b.finalize(device, body_capacity=nb, sphere_capacity=ns)
-        sim = Simulation(model, time_step(model, DEFAULT_RAYLEIGH_FRACTION, min_radius=sizes.extreme_radii()[0]),
+        sim = Simulation(model, time_step(model, DEFAULT_RAYLEIGH_FRACTION, materials=["fjf"], min_radius=sizes.extreme_radii()[0]),
                          check_interval=500)
         while not factory.done:
             factory.update(sim)
