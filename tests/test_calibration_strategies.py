@@ -266,7 +266,7 @@ def test_a_measurement_not_in_the_data_file_is_named(tmp_path):
 def test_the_shipped_paper_measurement_is_the_default_target_and_its_sd_is_labelled_assumed():
     (shipped,) = load_targets("paper", 0.5, 0.9)
     assert (shipped.value, shipped.n, shipped.scene) == (29.85, 3, "repose")
-    assert "assumed" in shipped.notes and "assumed" in shipped.describe()
+    assert shipped.sd_assumed and "ASSUMED" in shipped.describe()
 
 
 def test_unreachable_target_stops_before_the_central_composite_design():

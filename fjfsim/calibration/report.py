@@ -183,6 +183,8 @@ def _surface_section(surface: dict, title: str) -> list[str]:
 def _target_section(result: dict) -> list[str]:
     t = result["target"]
     spread = "no SD given" if t.get("sd") is None else f"SD of one repeat {t['sd']:g}, n = {t['n']}"
+    if t.get("sd_assumed"):
+        spread += "; the SD is **ASSUMED**: the source gives none"
     rule = (f"|mean of the seeds - {t['value']:g}| <= {t['tolerance']:g} (the paper's rule)" if t["confidence"] == 0
             else f"the simulated mean within {t['value']:g} +/- {t['tolerance']:g} with {100 * t['confidence']:g} % "
                  "confidence (two one-sided t tests)")

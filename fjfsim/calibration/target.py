@@ -67,7 +67,9 @@ class Target:
     conditions: Mapping = field(default_factory=dict)
     provenance: str = ""
     notes: str = ""
-    """The file's notes on the row (e.g. that its SD is assumed)."""
+    """The file's notes on the row."""
+    sd_assumed: bool = False
+    """The source gives no SD: ``sd`` is an assumption (the report says so)."""
 
     def __post_init__(self):
         check_target(self.observable, self.value, self.tolerance)
@@ -82,7 +84,9 @@ class Target:
 
     def describe(self) -> str:
         """One line: value, its uncertainty (with the file's notes) and the criterion."""
-        spread = "no SD given" if self.sd is None else f"SD {self.sd:g} of one repeat, n = {self.n}"
+        spread = ("no SD given" if self.sd is None else
+                  f"SD {self.sd:g} of one repeat{' (ASSUMED: the source gives none)' if self.sd_assumed else ''}, "
+                  f"n = {self.n}")
         notes = f"; {self.notes}" if self.notes else ""
         rule = (f"|mean - {self.value:g}| <= {self.tolerance:g}" if self.confidence == 0 else
                 f"mean within {self.value:g} +/- {self.tolerance:g} with {100 * self.confidence:g} % confidence")
@@ -101,9 +105,9 @@ def check_target(observable_key: str, target: float, tolerance: float) -> tuple[
 
 
 def target_of_measurement(row, tolerance: float, confidence: float) -> Target:
-    """A :class:`Target` from one measured row (:class:`fjfsim.diagnosis.data.MeasuredCondition`)."""
+    """A :class:`Target` from one measured row (:class:`fjfsim.measured.MeasuredCondition`)."""
     return Target(row.observable, float(row.mean), float(tolerance), float(row.sd), int(row.n), float(confidence),
-                  row.name, row.scene, dict(row.conditions), row.provenance, row.notes)
+                  row.name, row.scene, dict(row.conditions), row.provenance, row.notes, bool(row.sd_assumed))
 
 
 def load_targets(data: str, tolerance: float | Mapping[str, float] | None, confidence: float,
@@ -112,7 +116,7 @@ def load_targets(data: str, tolerance: float | Mapping[str, float] | None, confi
 
     ``tolerance`` is one number for every row, one per row name, or None: each row's standard error
     (sd / sqrt(n)); ``names`` picks rows (default: all)."""
-    from fjfsim.diagnosis.data import load_dataset
+    from fjfsim.measured import load_dataset
 
     dataset = load_dataset(measured_data_path(data))
     rows = {r.name: r for r in dataset.rows}
