@@ -20,7 +20,7 @@ measurements:
     cylinder_height_m: 0.6
     disc_diameter_m: 0.3
   observable: angle_of_repose_deg
-  mean: 18.7185
+  mean: 18.8606
   sd: 1.603
   n: 3
 - name: repose_height
@@ -31,8 +31,8 @@ measurements:
     cylinder_height_m: 0.6
     disc_diameter_m: 0.3
   observable: heap_height_m
-  mean: 0.0678467
-  sd: 0.002787
+  mean: 0.0702746
+  sd: 0.002887
   n: 3
 - name: groove_15deg
   scene: groove
@@ -42,8 +42,8 @@ measurements:
     reservoir_length_m: 0.2
     incline_deg: 15.0
   observable: mass_flow_rate_kg_s
-  mean: 0.486513
-  sd: 0.008393
+  mean: 0.448307
+  sd: 0.007734
   n: 3
 - name: groove_25deg
   scene: groove
@@ -53,8 +53,8 @@ measurements:
     reservoir_length_m: 0.2
     incline_deg: 25.0
   observable: mass_flow_rate_kg_s
-  mean: 1.20993
-  sd: 0.0296
+  mean: 1.19006
+  sd: 0.02912
   n: 3
 - name: groove_35deg
   scene: groove
@@ -64,8 +64,8 @@ measurements:
     reservoir_length_m: 0.2
     incline_deg: 35.0
   observable: mass_flow_rate_kg_s
-  mean: 2.00399
-  sd: 0.01368
+  mean: 1.98255
+  sd: 0.01353
   n: 3
 hidden_effect:
   kinetic_friction: 0.8

@@ -17,7 +17,7 @@ measurements:
     target: wall
     impact_speed_m_s: 0.1
   observable: restitution_measured
-  mean: 0.330192
+  mean: 0.336797
   sd: 0.0175
   n: 10
 - name: impact_0.3m_s
@@ -26,7 +26,7 @@ measurements:
     target: wall
     impact_speed_m_s: 0.3
   observable: restitution_measured
-  mean: 0.335116
+  mean: 0.341686
   sd: 0.0125
   n: 10
 - name: impact_1m_s
@@ -35,7 +35,7 @@ measurements:
     target: wall
     impact_speed_m_s: 1.0
   observable: restitution_measured
-  mean: 0.345925
+  mean: 0.349506
   sd: 0.01886
   n: 10
 - name: impact_2m_s
@@ -44,7 +44,7 @@ measurements:
     target: wall
     impact_speed_m_s: 2.0
   observable: restitution_measured
-  mean: 0.335925
+  mean: 0.351587
   sd: 0.01812
   n: 10
 - name: impact_4m_s
@@ -53,7 +53,7 @@ measurements:
     target: wall
     impact_speed_m_s: 4.0
   observable: restitution_measured
-  mean: 0.34245
+  mean: 0.364828
   sd: 0.02876
   n: 10
 - name: incline_20deg
@@ -62,7 +62,7 @@ measurements:
     incline_deg: 20.0
     duration_s: 0.5
   observable: acceleration_m_s2
-  mean: 0.342396
+  mean: 0.342428
   sd: 0.08259
   n: 10
 - name: incline_25deg
@@ -71,7 +71,7 @@ measurements:
     incline_deg: 25.0
     duration_s: 0.5
   observable: acceleration_m_s2
-  mean: 1.15456
+  mean: 1.15455
   sd: 0.08492
   n: 10
 - name: incline_30deg
@@ -80,7 +80,7 @@ measurements:
     incline_deg: 30.0
     duration_s: 0.5
   observable: acceleration_m_s2
-  mean: 2.10635
+  mean: 2.10636
   sd: 0.1175
   n: 10
 - name: roll_from_rest_3deg
@@ -90,7 +90,7 @@ measurements:
     initial_speed_m_s: 0.0
     duration_s: 0.6
   observable: distance_m
-  mean: 0.0186468
+  mean: 0.0186464
   sd: 0.002523
   n: 10
 - name: roll_from_rest_4.5deg
@@ -110,7 +110,7 @@ measurements:
     initial_speed_m_s: 0.5
     duration_s: 2.0
   observable: distance_m
-  mean: 0.480749
+  mean: 0.480747
   sd: 0.01426
   n: 10
 hidden_effect:
