@@ -55,3 +55,28 @@ def test_a_batch_shuts_down_the_pool_it_made_and_leaves_a_given_executor_to_its_
     with SimulationBatch(executor=given, run_fn=Counting()) as borrowed:
         borrowed.run(IMPACT, [BASE], [[0, 1]])
     assert not given.shut and borrowed.executor is given
+
+
+class SlowCounting(Counting):
+    """A simulation long enough that a second caller asks for it while it runs."""
+
+    def __call__(self, *args, **kwargs):
+        import time
+
+        time.sleep(0.3)
+        return super().__call__(*args, **kwargs)
+
+
+def test_two_threads_asking_for_the_same_simulation_at_once_run_it_once(tmp_path):
+    """The diagnosis runs its conditions side by side in threads over one batch: a simulation another thread is
+    already running is waited for and shared, not run a second time (nor counted twice)."""
+    from concurrent.futures import ThreadPoolExecutor
+
+    run = SlowCounting()
+    pool = ThreadPoolExecutor(4)
+    with SimulationBatch(executor=pool, run_fn=run, store=ResultStore(tmp_path / "s.sqlite"), output_dir=tmp_path) as batch:
+        with ThreadPoolExecutor(2) as callers:
+            outs = list(callers.map(lambda _: batch.run(IMPACT, [BASE], [[0, 1]]), range(2)))
+    pool.shutdown()
+    assert run.runs == 2 and batch.new_simulations == 2
+    assert outs[0]["responses"].tolist() == outs[1]["responses"].tolist() == [[0.35, 0.36]]
