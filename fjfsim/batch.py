@@ -15,8 +15,9 @@ no factor needed).
 Deduplication. Each simulation's spec (scene, resolved scene parameters, material dict, Rayleigh
 fraction, solver options, seed, fjfsim version; :func:`fjfsim.calibration.store.simulation_spec`) is
 looked up in this batch's memory, then in the :class:`~fjfsim.calibration.store.ResultStore`; only
-missing ones run. A run that raises or returns ``complete: false`` (or lacks the observable) is
-retried once; a second failure is stored as ``failed`` with its error, gives NaN in the responses
+missing ones run. A run that raises (a crash: a worker killed, memory run out) is retried once; one that
+returns ``complete: false`` or lacks the observable is not (with its seed it would do the same again). A
+failure is stored as ``failed`` with its error, gives NaN in the responses
 and is listed in :attr:`SimulationBatch.failures`, so it is reported, never dropped. A spec stored as
 failed is not run again unless ``retry_failed=True``.
 
@@ -65,7 +66,7 @@ from fjfsim.interrupts import worker_pool
 from fjfsim.simulation import validate_rayleigh_fraction
 
 MAX_ATTEMPTS = 2
-"""A crashed simulation is run at most twice (retried once)."""
+"""A crashed simulation is run at most twice (retried once); an incomplete one once (it is deterministic)."""
 
 
 @dataclass(frozen=True)
@@ -213,21 +214,24 @@ def replicate_seeds(rows: np.ndarray, replicates: int, base_seed: int, seed_offs
 
 
 def _attempt(run_fn, scene, scene_params, material, output_dir, seed, rayleigh_fraction, solver, device,
-             response_key) -> tuple[str, dict | None, str | None]:
-    """One attempt in a worker: ("ok", results, None) or ("failed", None, error)."""
+             response_key) -> tuple[str, dict | None, str | None, bool]:
+    """One attempt in a worker: ("ok", results, None, False) or ("failed", None, error, worth_retrying).
+
+    Only a crash is worth retrying (a worker killed, memory run out); a run that ended and reported itself
+    incomplete, or without the response, would do the same again with the same seed."""
     try:
         results = run_fn(scene, scene_params, material, output_dir, seed=seed, rayleigh_fraction=rayleigh_fraction,
                          solver=solver, device=device)
     except Exception as exc:  # noqa: BLE001 - a crashed simulation is data, reported by the caller
-        return "failed", None, f"{type(exc).__name__}: {exc}\n{traceback.format_exc(limit=3)}"
+        return "failed", None, f"{type(exc).__name__}: {exc}\n{traceback.format_exc(limit=3)}", True
     if not isinstance(results, Mapping):
-        return "failed", None, f"the simulation returned {type(results).__name__}, not a results dict"
+        return "failed", None, f"the simulation returned {type(results).__name__}, not a results dict", False
     if results.get("complete") is False:
-        return "failed", None, f"incomplete simulation: {results.get('error')}"
+        return "failed", None, f"incomplete simulation: {results.get('error')}", False
     value = results.get(response_key)
     if not isinstance(value, (int, float)) or isinstance(value, bool) or not np.isfinite(value):
-        return "failed", None, f"results have no finite {response_key!r} (got {value!r})"
-    return "ok", dict(results), None
+        return "failed", None, f"results have no finite {response_key!r} (got {value!r})", False
+    return "ok", dict(results), None, False
 
 
 # -- the batch -------------------------------------------------------------------------------------
@@ -404,12 +408,12 @@ class SimulationBatch:
             for key, future in futures.items():
                 attempts[key] += 1
                 try:
-                    status, results, error = future.result()
+                    status, results, error, retry = future.result()
                 except Exception as exc:  # noqa: BLE001 - a worker that died: the same as a crash
-                    status, results, error = "failed", None, f"{type(exc).__name__}: {exc}"
+                    status, results, error, retry = "failed", None, f"{type(exc).__name__}: {exc}", True
                 with self._lock:
                     self.attempts += 1
-                if status == "failed" and attempts[key] < MAX_ATTEMPTS:
+                if retry and attempts[key] < MAX_ATTEMPTS:
                     pending.append(key)
                     continue
                 with self._lock:

@@ -102,19 +102,19 @@ def test_shape_contract_seeds_and_dedup_across_simulators(tmp_path):
     assert len(run.calls) == 9
 
 
-def test_a_crash_is_retried_once_then_stored_as_failed_and_reported(tmp_path):
+def test_a_crash_is_retried_once_an_incomplete_run_not_both_stored_as_failed_and_reported(tmp_path):
     store = ResultStore(tmp_path / "r.sqlite")
     run = CountingRun(fail_first={(0.6, 0)}, always_fail={(0.8, 0)}, incomplete={(0.4, 1)})
     sim = Simulator(MATERIAL, ANGLE, store=store, run_fn=run, n_jobs=1, output_dir=tmp_path)
     out = sim.evaluate(FACTORS, POINTS, replicates=2)
     y = out["responses"]
     assert np.isfinite(y[1, 0])  # failed once, retried, fine
-    assert np.isnan(y[2, 0]) and np.isnan(y[0, 1])  # failed twice (a crash; an incomplete run)
-    assert run.calls.count((0.6, 0)) == 2 and run.calls.count((0.8, 0)) == 2 and run.calls.count((0.4, 1)) == 2
+    assert np.isnan(y[2, 0]) and np.isnan(y[0, 1])  # a crash twice; an incomplete run (the same again if rerun)
+    assert run.calls.count((0.6, 0)) == 2 and run.calls.count((0.8, 0)) == 2 and run.calls.count((0.4, 1)) == 1
     failures = {(f.point["fjf_fjf.static_friction"], f.seed): f for f in out["failures"]}
     assert set(failures) == {(0.8, 0), (0.4, 1)}
     assert "solver exploded" in failures[(0.8, 0)].error and failures[(0.8, 0)].attempts == 2
-    assert "incomplete simulation: blew up" in failures[(0.4, 1)].error
+    assert "incomplete simulation: blew up" in failures[(0.4, 1)].error and failures[(0.4, 1)].attempts == 1
     assert store.counts() == {"ok": 4, "failed": 2}
     # A stored failure is reported again but not rerun, unless asked.
     rerun = CountingRun()
