@@ -296,3 +296,41 @@ def test_multi_names_the_unreachable_measurement_and_its_interval(tmp_path):
     low, high = info.value.reachable
     assert 20 < low < high < 45 and "design" in info.value.partial["phases"]
     assert "verification" not in info.value.partial  # stopped before verifying anything
+
+
+class Timed(Recording):
+    """Records when each simulation ran (a short sleep stands in for a real one)."""
+
+    def __init__(self, inner=KNOWN):
+        super().__init__(inner)
+        self.spans = []
+
+    def __call__(self, *args, **kwargs):
+        import time
+
+        start = time.perf_counter()
+        time.sleep(0.15)
+        out = super().__call__(*args, **kwargs)
+        self.spans.append((start, time.perf_counter()))
+        return out
+
+
+def test_a_bayes_step_runs_its_simulations_side_by_side_on_every_core():
+    """A step of two one-seed explorations at two different points fills both workers at once (it used to run the
+    points one after the other, leaving a core idle): every step is one wave of overlapping simulations."""
+    from concurrent.futures import ThreadPoolExecutor
+
+    run = Timed()
+    with ThreadPoolExecutor(2) as pool:
+        sim = Simulator(MATERIAL, ANGLE, run_fn=run, n_jobs=2, executor=pool)
+        result = bayes(sim, FACTORS, TARGET, settings=BayesSettings(seed=0, n_init=3, batch=2, max_simulations=12))
+    waves, end = [], -np.inf
+    for start, stop in sorted(run.spans)[3:]:  # after the initial design's three
+        if start >= end:
+            waves.append(0)
+        waves[-1] += 1
+        end = max(end, stop)
+    steps = result["phases"]["iterations"]
+    assert any(len(s["new_responses"]) == 2 and s["also"] for s in steps)  # a step with two points
+    assert len(waves) == len(steps)  # one wave per step
+    assert max(waves) == 2

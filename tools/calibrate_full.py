@@ -23,6 +23,7 @@ and per strategy ``<strategy>/`` with the run's calibration.json, calibration.md
         calibration.data=<a measured-data file with an angle such a heap reaches> calibration.confidence=0
                                                           # a tiny DEM heap end to end (not a calibration)
 
+Strategies already in ``--out``'s summary.json are kept (run one strategy at a time: ``--strategies bayes``).
 Arguments after ``--`` are Hydra overrides for both strategies; ``--paper`` / ``--bayes`` take overrides for
 one of them (e.g. ``--bayes calibration.settings.n_init=12``).
 """
@@ -190,8 +191,12 @@ def main(argv=None) -> int:
     args = parser.parse_args(argv[:split])
     args.overrides = argv[split + 1:]
     args.out.mkdir(parents=True, exist_ok=True)
-    rows = {s: run_strategy(s, args, getattr(args, s)) for s in args.strategies.split(",")}
-    summary = write_summary(rows, args)
+    previous = args.out / "summary.json"  # strategies run earlier into the same --out stay in the summary
+    rows = json.loads(previous.read_text())["strategies"] if previous.exists() else {}
+    for strategy in args.strategies.split(","):
+        rows[strategy] = run_strategy(strategy, args, getattr(args, strategy))
+        write_summary(rows, args)  # after each strategy: a later one that is cut short loses nothing
+    summary = json.loads((args.out / "summary.json").read_text())
     print(json.dumps({k: v for k, v in summary.items() if k != "strategies"}, indent=2))
     return 0
 

@@ -40,6 +40,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import asdict, dataclass
 
 import numpy as np
@@ -174,15 +175,27 @@ def bayes(simulator: Simulator, factors: Sequence[FactorSpec], target: Target, *
         return sum(cost[f] * len(keys) for f, keys in tally.by_observable.items())
 
     def simulate(requests: list[tuple[np.ndarray, int, int]]) -> list[tuple[int, int, np.ndarray]]:
-        """Run (coded point, fidelity, seeds) requests, grouped per fidelity so that each group runs at once."""
+        """Run (coded point, fidelity, seeds) requests, all at once (one evaluate per point keeps its seed
+        offset right; the points' evaluates run side by side in threads over the shared batch, so that a
+        batch of one-seed requests at different points fills every core)."""
+        jobs, offset = [], {}
+        for coded, fid, n in sorted(requests, key=lambda r: r[1]):  # cheapest fidelity first, as reported
+            at = index_of(coded)
+            start = offset.get((at, fid), len(runs[at][fid]))
+            offset[(at, fid)] = start + n
+            jobs.append((at, fid, n, start))
+
+        def one(job):
+            at, fid, n, start = job
+            return run_design(simulator, tally, paths, space.to_actual(points[at][None, :]), n, names[fid],
+                              seed_offset=start)["responses"][0]
+
+        with ThreadPoolExecutor(max_workers=len(jobs)) as pool:
+            done = list(pool.map(one, jobs))
         out = []
-        for fid in sorted({r[1] for r in requests}):
-            group = [(index_of(c), n) for c, f, n in requests if f == fid]
-            for at, n in group:  # one evaluate per point keeps its seed offset right
-                run = run_design(simulator, tally, paths, space.to_actual(points[at][None, :]), n, names[fid],
-                                 seed_offset=len(runs[at][fid]))
-                runs[at][fid].extend(float(v) for v in run["responses"][0])
-                out.append((at, fid, run["responses"][0]))
+        for (at, fid, _, _), responses in zip(jobs, done):
+            runs[at][fid].extend(float(v) for v in responses)
+            out.append((at, fid, responses))
         return out
 
     def judge(at: int, predicted: float) -> dict | None:
