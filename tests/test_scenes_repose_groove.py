@@ -140,3 +140,22 @@ def test_bad_scene_input_is_rejected_before_simulating(scene, params, message):
         load_scene(scene)(params, ctx)
     assert message in str(err.value)
     assert ctx.simulation is None  # nothing was built
+
+
+def test_a_plug_jammed_in_the_cylinder_stops_the_lift_at_once_as_incomplete():
+    """Fruit glued to the cylinder wall and to each other (strong cohesion) ride up with it: the run stops,
+    incomplete and saying why, once their top has risen an inner diameter above the fill, not after lifting the
+    whole cylinder (it used to lift on to the end: a range-end run cost 5-40 x a heap)."""
+    from fjfsim.extensions import material_with_extensions
+    from fjfsim.materials import materials_from_config
+    from fjfsim.shipped import shipped_config
+
+    sticky = materials_from_config(material_with_extensions(shipped_config("material/paper_calibrated"),
+                                                            {"cohesion": {"energy_density": 1.0e5}}))
+    params = {"n_particles": 30, "cylinder_inner_diameter_m": 0.07, "cylinder_height_m": 0.4, "disc_diameter_m": 0.2}
+    result = run("repose", params, materials=sticky)
+    assert not result.complete
+    assert "carried up with it" in result.error and "jammed" in result.error
+    sim = result.simulation
+    lift_to_the_end = params["cylinder_height_m"] / 0.02  # the default lift speed, 20 mm/s
+    assert sim.time < 0.4 * lift_to_the_end

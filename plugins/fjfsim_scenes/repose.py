@@ -6,7 +6,8 @@ top ``fill_region_height_m`` of the cylinder at ``generation_rate_per_s`` (1000/
 with random orientations and fall in.  Once they have settled, the cylinder is lifted at
 ``lift_speed_m_s`` (20 mm/s in the paper) until its lower rim is ``lift_clearance_m`` above
 the highest fruit; the fruit flow out and form a heap, and fruit that fall off the disc edge
-are removed.  When the mean kinetic energy per fruit has dropped below
+are removed. If instead the fruit rise with the cylinder (their top a whole inner diameter above
+the settled fill: a plug jammed in it), the run stops there, incomplete, rather than lifting on.  When the mean kinetic energy per fruit has dropped below
 ``settle_ke_per_fruit_j``, the heap is measured as the paper measures its photographs
 (:func:`fjfsim.measure.repose.angle_of_repose`): two orthographic side views at 0 and 90
 degrees, boundary extraction, a straight-line fit of both flanks without crest and toe; four
@@ -237,9 +238,19 @@ class ReposeScene(Scene):
         # only sinks as the fruit flow out: the fraction's ETA is an upper bound.
         sim.set_wall_motion("cylinder", velocity=(0.0, 0.0, lift_speed))
         clearance = float(p["lift_clearance_m"])
+        # A heap's top only sinks during the lift unless fruit are carried up with the cylinder: once it has
+        # risen a whole inner diameter above the settled fill, a plug is jammed in the cylinder (held by the
+        # wall's friction or cohesion) and the rim will never clear it; stop then, not at the lift's end.
         max_lift_s = (cyl_h + fill_height) / lift_speed + 1.0
         while rim_height() < heap_height() + clearance:
             advance("lift", rim_height() / (heap_height() + clearance))
+            carried = heap_height() - fill_height
+            if carried > 2.0 * cyl_r:
+                return SceneResult({}, sim, complete=False,
+                                   error=f"the cylinder did not clear the heap: the fruit are carried up with it "
+                                         f"(their top rose {1e3 * carried:.0f} mm above the settled fill, more than "
+                                         f"the cylinder's inner diameter of {2e3 * cyl_r:.0f} mm): a plug is "
+                                         f"jammed in the cylinder")
             if sim.time - t_lift > max_lift_s:
                 return SceneResult({}, sim, complete=False, error="the cylinder did not clear the heap")
         sim.set_wall_motion("cylinder", velocity=(0.0, 0.0, 0.0))
