@@ -53,6 +53,7 @@ from __future__ import annotations
 
 import json
 import math
+import time
 import weakref
 from collections.abc import Sequence
 from concurrent.futures import ThreadPoolExecutor
@@ -571,8 +572,11 @@ def select(problem: Problem, candidates: Sequence[Candidate], settings, log=prin
     singles: dict[Candidate, Fit] = {}
     pairs_tried = False
     problem.promising_drop = 0.5 * float(stats.chi2.isf(alpha_single / max(len(candidates), 1), 1))
-    for c in candidates:
-        problem.profile(c)
+    start = time.perf_counter()
+    for i, c in enumerate(candidates):  # a long diagnosis says where it is (a bulk one: an hour or more)
+        prof = problem.profile(c)
+        log(f"[diagnose] profile {i + 1}/{len(candidates)} {c.name}: {len(prof.u)} values; "
+            f"{problem.runner.counts()['distinct']} simulations, {time.perf_counter() - start:.0f} s so far")
     informative = [c for c in candidates if problem.informative(c)]
     log(f"[diagnose] informative candidates: {[c.name for c in informative]} "
         f"(uninformative: {[c.name for c in candidates if c not in informative]})")
