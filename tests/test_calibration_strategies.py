@@ -334,3 +334,32 @@ def test_a_bayes_step_runs_its_simulations_side_by_side_on_every_core():
     assert any(len(s["new_responses"]) == 2 and s["also"] for s in steps)  # a step with two points
     assert len(waves) == len(steps)  # one wave per step
     assert max(waves) == 2
+
+
+def test_bayes_too_noisy_for_the_tolerance_works_to_what_the_noise_allows_and_says_so():
+    """A heap scattering 2 deg between seeds cannot show +/- 0.5 deg at 90 % with at most 10 seeds (a point on
+    target would pass with probability 0.02): instead of spending its whole budget fishing for a pass, the search
+    works to the smallest tolerance 10 seeds can show, stops once a verification supports it, and reports the
+    verification as NOT met with the reason (it used to run seeds at one hopeless point until the budget ran out)."""
+    from fjfsim.calibration.target import achievable_tolerance
+
+    noisy = SyntheticSimulator(angle=KNOWN.angle, angle_noise_sd_deg=2.0)
+    strict = target(confidence=0.9)
+    settings = BayesSettings(seed=0, max_simulations=120, max_verification_seeds=10)
+    result = bayes(simulator(noisy), FACTORS, strict, verification_seeds="auto", settings=settings)
+    limited, v = result["noise_limited"], result["verification"]
+    assert limited is not None and limited["seeds"] == 10
+    assert limited["working_tolerance"] == pytest.approx(achievable_tolerance(0.9, limited["noise_sd"], 10))
+    assert limited["working_tolerance"] > 3 * strict.tolerance  # (1.83 + 1.28) x 2 / sqrt(10) = 2 deg
+    assert not v["met"] and v["tolerance_allowed"] <= limited["working_tolerance"]
+    assert result["stopped"].startswith("noise-limited")
+    assert result["simulations"]["used"] < 0.6 * settings.max_simulations
+    assert true_angle(noisy, result) == pytest.approx(strict.value, abs=limited["working_tolerance"])
+
+
+def test_the_achievable_tolerance_is_the_one_at_which_a_point_on_target_passes_with_the_stated_power():
+    from fjfsim.calibration.target import achievable_tolerance, pass_probability_on_target
+
+    for confidence, sd, seeds in [(0.9, 2.0, 10), (0.0, 0.8, 5), (0.95, 1.0, 20)]:
+        tol = achievable_tolerance(confidence, sd, seeds)
+        assert pass_probability_on_target(tol, confidence, sd, seeds) == pytest.approx(0.8, abs=1e-9)

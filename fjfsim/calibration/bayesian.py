@@ -34,6 +34,16 @@ between fidelities is also seen directly, in a pair of runs at one point.
 fewest seeds with which a point on target passes with probability 0.8 at the surrogate's noise then
 (:func:`fjfsim.calibration.target.seeds_needed`), between ``min_verification_seeds`` and
 ``max_verification_seeds``.
+
+*Noise-limited.* When the fitted noise is such that even ``max_verification_seeds`` seeds (or the fixed
+``verification_seeds``) at a point exactly on target would pass with probability below 0.8, the tolerance
+cannot be shown within the budget of seeds: the search then works to the smallest tolerance that can be
+(:func:`fjfsim.calibration.target.achievable_tolerance`, re-evaluated at every step) -- the point closest to
+the target that the noise lets one verify -- and stops when a verification supports it (its
+``tolerance_allowed`` within the working tolerance). The verification is still judged against the real
+tolerance, so it says NOT met, and the result's ``noise_limited`` says why and what was shown instead.
+(Without this every point's pass probability is 0 and the search would spend its whole budget on seeds
+at whichever point had the fewest left.)
 """
 
 from __future__ import annotations
@@ -63,7 +73,7 @@ from fjfsim.calibration.runs import (
     verify_at,
 )
 from fjfsim.calibration.simulator import Simulator
-from fjfsim.calibration.target import Target, effective_tolerance, seeds_needed
+from fjfsim.calibration.target import Target, achievable_tolerance, effective_tolerance, seeds_needed
 from fjfsim.checks import check_range
 
 
@@ -154,6 +164,7 @@ def bayes(simulator: Simulator, factors: Sequence[FactorSpec], target: Target, *
                              for f, o in zip(fidelities, observables)],
               "phases": {}}
     goal, tolerance = target.value, target.tolerance
+    noise_limited = None
 
     points: list[np.ndarray] = []            # coded points run, one entry per distinct point
     runs: list[list[list[float]]] = []       # runs[point][fidelity]: responses in seed order (NaN: failed)
@@ -234,14 +245,17 @@ def bayes(simulator: Simulator, factors: Sequence[FactorSpec], target: Target, *
         gp = GaussianProcess(noise_sd=s.noise_sd, seed=s.seed).fit(
             obs_x, obs_y, obs_f, levels=len(fidelities), theta0=None if gp is None else gp.theta_)
         noise = max(gp.noise_sd_at(top), 1e-9)
+        seeds_max = max_verify if auto else n_fixed
+        shown = achievable_tolerance(target.confidence, noise, seeds_max)
+        working = max(tolerance, shown)  # the tolerance the search works to (module docstring: noise-limited)
         candidates = np.vstack([2 * qmc.Sobol(d=k, rng=rng).random(s.candidates) - 1, np.array(points)])
         mean_c, sd_c = gp.predict(candidates)
-        if len(obs_y) >= 2 * k + 2 and log_p_within(mean_c, 2 * sd_c, goal, tolerance).max() < math.log(1e-6):
+        if len(obs_y) >= 2 * k + 2 and log_p_within(mean_c, 2 * sd_c, goal, working).max() < math.log(1e-6):
             interval = (float(mean_c.min()), float(mean_c.max()))
             raise TargetUnreachable(
                 f"target {goal:g} looks unreachable over the factor ranges: after {tally.counts()['used']} "
                 f"simulations the surrogate's mean spans [{interval[0]:.4g}, {interval[1]:.4g}], and even with its "
-                f"uncertainty doubled P(|response - target| <= {tolerance:g}) < 1e-6 everywhere", interval,
+                f"uncertainty doubled P(|response - target| <= {working:g}) < 1e-6 everywhere", interval,
                 partial(result, tally))
 
         def seeds_for(at: int | None) -> int:
@@ -249,10 +263,10 @@ def bayes(simulator: Simulator, factors: Sequence[FactorSpec], target: Target, *
                 return verify_count[at]
             if not auto:
                 return n_fixed
-            return max(seeds_needed(tolerance, target.confidence, noise, max_verify) or max_verify, min_verify)
+            return max(seeds_needed(working, target.confidence, noise, max_verify) or max_verify, min_verify)
 
         def tol_eff(m: int) -> float:
-            return effective_tolerance(tolerance, target.confidence, noise, m) if target.confidence else tolerance
+            return effective_tolerance(working, target.confidence, noise, m) if target.confidence else working
 
         def ceiling(m: int, remaining: int) -> float:
             e = tol_eff(m)
@@ -299,7 +313,7 @@ def bayes(simulator: Simulator, factors: Sequence[FactorSpec], target: Target, *
         if spent() + sum(cost[names[f]] * n for _, f, n in requests) > s.max_simulations + 1e-9:
             break
         mu, sd = gp.predict(proposal)
-        step = {"simulations_before": tally.counts()["used"], "cost_before": spent(),
+        step = {"simulations_before": tally.counts()["used"], "cost_before": spent(), "working_tolerance": working,
                 "coded": dict(zip(labels, proposal)), "gp_mean": float(mu[0]), "gp_sd": float(sd[0]),
                 "noise_sd": noise, "p_pass": p_pass, "p_pass_ceiling": p_ceiling, "kind": kind,
                 "fidelity": names[requests[0][1]]}
@@ -318,6 +332,19 @@ def bayes(simulator: Simulator, factors: Sequence[FactorSpec], target: Target, *
         if judged_now is not None and judged_now["met"]:
             verification, verified_at = judged_now, points[at]
             break
+        if judged_now is not None and working > tolerance and judged_now["tolerance_allowed"] <= working:
+            verification, verified_at = judged_now, points[at]  # the best the noise lets one show: stop here
+            noise_limited = {
+                "noise_sd": noise, "seeds": seeds_max, "tolerance": tolerance, "working_tolerance": working,
+                "tolerance_allowed": judged_now["tolerance_allowed"],
+                "statement": f"the tolerance {tolerance:g} cannot be shown with at most {seeds_max} seeds at the "
+                             f"fitted seed-to-seed SD {noise:.3g} (a point exactly on target would pass with "
+                             f"probability < 0.8); the search worked to +/- {working:.3g} instead and verified a "
+                             f"point within {judged_now['tolerance_allowed']:.3g} of the target"}
+            break
+    result["noise_limited"] = noise_limited
+    if noise_limited is not None:
+        result["stopped"] = "noise-limited: " + noise_limited["statement"]
     if verification is None:
         result["stopped"] = f"simulation budget of {s.max_simulations:g} reached before a verification passed"
         if judged:  # report the closest verification that was made

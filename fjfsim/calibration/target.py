@@ -233,6 +233,15 @@ def pass_probability_on_target(tolerance: float, confidence: float, noise_sd: fl
     return float(2 * stats.norm.cdf(math.sqrt(seeds) * bound / noise_sd) - 1)
 
 
+def achievable_tolerance(confidence: float, noise_sd: float, seeds: int, power: float = VERIFICATION_POWER) -> float:
+    """The smallest tolerance that a verification of ``seeds`` runs passes with probability ``power`` at a point
+    on target, given the seed-to-seed SD ``noise_sd``: (t_((1+c)/2, seeds-1) + z_((1+power)/2)) noise_sd /
+    sqrt(seeds) (the inverse of :func:`pass_probability_on_target` in the tolerance)."""
+    t = float(stats.t.ppf(0.5 + confidence / 2, max(seeds - 1, 1)))
+    z = float(stats.norm.ppf(0.5 + power / 2))
+    return (t + z) * noise_sd / math.sqrt(seeds)
+
+
 def seeds_needed(tolerance: float, confidence: float, noise_sd: float, maximum: int,
                  power: float = VERIFICATION_POWER) -> int | None:
     """Fewest seeds (>= 2) whose verification passes with probability >= ``power`` at a point on
