@@ -338,7 +338,7 @@ def test_a_bayes_step_runs_its_simulations_side_by_side_on_every_core():
 
 def test_bayes_too_noisy_for_the_tolerance_works_to_what_the_noise_allows_and_says_so():
     """A heap scattering 2 deg between seeds cannot show +/- 0.5 deg at 90 % with at most 10 seeds (a point on
-    target would pass with probability 0.02): instead of spending its whole budget fishing for a pass, the search
+    target would pass with probability 0.00): instead of spending its whole budget fishing for a pass, the search
     works to the smallest tolerance 10 seeds can show, stops once a verification supports it, and reports the
     verification as NOT met with the reason (it used to run seeds at one hopeless point until the budget ran out)."""
     from fjfsim.calibration.target import achievable_tolerance
@@ -363,3 +363,4 @@ def test_the_achievable_tolerance_is_the_one_at_which_a_point_on_target_passes_w
     for confidence, sd, seeds in [(0.9, 2.0, 10), (0.0, 0.8, 5), (0.95, 1.0, 20)]:
         tol = achievable_tolerance(confidence, sd, seeds)
         assert pass_probability_on_target(tol, confidence, sd, seeds) == pytest.approx(0.8, abs=1e-9)
+

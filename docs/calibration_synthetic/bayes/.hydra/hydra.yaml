@@ -117,7 +117,9 @@ hydra:
   env: {}
   mode: RUN
   searchpath: []
-  callbacks: {}
+  callbacks:
+    fjfsim:
+      _target_: fjfsim.cli.JobReport
   output_subdir: .hydra
   overrides:
     hydra:
@@ -150,7 +152,7 @@ hydra:
   runtime:
     version: 1.3.8
     version_base: '1.3'
-    cwd: /work/wt/calib
+    cwd: /work/main
     config_sources:
     - path: hydra.conf
       schema: pkg
@@ -165,14 +167,15 @@ hydra:
       schema: pkg
       provider: fjfsim-fjfsim_scenes
     - path: /root/.config/fjfsim
-      schema: file
+      schema: fjfsim-user
       provider: fjfsim-user
     - path: ''
       schema: structured
       provider: schema
-    output_dir: /work/wt/calib/docs/calibration_synthetic/bayes
+    output_dir: /work/main/docs/calibration_synthetic/bayes
     choices:
       scene: repose
+      sizes@scene.sizes: assumed
       task: calibrate
       calibration: bayes
       calibration/shared@calibration: common

@@ -54,7 +54,7 @@ calibration:
     full:
       scene: {}
       cost: 1.0
-  data: paper_repose
+  data: paper
   measurement: null
   tolerance: 0.5
   confidence: 0.9
@@ -87,17 +87,26 @@ task:
 seed: 0
 device: cpu
 timestep:
-  rayleigh_fraction: 0.11
+  rayleigh_fraction: null
 solver:
   skin_fraction: 0.25
   parallel_contact_damping: true
   max_speed_m_s: 50.0
+  max_overlap_fraction: 0.5
 output:
   rerun: true
   log_interval_s: 0.05
   final_state: true
   progress_interval_s: 5.0
 scene:
+  sizes:
+    length_mean_m: 0.03
+    length_sd_m: 0.002
+    width_mean_m: 0.022
+    width_sd_m: 0.0015
+    truncate_sd: 2.0
+    n_spheres: 5
+    mesh_file: null
   name: repose
   n_particles: 2000
   generation_rate_per_s: 1000.0
@@ -115,15 +124,7 @@ scene:
   max_final_settle_s: 8.0
   removal_depth_m: 0.02
   update_interval_s: 0.005
-  views: 2
+  views: 36
   crest_fraction: 0.2
   toe_fraction: 0.2
   pixel_size_m: null
-  sizes:
-    length_mean_m: 0.03
-    length_sd_m: 0.002
-    width_mean_m: 0.022
-    width_sd_m: 0.0015
-    truncate_sd: 2.0
-    n_spheres: 5
-    mesh_file: null
