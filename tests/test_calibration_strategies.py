@@ -309,7 +309,7 @@ class Timed(Recording):
         import time
 
         start = time.perf_counter()
-        time.sleep(0.15)
+        time.sleep(0.4)  # long beside thread start-up, even on a loaded machine
         out = super().__call__(*args, **kwargs)
         self.spans.append((start, time.perf_counter()))
         return out
