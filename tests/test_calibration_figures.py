@@ -71,3 +71,17 @@ def test_paper_tables_figures_fit(tmp_path, saved):
     assert len(saved) == 3
     for fig in saved:
         assert texts_outside(fig) == []
+
+
+def test_a_bayes_report_with_a_failed_run_is_written_and_says_so(tmp_path, saved):
+    """A simulation that failed (a heap that blew up at a range end) is None in the result: the progress plot
+    leaves it out and counts it, and calibration.json is written before any figure (a full-scale calibration's
+    report once crashed on such a run and lost its calibration.json)."""
+    import json
+
+    result = bayes(simulator(), shipped_factors(), TARGET, settings=BayesSettings(seed=0))
+    result["phases"]["iterations"][0]["new_responses"][0] = None
+    paths = report.write(result, tmp_path, "m")
+    assert "bayes_progress.png" in json.loads(paths["json"].read_text())["figures"]
+    titles = [ax.get_title() for fig in saved for ax in fig.axes]
+    assert any("1 failed run not drawn" in t for t in titles)

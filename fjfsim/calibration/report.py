@@ -24,14 +24,16 @@ def write(result: dict, output_dir: str | Path, material_name: str, material_dir
     ``material_dir`` when given); return {"json", "markdown", "material", "figures"} paths."""
     output_dir = Path(output_dir)
     output_dir.mkdir(parents=True, exist_ok=True)
-    figures = [p.name for p in _figures(result, output_dir)]
-    result = result | {"figures": figures}
-    paths = {"json": output_dir / "calibration.json", "markdown": output_dir / "calibration.md", "figures": figures}
+    result = result | {"figures": []}
+    paths = {"json": output_dir / "calibration.json", "markdown": output_dir / "calibration.md"}
     if result.get("material") is not None:
         paths["material"] = [write_material(result, output_dir / f"{material_name}.yaml")]
         if material_dir is not None:
             paths["material"].append(write_material(result, Path(material_dir) / f"{material_name}.yaml"))
         result["material_files"] = [str(p) for p in paths["material"]]
+    # the result first: hours of simulation are never lost to a plotting error
+    paths["json"].write_text(json.dumps(result, indent=2, allow_nan=False) + "\n")
+    result["figures"] = paths["figures"] = [p.name for p in _figures(result, output_dir)]
     paths["json"].write_text(json.dumps(result, indent=2, allow_nan=False) + "\n")
     paths["markdown"].write_text(markdown(result, title))
     return paths
@@ -455,15 +457,17 @@ def _bayes_progress(result: dict, output_dir: Path) -> Path:
     for kind, colour in colours.items():
         for name in names:
             sel = [r for r in rows if r[2] == kind and r[3] == name]
-            if sel:
-                ax.plot([r[0] for r in sel], [float(r[1]) for r in sel], markers[name], color=colour,
-                        label=f"{kind}" + (f", {name}" if len(names) > 1 else ""))
+            if sel:  # a failed run (None, NaN) is not drawn; the title counts them
+                ax.plot([r[0] for r in sel], [np.nan if r[1] is None else float(r[1]) for r in sel], markers[name],
+                        color=colour, label=f"{kind}" + (f", {name}" if len(names) > 1 else ""))
     ax.axhspan(target - tolerance, target + tolerance, color="red", alpha=0.15)
     ax.axhline(target, color="red", linewidth=0.8)
     ax.set_xlabel("Simulation (in the order of the iterations)")
     ax.set_ylabel(result["observable"]["key"])
     ax.legend(fontsize=8)
-    fit_title(ax, "Bayesian calibration: responses (band: target +/- tolerance)")
+    failed = sum(1 for r in rows if r[1] is None or not np.isfinite(float(r[1])))
+    fit_title(ax, "Bayesian calibration: responses (band: target +/- tolerance)"
+              + (f"; {failed} failed run{'s' * (failed > 1)} not drawn" if failed else ""))
     return _save(fig, output_dir / "bayes_progress.png")
 
 
