@@ -75,6 +75,7 @@ def summarise(result: dict, wall_s: float, returncode: int, cmd: str) -> dict:
     target = result["target"]
     return {
         "simulations": sims["used"], "simulations_by_fidelity": by, "cost_full_heaps": result.get("cost", sims["used"]),
+        "simulations_new": sims["new"], "simulations_from_store": sims["from_store"],  # wall_s covers the new ones
         "wall_s": wall_s, "verified_mean_deg": v.get("mean"), "verified_sd_deg": v.get("sd"),
         "verification_seeds": v.get("completed"), "target_deg": target["value"], "tolerance_deg": target["tolerance"],
         "confidence": target["confidence"], "met": bool(v.get("met")),
@@ -128,7 +129,9 @@ def markdown(summary: dict) -> str:
         allowed = "-" if r["tolerance_allowed_deg"] is None else (
             f"{r['tolerance_allowed_deg']:.2f} ({100 * r['interval_confidence']:g} %)")
         lines.append(f"| {name} | {r['simulations']} ({', '.join(f'{k} {v}' for k, v in r['simulations_by_fidelity'].items())})"
-                     f" | {r['cost_full_heaps']:.1f} | {r['wall_s'] / 60:.1f} min | {mean} | {p} | {allowed} | "
+                     f" | {r['cost_full_heaps']:.1f} | {r['wall_s'] / 60:.1f} min"
+                     + (f" ({r['simulations_from_store']} of {r['simulations']} read from the store)"
+                        if r.get("simulations_from_store") else "") + f" | {mean} | {p} | {allowed} | "
                      f"{'yes' if r['met'] else 'no'} |")
     lines += [""]
     if "bayes_over_paper" in summary:

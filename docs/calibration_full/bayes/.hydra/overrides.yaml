@@ -1,0 +1,11 @@
+- task=calibrate
+- calibration=bayes
+- calibration/fidelities=repose_small_full
+- +scene=repose
+- calibration.simulator=scene
+- calibration.store=/work/scratch/calfull/store.sqlite
+- calibration.n_jobs=2
+- calibration.material_dir=null
+- calibration.material_name=material
+- calibration.settings.max_simulations=24
+- calibration.settings.max_verification_seeds=10
