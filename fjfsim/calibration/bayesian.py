@@ -37,8 +37,9 @@ fewest seeds with which a point on target passes with probability 0.8 at the sur
 
 *Noise-limited.* When the fitted noise is such that even ``max_verification_seeds`` seeds (or the fixed
 ``verification_seeds``) at a point exactly on target would pass with probability below 0.8 (the power with
-which ``auto`` sizes a verification), the tolerance cannot be shown reliably within the budget of seeds: the search then works to the smallest tolerance that can be
-(:func:`fjfsim.calibration.target.achievable_tolerance`, re-evaluated at every step) -- the point closest to
+which ``auto`` sizes a verification), the tolerance cannot be shown reliably within the budget of seeds: the
+search then works to the smallest tolerance that can be (:func:`fjfsim.calibration.target.achievable_tolerance`,
+re-evaluated at every step) -- the point closest to
 the target that the noise lets one verify -- and stops when a verification supports it (its
 ``tolerance_allowed`` within the working tolerance). The verification is still judged against the real
 tolerance, so it says NOT met, and the result's ``noise_limited`` says why and what was shown instead.

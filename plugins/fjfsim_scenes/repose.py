@@ -6,9 +6,9 @@ top ``fill_region_height_m`` of the cylinder at ``generation_rate_per_s`` (1000/
 with random orientations and fall in.  Once they have settled, the cylinder is lifted at
 ``lift_speed_m_s`` (20 mm/s in the paper) until its lower rim is ``lift_clearance_m`` above
 the highest fruit; the fruit flow out and form a heap, and fruit that fall off the disc edge
-are removed. If instead the fruit rise with the cylinder (their top a whole inner diameter above
-the settled fill: a plug jammed in it), the run stops there, incomplete, rather than lifting on.  When the mean kinetic energy per fruit has dropped below
-``settle_ke_per_fruit_j``, the heap is measured as the paper measures its photographs
+are removed.  If instead the fruit rise with the cylinder (their top a whole inner diameter above
+the settled fill: a plug jammed in it), the run stops there, incomplete, rather than lifting on.
+When the mean kinetic energy per fruit has dropped below ``settle_ke_per_fruit_j``, the heap is measured as the paper measures its photographs
 (:func:`fjfsim.measure.repose.angle_of_repose`): two orthographic side views at 0 and 90
 degrees, boundary extraction, a straight-line fit of both flanks without crest and toe; four
 angles and their mean, ``angle_of_repose_deg``. Its uncertainty, ``uncertainty_deg``, is the
