@@ -9,9 +9,9 @@ the highest fruit; the fruit flow out and form a heap, and fruit that fall off t
 are removed.  If instead the fruit rise with the cylinder (their top a whole inner diameter above
 the settled fill: a plug jammed in it), the run stops there, incomplete, rather than lifting on.
 When the mean kinetic energy per fruit has dropped below ``settle_ke_per_fruit_j``, the heap is
-measured as the paper measures its photographs (:func:`fjfsim.measure.repose.angle_of_repose`): two orthographic side views at 0 and 90
-degrees, boundary extraction, a straight-line fit of both flanks without crest and toe; four
-angles and their mean, ``angle_of_repose_deg``. Its uncertainty, ``uncertainty_deg``, is the
+measured as the paper measures its photographs (:func:`fjfsim.measure.repose.angle_of_repose`):
+two orthographic side views at 0 and 90 degrees, boundary extraction, a straight-line fit of both
+flanks without crest and toe; four angles and their mean, ``angle_of_repose_deg``. Its uncertainty, ``uncertainty_deg``, is the
 spread over the camera azimuth (``views`` azimuths evenly over 180 degrees, in pairs 90 degrees
 apart) and over the crest and toe fractions (docs/measurement.md).
 
