@@ -11,9 +11,10 @@ the settled fill: a plug jammed in it), the run stops there, incomplete, rather 
 When the mean kinetic energy per fruit has dropped below ``settle_ke_per_fruit_j``, the heap is
 measured as the paper measures its photographs (:func:`fjfsim.measure.repose.angle_of_repose`):
 two orthographic side views at 0 and 90 degrees, boundary extraction, a straight-line fit of both
-flanks without crest and toe; four angles and their mean, ``angle_of_repose_deg``. Its uncertainty, ``uncertainty_deg``, is the
-spread over the camera azimuth (``views`` azimuths evenly over 180 degrees, in pairs 90 degrees
-apart) and over the crest and toe fractions (docs/measurement.md).
+flanks without crest and toe; four angles and their mean, ``angle_of_repose_deg``. Its
+uncertainty, ``uncertainty_deg``, is the spread over the camera azimuth (``views`` azimuths evenly
+over 180 degrees, in pairs 90 degrees apart) and over the crest and toe fractions
+(docs/measurement.md).
 
 Not in the paper (ERRATA item 8), so documented config defaults, not measured data: the
 cylinder's inner diameter and height and the fruit size distribution (see
