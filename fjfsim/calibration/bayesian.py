@@ -74,7 +74,13 @@ from fjfsim.calibration.runs import (
     verify_at,
 )
 from fjfsim.calibration.simulator import Simulator
-from fjfsim.calibration.target import Target, achievable_tolerance, effective_tolerance, seeds_needed
+from fjfsim.calibration.target import (
+    VERIFICATION_POWER,
+    Target,
+    achievable_tolerance,
+    effective_tolerance,
+    seeds_needed,
+)
 from fjfsim.checks import check_range
 
 
@@ -340,7 +346,7 @@ def bayes(simulator: Simulator, factors: Sequence[FactorSpec], target: Target, *
                 "tolerance_allowed": judged_now["tolerance_allowed"],
                 "statement": f"the tolerance {tolerance:g} cannot be shown with at most {seeds_max} seeds at the "
                              f"fitted seed-to-seed SD {noise:.3g} (a point exactly on target would pass with "
-                             f"probability < 0.8); the search worked to +/- {working:.3g} instead and verified a "
+                             f"probability < {VERIFICATION_POWER:g}); the search worked to +/- {working:.3g} instead and verified a "
                              f"point within {judged_now['tolerance_allowed']:.3g} of the target"}
             break
     result["noise_limited"] = noise_limited

@@ -243,9 +243,11 @@ class ReposeScene(Scene):
         # risen a whole inner diameter above the settled fill, a plug is jammed in the cylinder (held by the
         # wall's friction or cohesion) and the rim will never clear it; stop then, not at the lift's end.
         max_lift_s = (cyl_h + fill_height) / lift_speed + 1.0
-        while rim_height() < heap_height() + clearance:
-            advance("lift", rim_height() / (heap_height() + clearance))
-            carried = heap_height() - fill_height
+        top = heap_height()  # once per update: it gathers every sphere
+        while rim_height() < top + clearance:
+            advance("lift", rim_height() / (top + clearance))
+            top = heap_height()
+            carried = top - fill_height
             if carried > 2.0 * cyl_r:
                 return SceneResult({}, sim, complete=False,
                                    error=f"the cylinder did not clear the heap: the fruit are carried up with it "
