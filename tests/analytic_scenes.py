@@ -51,3 +51,16 @@ def heap(scene, p, material, output_dir, *, seed, rayleigh_fraction, solver, dev
 
     angle = 20.0 + 12.0 * material["fjf_fjf"]["static_friction"] + np.random.default_rng(seed).normal(0.0, 2.0)
     return {"complete": True, "angle_of_repose_deg": float(angle), "heap_height_m": 0.1}
+
+
+def groove(scene, p, material, output_dir, *, seed, rayleigh_fraction, solver, device):
+    """A guide-groove flow rate (kg/s) that rises with the incline and falls with FJF-steel friction (a
+    kinetic-friction ratio r lowers the friction it feels), with 4 % seed-to-seed scatter."""
+    import numpy as np
+
+    th = math.radians(p["incline_deg"])
+    ratio = material.get("extensions", {}).get("kinetic_friction", {}).get("kinetic_ratio", 1.0)
+    mu = material["fjf_steel"]["static_friction"] * ratio
+    rate = 0.2 + 4.0 * max(math.sin(th) - 0.5 * mu * math.cos(th), 0.0)
+    noise = np.random.default_rng([seed, int(p["incline_deg"])]).normal(0.0, 0.04)
+    return {"complete": True, "mass_flow_rate_kg_s": rate * (1.0 + noise)}

@@ -229,3 +229,34 @@ def test_an_extension_the_data_cannot_tell_from_a_mis_set_parameter_yields_to_it
     assert cause["indistinguishable_from"] == ["kinetic_friction"]
     step = next(s for s in result["steps"] if s.get("accepted"))
     assert step["preferred_over"] == "kinetic_friction"
+
+
+def test_one_noise_estimate_serves_every_chi2_of_a_stochastic_scene(tmp_path):
+    """Flow rates of a stochastic groove (4 % seed scatter, 3 seeds a point) with kinetic friction hidden. The
+    seed noise is pooled over every replicate set the profiles ran, and the base model's goodness of fit,
+    the first step's likelihood-ratio test and the condition table all use that one estimate: the reported
+    chi^2 is the hand sum of the Student-t deviances from the table's residuals and noise, and equals the
+    chi^2 the first step started from (a base chi^2 of the base runs' 2 dof beside fits of the profiles'
+    many differ several-fold for the same residuals)."""
+    from analytic_scenes import groove
+
+    templates = tuple(ConditionTemplate(f"groove_{a}", "groove", "mass_flow_rate_kg_s", 0.03, 3,
+                                        {"incline_deg": float(a)}) for a in (15, 20, 25, 30, 35))
+    settings = DiagnosisSettings(use=("G",), candidates=("kinetic_friction",), separation={"scenes": ["groove"]})
+    with ConditionRunner(BASE, ResultStore(tmp_path / "s.sqlite"), n_jobs=1, run_fn=groove, output_dir=tmp_path) as r:
+        data = synthetic_dataset(r, templates, {"kinetic_friction": 0.8}, noise_seed=4, provenance="analytic")
+        result = diagnose(data, BASE, r, settings, **QUIET)
+    rows = result["conditions"]
+    assert all(not c["deterministic"] for c in rows)
+    assert all(c["noise_dof"] >= 3 * 2 for c in rows)  # the base runs and both range ends of a candidate, at least
+    t_terms = []
+    for c in rows:
+        sim_var = c["noise_sd"] ** 2 / c["simulated_replicates"]
+        variance = c["measured_sd"] ** 2 / c["measured_n"] + sim_var
+        assert c["variance"] == pytest.approx(variance, rel=1e-9)
+        dof = st.welch_dof(c["measured_sd"], c["measured_n"], sim_var, c["noise_dof"])
+        t_terms.append(st.chi2_terms(np.array([c["residual"]]), np.array([variance]), np.array([dof]))[0])
+    gof = result["goodness_of_fit"]["chi2"]
+    assert gof == pytest.approx(float(np.sum(t_terms)), rel=1e-9)
+    assert result["steps"][0]["chi2_before"] == pytest.approx(gof, rel=1e-9)
+    assert result["cause"] == "kinetic_friction"

@@ -45,6 +45,12 @@ first only while the model with the causes chosen so far does not fit (goodness 
    in its place with no more parameters in all (forward selection over parameters only, from the model
    without it); if they fit within chi^2_1(1 - alpha), they replace it.
 
+**One noise model.** A stochastic condition's seed-to-seed variance is pooled over every replicate set
+(common seeds at every point); each stored variance of a mean is that estimate over its replicates and is
+rescaled whenever the estimate changes, and the estimate is frozen once the profiles are simulated: the
+null model's chi^2, every fit's and every test's use one variance and one dof per condition (a chi^2 of the
+base runs' 2 dof beside one of the profiles' 40 would differ several-fold for the same residuals).
+
 Under the base model, the chance that any cause is named is at most alpha (the union bound over the
 steps' Bonferroni levels: a later step is only reached after a rejection).
 """
@@ -127,12 +133,40 @@ class Problem:
         self.used_keys: set[str] = set()
         self.failures: set[str] = set()
         self._version = 0
+        self.noise_frozen = False
+        """Once True (:meth:`freeze_noise`), new replicate sets no longer change the noise estimate."""
 
     # -- statistics ------------------------------------------------------------------------------
 
     @property
     def sim_dof(self) -> np.ndarray:
         return np.where(self._df > 0, self._df, np.inf)
+
+    @property
+    def noise_variance(self) -> np.ndarray:
+        """Seed-to-seed variance of one run per stochastic condition, pooled over every replicate set
+        simulated so far (NaN before two runs of a set succeed); 0 for a deterministic condition."""
+        with np.errstate(invalid="ignore", divide="ignore"):
+            pooled = np.where(self._df > 0, self._ss / np.where(self._df > 0, self._df, 1.0), np.nan)
+        return np.where(self.stochastic, pooled, 0.0)
+
+    def freeze_noise(self) -> None:
+        """Fix the noise estimate from here on, so that every chi^2 the selection compares (the null
+        model's, each fit's, each likelihood-ratio test's) uses one variance and one dof per condition."""
+        self.noise_frozen = True
+
+    def _rescale(self, i: int, factor: float) -> None:
+        """Condition i's noise estimate changed by ``factor``: every stored variance of a mean of it
+        (pooled / replicates) follows, so that values stored at different times stay comparable."""
+        self.base_variances[i] *= factor
+        for prof in self.profiles.values():
+            if prof.variances.size:
+                prof.variances[:, i] *= factor
+                prof._cache.clear()
+        for points in self.joint.values():
+            for point in points:
+                point.variances[i] *= factor
+        self._version += 1
 
     def variance(self, sim_variances) -> np.ndarray:
         return self.measured_variance + np.asarray(sim_variances, float)
@@ -250,14 +284,17 @@ class Problem:
             with np.errstate(invalid="ignore"):
                 means[:, i] = np.where(count > 0, np.nansum(np.where(ok, reps, 0.0), axis=1) / np.maximum(count, 1), np.nan)
             if self.stochastic[i]:
+                before = self._ss[i] / self._df[i] if self._df[i] > 0 else np.nan
                 for k, (row, c) in enumerate(zip(reps, count)):
                     ident = (i, keys[i][k])
-                    if c >= 2 and ident not in self._pooled:  # each set of runs pooled once
+                    if c >= 2 and ident not in self._pooled and not self.noise_frozen:  # each set pooled once
                         self._pooled.add(ident)
                         good = row[np.isfinite(row)]
                         self._ss[i] += float(np.sum((good - good.mean()) ** 2))
                         self._df[i] += c - 1
                 pooled = self._ss[i] / self._df[i] if self._df[i] > 0 else np.nan
+                if before > 0 and pooled != before:
+                    self._rescale(i, pooled / before)
                 variances[:, i] = np.where(count > 0, pooled / np.maximum(count, 1), np.nan)
             else:
                 variances[:, i] = np.where(count > 0, 0.0, np.nan)
@@ -374,7 +411,8 @@ class Problem:
         if len(model) == 1:
             self.profiles[model[0]].add(float(np.ravel(u)[0]), means, variances)
         else:
-            self.joint.setdefault(_key(model), []).append(JointPoint(np.asarray(u, float), means, variances))
+            self.joint.setdefault(_key(model), []).append(JointPoint(np.array(u, float), np.array(means, float),
+                                                                     np.array(variances, float)))
         self._version += 1
 
     def null_fit(self) -> Fit:
@@ -567,7 +605,6 @@ def select(problem: Problem, candidates: Sequence[Candidate], settings, log=prin
     alpha_single = s.alpha * (1.0 - s.pair_alpha_fraction)
     alpha_pair = s.alpha * s.pair_alpha_fraction
     rival_limit = float(stats.chi2.isf(s.alpha, 1))
-    current = problem.null_fit()
     steps: list[dict] = []
     singles: dict[Candidate, Fit] = {}
     pairs_tried = False
@@ -577,6 +614,8 @@ def select(problem: Problem, candidates: Sequence[Candidate], settings, log=prin
         prof = problem.profile(c)
         log(f"[diagnose] profile {i + 1}/{len(candidates)} {c.name}: {len(prof.u)} values; "
             f"{problem.runner.counts()['distinct']} simulations, {time.perf_counter() - start:.0f} s so far")
+    problem.freeze_noise()  # the profiles' replicate sets estimate the noise; every chi^2 below uses it
+    current = problem.null_fit()
     informative = [c for c in candidates if problem.informative(c)]
     log(f"[diagnose] informative candidates: {[c.name for c in informative]} "
         f"(uninformative: {[c.name for c in candidates if c not in informative]})")

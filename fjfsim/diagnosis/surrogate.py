@@ -51,7 +51,7 @@ class Profile:
     _cache: dict = field(default_factory=dict, repr=False)
 
     def add(self, u: float, means, variances) -> None:
-        means, variances = np.asarray(means, float), np.asarray(variances, float)
+        means, variances = np.array(means, float), np.array(variances, float)  # copies: rescaled in place
         if self.means.size == 0:
             self.means, self.variances = means[None, :], variances[None, :]
             self.u = np.array([float(u)])

@@ -183,6 +183,14 @@ def diagnose(dataset: Dataset, base_material: dict, runner: ConditionRunner,
 
     selection = select(problem, candidates, s, log)
     final: Fit = selection["final"]
+    # the selection refined the noise estimate of the stochastic conditions: the base model's statistics again
+    for j, entry in zip(valid, _condition_table(problem)):
+        table[j] = entry
+    base = problem.null_fit()
+    gof = st.goodness_of_fit(base.chi2, n)
+    out["goodness_of_fit"] = gof
+    out["patterns"] = _patterns(problem, [table[i] for i in valid], s.alpha)
+    out["error_before"] = out["error_after"] = math.sqrt(base.chi2 / n)
     out["candidates"] = _candidate_table(problem, candidates, selection, base)
     out["steps"] = [_step_dict(st_) for st_ in selection["steps"]]
     out["replaced_extensions"] = selection["replaced"]
@@ -244,8 +252,11 @@ def _condition_table(problem: Problem) -> list[dict]:
             dof = float(st.welch_dof(r.sd, r.n, var_sim, problem.sim_dof[i]))
             residual = r.mean - float(ok.mean())
             sig = st.residual_significance(residual, variance, dof)
+            noise = float(problem.noise_variance[i])
             entry.update(simulated_mean=float(ok.mean()),
                          simulated_sd=0.0 if ok.size < 2 else float(np.std(ok, ddof=1)),
+                         noise_sd=math.sqrt(noise) if np.isfinite(noise) else None,
+                         noise_dof=int(problem.sim_dof[i]) if problem.stochastic[i] and np.isfinite(problem.sim_dof[i]) else None,
                          residual=residual, standard_error=math.sqrt(variance), variance=variance, dof=dof,
                          z=float(sig["z"]), p=float(sig["p"]), chi2=float(sig["chi2"]),
                          significant=bool(sig["p"] < problem.s.alpha))
