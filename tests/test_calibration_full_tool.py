@@ -62,3 +62,17 @@ def test_summary_per_strategy_with_the_verification_and_the_ratio(tmp_path):
     assert cost == by["full"] + 0.15 * by["small"]
     assert written["bayes_over_paper"]["cost_full_heaps"] == cost / 41
     assert (tmp_path / "summary.png").stat().st_size > 0 and "SYNTHETIC" in (tmp_path / "summary.md").read_text()
+
+
+def test_a_stopped_paper_workflow_gives_no_ratio_and_says_why(tmp_path):
+    row = {"verified_mean_deg": None, "met": False, "wall_s": 100.0, "target_deg": 29.85, "tolerance_deg": 0.5,
+           "confidence": 0.9, "measurement": "m", "simulations": 13, "simulations_by_fidelity": {"full": 13},
+           "cost_full_heaps": 13, "stopped": "screening analysis failed after 6 failed runs", "synthetic": False,
+           "p_within": None, "tolerance_allowed_deg": None, "statement": None, "command": "c"}
+    bayes_row = row | {"verified_mean_deg": 29.5, "verified_sd_deg": 2.7, "verification_seeds": 10, "met": False,
+                       "p_within": 0.4, "tolerance_allowed_deg": 1.9, "interval_confidence": 0.9, "stopped": None}
+    summary = tool.write_summary({"paper": row, "bayes": bayes_row}, SimpleNamespace(out=tmp_path))
+    assert summary["bayes_over_paper"] is None
+    assert summary["goals"]["verified_with_at_most_a_third_of_the_papers_simulations"] is None
+    assert "screening analysis failed" in summary["goals"]["why_not_judged"]
+    assert "No ratio of simulations: the paper's workflow stopped" in (tmp_path / "summary.md").read_text()

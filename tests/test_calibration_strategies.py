@@ -364,3 +364,23 @@ def test_the_achievable_tolerance_is_the_one_at_which_a_point_on_target_passes_w
         tol = achievable_tolerance(confidence, sd, seeds)
         assert pass_probability_on_target(tol, confidence, sd, seeds) == pytest.approx(0.8, abs=1e-9)
 
+
+
+def test_screening_runs_that_fail_at_one_factor_level_are_traced_to_that_level():
+    """A soft fruit (shear modulus at the paper's 0.03 MPa) that cannot be simulated trustworthily: half the
+    Plackett-Burman runs fail, the screening cannot be analysed, and the error names the level that every
+    failed run (and no completed one) shares, with the setting that moves it."""
+
+    def soft_fails(scene, scene_params, material, output_dir=None, **kw):
+        if material["fjf"]["shear_modulus"] < 1e5:
+            return {"complete": False, "error": "blown up: an overlap of 0.55 sphere radii"}
+        return KNOWN(scene, scene_params, material, output_dir, **kw)
+
+    soft_fails.check = KNOWN.check
+    with pytest.raises(CalibrationError) as caught:
+        paper(simulator(soft_fails), FACTORS, TARGET)
+    message = str(caught.value)
+    assert "screening analysis failed after 6 failed runs" in message
+    assert "B (fjf.shear_modulus) = 30000, its low level" in message and "calibration.factors.B.low=" in message
+    assert "D (" not in message  # a factor the failures do not share is not blamed
+    assert caught.value.partial["simulations"]["used"] == 13

@@ -74,7 +74,8 @@ def summarise(result: dict, wall_s: float, returncode: int, cmd: str) -> dict:
     by = sims.get("by_observable") or {result["observable"]["name"]: sims["used"]}
     target = result["target"]
     return {
-        "simulations": sims["used"], "simulations_by_fidelity": by, "cost_full_heaps": result.get("cost", sims["used"]),
+        "simulations": sims["used"], "simulations_failed": len(result.get("failures") or []),
+        "simulations_by_fidelity": by, "cost_full_heaps": result.get("cost", sims["used"]),
         "simulations_new": sims["new"], "simulations_from_store": sims["from_store"],  # wall_s covers the new ones
         "wall_s": wall_s, "verified_mean_deg": v.get("mean"), "verified_sd_deg": v.get("sd"),
         "verification_seeds": v.get("completed"), "target_deg": target["value"], "tolerance_deg": target["tolerance"],
@@ -94,7 +95,14 @@ def write_summary(rows: dict, args) -> dict:
     target = next(iter(rows.values()))
     summary = {"target_deg": target["target_deg"], "tolerance_deg": target["tolerance_deg"],
                "confidence": target["confidence"], "measurement": target["measurement"], "strategies": rows}
-    if {"paper", "bayes"} <= set(rows):
+    finished = {name for name, r in rows.items() if r["verified_mean_deg"] is not None}
+    if {"paper", "bayes"} <= set(rows) and "paper" not in finished:  # a stopped workflow is no yardstick
+        summary["bayes_over_paper"] = None
+        summary["goals"] = {"bayes_verified": rows["bayes"]["met"],
+                            "verified_with_at_most_a_third_of_the_papers_simulations": None,
+                            "verified_within_4_h": rows["bayes"]["met"] and rows["bayes"]["wall_s"] <= 4 * 3600,
+                            "why_not_judged": f"the paper's workflow stopped: {rows['paper']['stopped']}"}
+    elif {"paper", "bayes"} <= set(rows):
         summary["bayes_over_paper"] = {
             "simulations": rows["bayes"]["simulations"] / rows["paper"]["simulations"],
             "cost_full_heaps": rows["bayes"]["cost_full_heaps"] / rows["paper"]["cost_full_heaps"],
@@ -134,7 +142,9 @@ def markdown(summary: dict) -> str:
                         if r.get("simulations_from_store") else "") + f" | {mean} | {p} | {allowed} | "
                      f"{'yes' if r['met'] else 'no'} |")
     lines += [""]
-    if "bayes_over_paper" in summary:
+    if summary.get("bayes_over_paper") is None and "goals" in summary:
+        lines += [f"No ratio of simulations: {summary['goals']['why_not_judged']}.", ""]
+    elif "bayes_over_paper" in summary:
         ratio = summary["bayes_over_paper"]
         lines += [f"bayes / paper: {ratio['simulations']:.2f} of the simulations, {ratio['cost_full_heaps']:.2f} of the "
                   f"full-heap cost" + (f", {ratio['wall']:.2f} of the wall time" if ratio["wall"] else "") + ". Goals: "

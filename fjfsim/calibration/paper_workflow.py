@@ -115,7 +115,8 @@ def paper(simulator: Simulator, factors: Sequence[FactorSpec], target: Target, *
     try:
         anova = screening_anova(pb[ok], run["mean"][ok], design_labels, labels)
     except ValueError as exc:
-        raise CalibrationError(f"screening analysis failed after {len(run['failed_runs'])} failed runs: {exc}",
+        raise CalibrationError(f"screening analysis failed after {len(run['failed_runs'])} failed runs: {exc}"
+                               + shared_levels(pb[:, :k], run["failed_runs"], factors, space),
                                partial(result, tally)) from None
     factorial = ok & np.any(pb != 0, axis=1)
     effects = main_effects(pb[factorial], run["mean"][factorial], design_labels)
@@ -221,6 +222,27 @@ def paper(simulator: Simulator, factors: Sequence[FactorSpec], target: Target, *
     result["identifiability"] = consistent | {"factors_held": {labels[i]: float(centre[i]) for i in range(k)
                                                               if i not in idx}}
     return finish(result, simulator, tally, paths, optimum)
+
+
+def shared_levels(coded: np.ndarray, failed: Sequence[int], factors: Sequence[FactorSpec], space: FactorSpace) -> str:
+    """What every failed run of a two-level design has in common: the factors at one level in all of them
+    and in no completed run, as a sentence for the error message ('' if none)."""
+    if not failed:
+        return ""
+    ok = np.setdiff1d(np.arange(len(coded)), failed)
+    shared = []  # (label, path, value, side)
+    for j, f in enumerate(factors):
+        level = coded[failed[0], j]
+        if level != 0 and np.all(coded[failed, j] == level) and not np.any(coded[ok, j] == level):
+            side = "low" if level < 0 else "high"
+            shared.append((f.label, f.path, getattr(space.factors[j], side), side))
+    if not shared:
+        return ""
+    which = " and ".join(f"{label} ({path}) = {value:g}, its {side} level" for label, path, value, side in shared)
+    label, _, _, side = shared[0]
+    return (f". Every failed run, and no completed one, has {which}: nothing trustworthy is simulated there "
+            f"(the failures say why); move that level inward (calibration.factors.{label}.{side}=...) or change "
+            f"the scene")
 
 
 def _levels(space: FactorSpace, alpha: float) -> dict:
