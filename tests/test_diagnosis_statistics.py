@@ -260,3 +260,32 @@ def test_one_noise_estimate_serves_every_chi2_of_a_stochastic_scene(tmp_path):
     assert gof == pytest.approx(float(np.sum(t_terms)), rel=1e-9)
     assert result["steps"][0]["chi2_before"] == pytest.approx(gof, rel=1e-9)
     assert result["cause"] == "kinetic_friction"
+
+
+def test_bisection_spends_heap_runs_only_where_the_heap_responds(tmp_path):
+    """Groove flow rates (kinetic friction hidden) beside a repose heap the kinetic-friction ratio does not
+    move: the kinetic-friction profile is bisected for the groove, and the costly heap is run at its range
+    ends and the fitted optima only, not at every bisection point; the verdict is unchanged."""
+    from analytic_scenes import groove, heap
+
+    calls = []
+
+    def both(scene, p, material, output_dir, **kw):
+        ratio = material.get("extensions", {}).get("kinetic_friction", {}).get("kinetic_ratio", 1.0)
+        calls.append((scene, ratio))
+        return (heap if scene == "repose" else groove)(scene, p, material, output_dir, **kw)
+
+    templates = (ConditionTemplate("heap", "repose", "angle_of_repose_deg", 1.5, 3, {"n_particles": 300}),
+                 *(ConditionTemplate(f"groove_{a}", "groove", "mass_flow_rate_kg_s", 0.03, 3,
+                                     {"incline_deg": float(a)}) for a in (15, 20, 25, 30, 35)))
+    settings = DiagnosisSettings(use=(), candidates=("kinetic_friction",), separation={"scenes": ["groove"]})
+    with ConditionRunner(BASE, ResultStore(tmp_path / "s.sqlite"), n_jobs=1, run_fn=both, output_dir=tmp_path) as r:
+        data = synthetic_dataset(r, templates, {"kinetic_friction": 0.8}, noise_seed=4, provenance="analytic")
+        calls.clear()
+        result = diagnose(data, BASE, r, settings, **QUIET)
+    (kinetic,) = result["candidates"]
+    heap_values = {ratio for scene, ratio in calls if scene == "repose" and ratio != 1.0}
+    groove_values = {ratio for scene, ratio in calls if scene == "groove" and ratio != 1.0}
+    assert len(groove_values) >= 5 and kinetic["simulated_values"] == len(groove_values | {1.0})
+    assert len(heap_values) <= len(groove_values) - 3
+    assert result["cause"] == "kinetic_friction"

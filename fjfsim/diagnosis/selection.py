@@ -14,7 +14,9 @@ half the step's significance threshold) is refined by bisection where it informs
 while its lower bound is within ``MARGIN`` (chi^2_1(0.95) + 1) of the profile's minimum -- the fit,
 its 95 % interval and any second minimum -- and some condition's response (for a stochastic scene, its
 smoothed surrogate) changes across it by more than ``RESOLUTION`` standard errors of the residual, until
-``max_points`` values are simulated; the others are refined only if a fit needs them. Bisection of
+``max_points`` values are simulated; the others are refined only if a fit needs them. At a bisection
+point, a stochastic condition (a heap: the costly runs) is simulated only if its own smoothed response
+changes across the interval by more than ``RESOLUTION`` SE; the deterministic ones always are. Bisection of
 0, 1 and the null value gives one lattice of points, so datasets with the same conditions share their
 simulations through the result store.
 
@@ -378,7 +380,7 @@ class Problem:
             bounds = self._lower_bounds(prof)
             mean_pts, var_pts = prof.predict(prof.u)
             se = np.sqrt(self.variance(var_pts))
-            best, score = None, 0.0
+            best, score, moved = None, 0.0, None
             for k in range(len(prof.u) - 1):
                 a, b = prof.u[k], prof.u[k + 1]
                 if b - a < MIN_WIDTH or bounds[k] > cmin + MARGIN:
@@ -386,11 +388,15 @@ class Problem:
                 change = np.abs(mean_pts[k + 1] - mean_pts[k]) / np.minimum(se[k], se[k + 1])
                 change = np.where(prof.sensitive & np.isfinite(change), change, 0.0)
                 if float(change.max()) > RESOLUTION and float(change.max()) > score:
-                    best, score = (a, b), float(change.max())
+                    best, score, moved = (a, b), float(change.max()), change
             if best is None:
                 return
-            u = 0.5 * (best[0] + best[1])  # every sensitive condition: a response need not be monotone
-            means, variances = self.simulate((prof.candidate,), [[u]])
+            u = 0.5 * (best[0] + best[1])
+            # every sensitive deterministic condition (a response need not be monotone); a stochastic one (a
+            # heap: the costly runs) only where its smoothed response changes across the interval by more than
+            # RESOLUTION standard errors -- elsewhere one more noisy point would not move its surrogate
+            only = ~self.stochastic | (moved > RESOLUTION)
+            means, variances = self.simulate((prof.candidate,), [[u]], only=only)
             self._record((prof.candidate,), u, means[0], variances[0])
 
     # -- models --------------------------------------------------------------------------------------
