@@ -5,7 +5,7 @@ a material dict, a seed -- and returns their responses as a matrix::
 
     with SimulationBatch(store=ResultStore("runs.sqlite"), n_jobs=2) as batch:
         out = batch.run(Observable("repose", "angle_of_repose_deg", params), [material], seeds=[[0, 1, 2]])
-        out["responses"]          # shape (1, 3): one row per material, one column per seed; NaN: failed twice
+        out["responses"]          # shape (1, 3): one row per material, one column per seed; NaN: failed
 
 Above it, :class:`fjfsim.calibration.simulator.Simulator` turns a matrix of factor values into
 materials, and :class:`fjfsim.diagnosis.simulations.ConditionRunner` runs the base model and its
@@ -85,7 +85,7 @@ class Observable:
 
 @dataclass(frozen=True)
 class Failure:
-    """A simulation that failed twice: which point, which seed, why."""
+    """A simulation that failed (a crash after its retry, or an incomplete run): which point, which seed, why."""
 
     key: str
     point: dict
@@ -317,7 +317,7 @@ class SimulationBatch:
             ) -> dict:
         """Responses of ``observable`` for each material (row) and seed (column of ``seeds``, shape (n, r)).
 
-        Returns {"responses": (n, r) floats, NaN where a run failed twice, "seeds", "keys" (n, r),
+        Returns {"responses": (n, r) floats, NaN where a run failed, "seeds", "keys" (n, r),
         "failures": this call's :class:`Failure` list}; ``points`` (one dict per row, e.g. factor values)
         label the failures."""
         with self._lock:

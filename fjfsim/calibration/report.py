@@ -95,7 +95,7 @@ def markdown(result: dict, title: str = "") -> str:
                   "the workflow; the numbers are not a calibration of real fruit.", ""]
     sims = result["simulations"]
     lines += [f"Strategy `{result['strategy']}`; simulations used: {sims['used']} ({sims['new']} run now, "
-              f"{sims['from_store']} from the result store, {sims['failed']} failed twice).", ""]
+              f"{sims['from_store']} from the result store, {sims['failed']} failed).", ""]
     if "target" in result:
         lines += _target_section(result)
     if result.get("rayleigh_fraction") is not None:
@@ -113,7 +113,7 @@ def markdown(result: dict, title: str = "") -> str:
     lines += _verification_section(result)
     lines += _identifiability_section(result)
     if result.get("failures"):
-        lines += ["## Failed simulations (each tried twice)", "",
+        lines += ["## Failed simulations (a crash is retried once; an incomplete run is not: it is deterministic for its seed)", "",
                   table(["Seed", "Observable", "Point", "Error"],
                         [[f["seed"], f["observable"], ", ".join(f"{k}={v:.4g}" for k, v in f["point"].items()),
                           f["error"].splitlines()[0]] for f in result["failures"]]), ""]

@@ -165,7 +165,7 @@ class Simulator:
 
     def __call__(self, factors: Sequence[str], values: np.ndarray, replicates: int = 1,
                  observable: str | None = None, seed_offset: int = 0) -> np.ndarray:
-        """Responses, shape (n, replicates); NaN where a simulation failed twice."""
+        """Responses, shape (n, replicates); NaN where a simulation failed."""
         return self.evaluate(factors, values, replicates, observable, seed_offset)["responses"]
 
     def evaluate(self, factors: Sequence[str], values: np.ndarray, replicates: int = 1,

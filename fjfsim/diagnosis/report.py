@@ -100,8 +100,8 @@ def _simulations(r: dict) -> list[str]:
     by_scene = ", ".join(f"{n} {scene}" for scene, n in sorted((sims.get("by_scene") or {}).items()))
     return ["## Simulations", "",
             f"{sims['distinct']} distinct simulations used ({by_scene}): {sims['new']} run now, {sims['reused']} "
-            f"reused (the result store, or earlier in this run); {sims['failed']} failed twice. Wall time "
-            f"{r['wall_time_s']:.1f} s.", ""]
+            f"reused (the result store, or earlier in this run); {sims['failed']} failed (a crash is retried once, "
+            f"an incomplete run is not: it is deterministic). Wall time {r['wall_time_s']:.1f} s.", ""]
 
 
 METHOD = """\

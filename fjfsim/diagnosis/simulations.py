@@ -59,7 +59,7 @@ class ConditionRunner:
 
     def responses(self, model: Candidate | tuple[Candidate, ...] | None, values, scene: str, params: dict,
                   observable: str, replicates: int) -> dict:
-        """{"responses": (n_rows, replicates) array, NaN where a run failed twice, "seeds", "keys", "failures"}.
+        """{"responses": (n_rows, replicates) array, NaN where a run failed, "seeds", "keys", "failures"}.
 
         ``model``: None (the base model: one row, ``values`` ignored), a candidate or a tuple of them;
         ``values``: one row per point, one column per candidate. A repeated row is the same point (the
@@ -94,7 +94,7 @@ class ConditionRunner:
 
     def counts(self, session: dict | None = None) -> dict:
         """Distinct simulations asked for, run now (new), reused (run earlier by this runner or found in
-        the result store; ``from_store``: store look-ups that hit) and failed twice: since ``session``
+        the result store; ``from_store``: store look-ups that hit) and failed: since ``session``
         began, or over the runner's life."""
         keys = self._keys if session is None else session["keys"]
         failed = {f.key for f in self.batch.failures}

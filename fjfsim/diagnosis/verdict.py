@@ -521,7 +521,7 @@ def _settings_dict(s: DiagnosisSettings) -> dict:
 
 
 def _finish(out, problem: Problem, session, t0, log) -> dict:
-    """Simulation counts (used by this diagnosis, by scene; run now; reused; failed twice) and wall time."""
+    """Simulation counts (used by this diagnosis, by scene; run now; reused; failed) and wall time."""
     runner = problem.runner
     by_scene: dict[str, int] = defaultdict(int)
     for row in runner.store.get_many(sorted(problem.used_keys)).values():

@@ -1,0 +1,8 @@
+- task=calibrate
+- calibration=paper
+- +scene=repose
+- calibration.simulator=scene
+- calibration.store=/work/scratch/calfull/store.sqlite
+- calibration.n_jobs=2
+- calibration.material_dir=null
+- calibration.material_name=material
