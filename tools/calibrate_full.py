@@ -151,9 +151,10 @@ def markdown(summary: dict) -> str:
                   + ", ".join(f"{k.replace('_', ' ')}: {'yes' if v else 'no'}" for k, v in summary["goals"].items())
                   + ".", ""]
     for name, r in rows.items():
+        material = (f"material: [{name}/material.yaml]({name}/material.yaml)" if r["verified_mean_deg"] is not None
+                    else "no material (the strategy stopped before a calibrated point)")
         lines += [f"## {name}", "", f"`{r['command']}`", "", f"- {r['statement'] or r['stopped']}",
-                  f"- report: [{name}/calibration.md]({name}/calibration.md), material: [{name}/material.yaml]"
-                  f"({name}/material.yaml)", ""]
+                  f"- report: [{name}/calibration.md]({name}/calibration.md), {material}", ""]
     return "\n".join(lines)
 
 
