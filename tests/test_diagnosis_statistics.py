@@ -289,3 +289,16 @@ def test_bisection_spends_heap_runs_only_where_the_heap_responds(tmp_path):
     assert len(groove_values) >= 5 and kinetic["simulated_values"] == len(groove_values | {1.0})
     assert len(heap_values) <= len(groove_values) - 3
     assert result["cause"] == "kinetic_friction"
+
+
+def test_a_heaps_angle_and_height_are_one_group_of_runs():
+    """Two observables of one scene at one condition come from the same simulations: a bisection point that
+    runs the heap for its angle gets its height too (the group), a groove at another incline is its own."""
+    from fjfsim.diagnosis.selection import Problem
+
+    rows = [MeasuredCondition("a", "repose", "angle_of_repose_deg", 20.0, 1.0, 3, {"n_particles": 300}),
+            MeasuredCondition("h", "repose", "heap_height_m", 0.07, 0.003, 3, {"n_particles": 300}),
+            MeasuredCondition("g", "groove", "mass_flow_rate_kg_s", 1.0, 0.05, 3, {"incline_deg": 25.0}),
+            MeasuredCondition("g2", "groove", "mass_flow_rate_kg_s", 1.5, 0.05, 3, {"incline_deg": 35.0})]
+    problem = Problem(rows, [dict(r.conditions) for r in rows], None, SETTINGS)
+    assert problem.run_group.tolist() == [0, 0, 1, 2]

@@ -136,6 +136,10 @@ class Problem:
         self.failures: set[str] = set()
         self._version = 0
         self.noise_frozen = False
+        groups: dict = {}
+        self.run_group = np.array([groups.setdefault((r.scene, json.dumps(p, sort_keys=True, default=str)), len(groups))
+                                   for r, p in zip(self.rows, self.params)], int)
+        """Conditions with one group id are observables of the same simulations (a heap's angle and height)."""
         """Once True (:meth:`freeze_noise`), new replicate sets no longer change the noise estimate."""
 
     # -- statistics ------------------------------------------------------------------------------
@@ -224,7 +228,7 @@ class Problem:
         """Keep only conditions ``valid`` (those whose base runs did not all fail)."""
         idx = np.asarray(valid, int)
         for name in ("y", "sd", "n", "measured_variance", "stochastic", "replicates", "_ss", "_df", "base_means",
-                     "base_variances"):
+                     "base_variances", "run_group"):
             setattr(self, name, getattr(self, name)[idx])
         self.rows = [self.rows[i] for i in idx]
         self.params = [self.params[i] for i in idx]
@@ -396,6 +400,7 @@ class Problem:
             # heap: the costly runs) only where its smoothed response changes across the interval by more than
             # RESOLUTION standard errors -- elsewhere one more noisy point would not move its surrogate
             only = ~self.stochastic | (moved > RESOLUTION)
+            only = np.isin(self.run_group, self.run_group[only])  # another observable of the same runs is free
             means, variances = self.simulate((prof.candidate,), [[u]], only=only)
             self._record((prof.candidate,), u, means[0], variances[0])
 
