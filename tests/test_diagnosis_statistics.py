@@ -302,3 +302,30 @@ def test_a_heaps_angle_and_height_are_one_group_of_runs():
             MeasuredCondition("g2", "groove", "mass_flow_rate_kg_s", 1.5, 0.05, 3, {"incline_deg": 35.0})]
     problem = Problem(rows, [dict(r.conditions) for r in rows], None, SETTINGS)
     assert problem.run_group.tolist() == [0, 0, 1, 2]
+
+
+def test_a_parameter_at_its_range_end_is_noted_only_if_beyond_it_it_would_fit_as_well(runner):
+    """mu_s 0.27 hidden below its range 0.3-0.7 on inclines: kinetic friction (r mu_s) fits and is named, and the
+    note says that static friction, extrapolated past its low end, would fit as well near 0.27. On impacts
+    with cohesion hidden, restitution fitted alone sits at its low end and is significant, but it cannot
+    mimic cohesion's slow-impact fingerprint: no note."""
+    inclines = tuple(ConditionTemplate(f"incline_{a}", "incline", "acceleration_m_s2", 0.1, 8, {"incline_deg": float(a)})
+                     for a in (20, 25, 30, 35))
+    settings = DiagnosisSettings(parameters={"G": {"path": "fjf_steel.static_friction", "low": 0.3, "high": 0.7}},
+                                 candidates=("kinetic_friction",), separation={"scenes": ["incline"]})
+    result = analytic(runner, {"fjf_steel.static_friction": 0.27}, settings=settings, templates=inclines)
+    assert result["cause"] == "kinetic_friction"
+    (limited,) = result["range_limited"]
+    assert limited["name"] == "fjf_steel.static_friction" and limited["end"] == "low"
+    assert limited["value_needed"] == pytest.approx(0.27, abs=0.01)
+    assert "would fit as well near 0.27" in result["verdict"]
+
+    impacts = tuple(ConditionTemplate(f"impact_{v:g}", "impact", "restitution_measured", 0.02, 8,
+                                      {"impact_speed_m_s": v}) for v in (0.1, 0.2, 0.5, 1.0, 3.0))
+    settings = DiagnosisSettings(parameters={"F": {"path": "fjf_steel.restitution", "low": 0.3, "high": 0.5}},
+                                 candidates=("cohesion",), separation={"scenes": ["impact"]})
+    result = analytic(runner, {"cohesion": 2000.0}, settings=settings, templates=impacts)
+    assert result["cause"] == "cohesion"
+    limited = {r["name"]: r for r in result["range_limited"]}
+    assert "fjf_steel.restitution" in limited and limited["fjf_steel.restitution"]["value_needed"] is None
+    assert "Note: fjf_steel.restitution" not in result["verdict"]

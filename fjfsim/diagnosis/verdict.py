@@ -225,8 +225,11 @@ def diagnose(dataset: Dataset, base_material: dict, runner: ConditionRunner,
             out["error_after"], out["gain_pct"] = out["error_before"], 0.0
     elif gof["p"] < s.alpha:
         out["unexplained"] = _unexplained(problem, final, [table[i] for i in valid], [], gof)
+    reach = final.chi2 + float(stats.chi2.isf(s.alpha, 1))  # as good as the final model: a rival
+    by_name = {c.name: c for c in candidates}
     out["range_limited"] = [
-        {"name": c["name"], "end": c["at_range_end"], "range": c["range"], "fitted_alone": c["fitted"], "test": c["test"]}
+        {"name": c["name"], "end": c["at_range_end"], "range": c["range"], "fitted_alone": c["fitted"], "test": c["test"],
+         "value_needed": _beyond_range(problem, by_name[c["name"]], c["at_range_end"], reach)}
         for c in out["candidates"] if c["kind"] == "parameter" and c.get("at_range_end") and c["test"]
         and c["test"]["p"] < s.alpha and c["name"] not in {x["name"] for x in out["causes"]}]
     out["verdict"] = _verdict(out, problem, s)
@@ -345,6 +348,26 @@ def _candidate_table(problem: Problem, candidates, selection, base: Fit) -> list
     return out
 
 
+EXTRAPOLATE = 1.0
+"""Range widths beyond its end that a parameter's responses are extrapolated (linearly) for a range note."""
+
+
+def _beyond_range(problem: Problem, cand, end: str, reach: float) -> float | None:
+    """The value beyond ``cand``'s ``end`` at which its responses, extrapolated linearly from the end of its
+    profile (slope over the last 5 % of the range), first fit within chi^2 ``reach`` -- as well as the named
+    causes -- up to ``EXTRAPOLATE`` range widths out; None if they never do (it cannot rival them)."""
+    prof = problem.profile(cand)
+    u0, out = (0.0, -1.0) if end == "low" else (1.0, 1.0)
+    h = 0.05
+    m_end, v_end = prof.predict([u0])
+    m_in, _ = prof.predict([u0 - out * h])
+    slope = (m_end[0] - m_in[0]) / h
+    t = np.linspace(0.0, EXTRAPOLATE, 201)[1:]
+    chi2 = problem.chi2(m_end[0][None, :] + t[:, None] * slope[None, :], np.repeat(v_end, t.size, axis=0))
+    hit = np.flatnonzero(chi2 <= reach)
+    return None if not hit.size else float(cand.actual(u0 + out * t[hit[0]]))
+
+
 def _range_end(cand, value, chi2, u) -> str | None:
     j = int(np.argmin(chi2))
     if j == 0 and u[0] <= 1e-9:
@@ -442,10 +465,13 @@ def _verdict(out: dict, problem: Problem, s) -> str:
                      + ": still off " + (", ".join(f"{c['name']} ({c['z']:+.1f} SE)" for c in u["conditions"])
                                         or "no single condition") + ".")
         for r in out.get("range_limited", []) if "extension" in kinds else []:
+            if r["value_needed"] is None:  # even extrapolated a range width out, it does not fit as well
+                continue
             lo, hi = r["range"]
             text += (f" Note: {r['name']} fitted alone sits at the {r['end']} end of its range [{_value(lo)}, "
-                     f"{_value(hi)}] with the data pulling beyond it: if such a value is possible, recalibrating it may "
-                     "explain the data instead (widen its range in diagnosis.parameters to test that).")
+                     f"{_value(hi)}] with the data pulling beyond it; extrapolated, it would fit as well near "
+                     f"{_value(r['value_needed'])}: if such a value is possible, recalibrating it may explain the data "
+                     "instead (widen its range in diagnosis.parameters to test that).")
         for a in out["ambiguity"]:
             text += f" These data cannot tell {a['cause']} from {a['rival']}"
             best = a.get("best")
