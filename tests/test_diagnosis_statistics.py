@@ -329,3 +329,31 @@ def test_a_parameter_at_its_range_end_is_noted_only_if_beyond_it_it_would_fit_as
     limited = {r["name"]: r for r in result["range_limited"]}
     assert "fjf_steel.restitution" in limited and limited["fjf_steel.restitution"]["value_needed"] is None
     assert "Note: fjf_steel.restitution" not in result["verdict"]
+
+
+def test_every_stored_variance_of_a_heap_point_is_the_pooled_noise_over_its_replicates(tmp_path):
+    """The invariant behind one noise model: after the base runs and two candidates' profiles (each pooling
+    more replicate sets), every stored variance of a point mean -- the base model's, each profile point's --
+    is the current pooled seed variance over the replicates, not the estimate of the moment it was simulated."""
+    from analytic_scenes import groove
+    from fjfsim.diagnosis.candidates import extension_candidate, parameter_candidate
+    from fjfsim.diagnosis.selection import Problem
+
+    templates = tuple(ConditionTemplate(f"groove_{a}", "groove", "mass_flow_rate_kg_s", 0.03, 3,
+                                        {"incline_deg": float(a)}) for a in (15, 25, 35))
+    with ConditionRunner(BASE, ResultStore(tmp_path / "s.sqlite"), n_jobs=1, run_fn=groove, output_dir=tmp_path) as r:
+        data = synthetic_dataset(r, templates, {"kinetic_friction": 0.8}, noise_seed=4, provenance="analytic")
+        rows = list(data.rows)
+        problem = Problem(rows, [dict(x.conditions) for x in rows], r, DiagnosisSettings(), QUIET["log"])
+        problem.run_base()
+        first = problem.noise_variance.copy()
+        for cand in (extension_candidate("kinetic_friction"),
+                     parameter_candidate("fjf_steel.static_friction", 0.3, 0.7, BASE)):
+            problem.profile(cand)
+    pooled = problem.noise_variance
+    assert not np.allclose(pooled, first)  # the profiles' replicate sets moved the estimate
+    expected = pooled / problem.replicates
+    assert problem.base_variances == pytest.approx(expected, rel=1e-12)
+    for prof in problem.profiles.values():
+        ok = np.isfinite(prof.variances)
+        assert prof.variances[ok] == pytest.approx(np.broadcast_to(expected, prof.variances.shape)[ok], rel=1e-12)

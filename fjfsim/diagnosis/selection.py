@@ -166,9 +166,7 @@ class Problem:
         (pooled / replicates) follows, so that values stored at different times stay comparable."""
         self.base_variances[i] *= factor
         for prof in self.profiles.values():
-            if prof.variances.size:
-                prof.variances[:, i] *= factor
-                prof._cache.clear()
+            prof.scale_variances(i, factor)
         for points in self.joint.values():
             for point in points:
                 point.variances[i] *= factor

@@ -67,6 +67,12 @@ class Profile:
                 self.u, self.means, self.variances = self.u[order], self.means[order], self.variances[order]
         self._cache.clear()
 
+    def scale_variances(self, i: int, factor: float) -> None:
+        """Condition i's noise estimate changed by ``factor``: its variances follow (and its fit is redone)."""
+        if self.variances.size:
+            self.variances[:, i] *= factor
+            self._cache.pop(i, None)
+
     def has(self, u: float, tol: float = 1e-9) -> bool:
         return bool(np.any(np.abs(self.u - u) <= tol))
 
