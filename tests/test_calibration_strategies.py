@@ -384,3 +384,16 @@ def test_screening_runs_that_fail_at_one_factor_level_are_traced_to_that_level()
     assert "B (fjf.shear_modulus) = 30000, its low level" in message and "calibration.factors.B.low=" in message
     assert "D (" not in message  # a factor the failures do not share is not blamed
     assert caught.value.partial["simulations"]["used"] == 13
+
+
+def test_a_target_just_beyond_the_factor_ranges_ends_with_the_factors_at_their_ends_named():
+    """24.5 deg lies just below the known surface's lowest corner, 25.3 deg (A high, D and G low): too close for the
+    surrogate to call it unreachable early, so the budget runs out; the stop then says which factors the
+    closest point has at their range ends and that the target may lie outside the ranges."""
+    result = bayes(simulator(Recording()), FACTORS, target(26.0), settings=BayesSettings(max_simulations=30))
+    assert result["verification"]["met"] or "outside the factor ranges" not in (result.get("stopped") or "")
+    result = bayes(simulator(Recording()), FACTORS, target(24.5), settings=BayesSettings(max_simulations=30))
+    stopped = result["stopped"]
+    assert stopped.startswith("simulation budget of 30 reached"), stopped
+    assert "A at its high end" in stopped and "D at its low end" in stopped  # two of the three that lower it
+    assert "the target may lie outside the factor ranges" in stopped
