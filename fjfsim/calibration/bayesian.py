@@ -361,14 +361,13 @@ def bayes(simulator: Simulator, factors: Sequence[FactorSpec], target: Target, *
     optimum_coded = (verified_at if verified_at is not None
                      else np.array(points)[np.argmin(np.abs(gp.predict(np.array(points))[0] - goal))])
     optimum = space.to_actual(optimum_coded)
-    if verification is None or not verification["met"]:
-        at_ends = [f"{label} at its {'low' if x < 0 else 'high'} end" for label, x in zip(labels, optimum_coded)
-                   if abs(x) >= 1 - 1e-9]
-        if at_ends and result.get("stopped", "").startswith("simulation budget"):
-            mean = f" (verified mean {verification['mean']:.4g} against {goal:g})" if verification else ""
-            result["stopped"] += (f"; the closest point found has {', '.join(at_ends)}{mean}: the target may lie "
-                                  "outside the factor ranges -- widen them (calibration.factors.<label>.low/high) "
-                                  "or check the target")
+    at_ends = [f"{label} at its {'low' if x < 0 else 'high'} end" for label, x in zip(labels, optimum_coded)
+               if abs(x) >= 1 - 1e-9]
+    if at_ends and result.get("stopped", "").startswith("simulation budget"):  # no verification passed
+        mean = f" (verified mean {verification['mean']:.4g} against {goal:g})" if verification else ""
+        result["stopped"] += (f"; the closest point found has {', '.join(at_ends)}{mean}: the target may lie "
+                              "outside the factor ranges -- widen them (calibration.factors.<label>.low/high) "
+                              "or check the target")
     result["model"] = _model_summary(gp, labels, names, runs, obs_y)
     result["noise"] = noise_check(runs, names, gp)
     result["offsets"] = offsets(gp, runs, names)

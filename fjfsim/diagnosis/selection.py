@@ -288,7 +288,7 @@ class Problem:
             with np.errstate(invalid="ignore"):
                 means[:, i] = np.where(count > 0, np.nansum(np.where(ok, reps, 0.0), axis=1) / np.maximum(count, 1), np.nan)
             if self.stochastic[i]:
-                before = self._ss[i] / self._df[i] if self._df[i] > 0 else np.nan
+                before = self.noise_variance[i]
                 for k, (row, c) in enumerate(zip(reps, count)):
                     ident = (i, keys[i][k])
                     if c >= 2 and ident not in self._pooled and not self.noise_frozen:  # each set pooled once
@@ -296,7 +296,7 @@ class Problem:
                         good = row[np.isfinite(row)]
                         self._ss[i] += float(np.sum((good - good.mean()) ** 2))
                         self._df[i] += c - 1
-                pooled = self._ss[i] / self._df[i] if self._df[i] > 0 else np.nan
+                pooled = self.noise_variance[i]
                 if before > 0 and pooled != before:
                     self._rescale(i, pooled / before)
                 variances[:, i] = np.where(count > 0, pooled / np.maximum(count, 1), np.nan)

@@ -166,14 +166,10 @@ def diagnose(dataset: Dataset, base_material: dict, runner: ConditionRunner,
         _finish(out, problem, session, t0, log)
         raise DiagnosisFailed(out["verdict"], out)
     problem.restrict(valid)
-    base = problem.null_fit()
     n = problem.N
-    gof = st.goodness_of_fit(base.chi2, n)
-    out["goodness_of_fit"] = gof
+    base, gof = _base_statistics(out, problem, table, valid)
     out["acceptable_chi2"] = st.acceptable_chi2(n, 0, s.alpha)
     out["acceptable_chi2_one"] = st.acceptable_chi2(n, 1, s.alpha)
-    out["patterns"] = _patterns(problem, [table[i] for i in valid], s.alpha)
-    out["error_before"] = out["error_after"] = math.sqrt(base.chi2 / n)
     out["gain_pct"] = 0.0
     if n < s.min_conditions or not candidates:
         why = (f"{n} valid condition(s): naming a cause needs at least {s.min_conditions} (cross-validation)"
@@ -186,11 +182,7 @@ def diagnose(dataset: Dataset, base_material: dict, runner: ConditionRunner,
     # the selection refined the noise estimate of the stochastic conditions: the base model's statistics again
     for j, entry in zip(valid, _condition_table(problem)):
         table[j] = entry
-    base = problem.null_fit()
-    gof = st.goodness_of_fit(base.chi2, n)
-    out["goodness_of_fit"] = gof
-    out["patterns"] = _patterns(problem, [table[i] for i in valid], s.alpha)
-    out["error_before"] = out["error_after"] = math.sqrt(base.chi2 / n)
+    base, gof = _base_statistics(out, problem, table, valid)
     out["candidates"] = _candidate_table(problem, candidates, selection, base)
     out["steps"] = [_step_dict(st_) for st_ in selection["steps"]]
     out["replaced_extensions"] = selection["replaced"]
@@ -234,6 +226,17 @@ def diagnose(dataset: Dataset, base_material: dict, runner: ConditionRunner,
         and c["test"]["p"] < s.alpha and c["name"] not in {x["name"] for x in out["causes"]}]
     out["verdict"] = _verdict(out, problem, s)
     return _finish(out, problem, session, t0, log)
+
+
+def _base_statistics(out: dict, problem: Problem, table, valid) -> tuple[Fit, dict]:
+    """The base model's fit, goodness of fit, patterns and held-out error into ``out``, at the current
+    noise estimate (``table``: the condition table, ``valid`` its simulated rows)."""
+    base = problem.null_fit()
+    gof = st.goodness_of_fit(base.chi2, problem.N)
+    out["goodness_of_fit"] = gof
+    out["patterns"] = _patterns(problem, [table[i] for i in valid], problem.s.alpha)
+    out["error_before"] = out["error_after"] = math.sqrt(base.chi2 / problem.N)
+    return base, gof
 
 
 # -- per condition ------------------------------------------------------------------------------
