@@ -21,6 +21,10 @@ timestep:
 solver:
   skin_fraction: 0.25       # Verlet skin as a fraction of the largest sphere radius
   parallel_contact_damping: true
+  # largest dt x (summed tangential dashpot rates of the two bodies' contacts) a contact's dashpot may see; above
+  # it the dashpot is scaled down (explicit dashpots of many contacts are unstable past ~2); 1e30: no limit.
+  # docs/physics.md, "Time step"
+  damping_rate_limit: 1.0
   max_speed_m_s: 50.0       # a body faster than this stops the run as blown up
   max_overlap_fraction: 0.5 # an overlap deeper than this fraction of a sphere radius stops the run as blown up
 

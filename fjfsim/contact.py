@@ -427,9 +427,9 @@ def _state_reader(size: int, offset: int, hist_t):
 def assemble_contact_law(law: ContactLaw = ContactLaw()):
     """The contact function of ``law`` (a ``@wp.func``, cached per sub-model choice).
 
-    ``contact(pairs, pair, radius_eff, mass_eff, share, overlap, normal, velocity, approach,
+    ``contact(pairs, pair, radius_eff, mass_eff, share, damping_scale, overlap, normal, velocity, approach,
     approach_change, spin, arm_i, arm_j, history, dt) -> (force on i, torque on i, resistance on i,
-    resistance on the other, history, active)``:
+    resistance on the other, history, active, c_t)``:
 
     * ``normal`` points from body i to the other body; ``velocity`` is that of i relative to the other
       at the contact point at t_n [m/s] (for the tangential and rolling parts); ``approach`` the closing
@@ -441,6 +441,9 @@ def assemble_contact_law(law: ContactLaw = ContactLaw()):
       overcritical, and the step unstable, for the rotational modes -- what makes LIGGGHTS' clumps blow up);
       for contacts in parallel the translational m*, of which each carries ``share`` = k_i / K_i (1 alone);
     * ``arm_i``, ``arm_j``: the contact point from each body's centre of mass [m];
+    * ``damping_scale`` in (0, 1] multiplies the tangential dashpot (the stability limit of the dashpots of
+      a body's many contacts, :func:`fjfsim.kernels_forces.damping_scale`); ``c_t`` is the dashpot's coefficient
+      before it [N s/m] (0 apart), what that limit sums;
     * ``active`` is 0 when the bodies are apart (the history is then reset).
     """
     if law in _assembled:
@@ -466,6 +469,7 @@ def assemble_contact_law(law: ContactLaw = ContactLaw()):
         radius_eff: float,
         mass_eff: float,
         share: float,
+        damping_scale: float,
         overlap: float,
         normal: wp.vec3,
         velocity: wp.vec3,
@@ -518,13 +522,14 @@ def assemble_contact_law(law: ContactLaw = ContactLaw()):
         elastic, kn = hertz_normal(young, a, overlap)
         impulse = normal_impulse(spring, damper, kn, m_i, overlap, root, approach, approach_change, h[HISTORY_IMPULSE], dt)
         if impulse == 0.0 and overlap <= 0.0:
-            return wp.vec3(0.0), wp.vec3(0.0), 0.0, 0.0, hist_t(), 0
+            return wp.vec3(0.0), wp.vec3(0.0), 0.0, 0.0, hist_t(), 0, 0.0
         h[HISTORY_IMPULSE] = impulse
         fn = impulse / dt  # mean normal force over the kick [N]
         force = -fn * normal
         torque = wp.vec3(0.0)
         resist_i = float(0.0)
         resist_j = float(0.0)
+        ct = float(0.0)
         if overlap > 0.0:
             attraction = cohesion(pairs.cohesion_parameters, pair, radius_eff, overlap, a)
             force = force + attraction * normal
@@ -533,7 +538,7 @@ def assemble_contact_law(law: ContactLaw = ContactLaw()):
             kt = mindlin_stiffness(pairs.shear_eff[pair], a)
             ct = damping_coefficient(zeta_eff, kt, m_i)
             ht = rotate_history(wp.vec3(h[0], h[1], h[2]), normal)
-            ft, ht = mindlin_tangential(ht, slip, kt, ct, mu * wp.max(fn, 0.0), dt)
+            ft, ht = mindlin_tangential(ht, slip, kt, ct * damping_scale, mu * wp.max(fn, 0.0), dt)
             h[0] = ht[0]
             h[1] = ht[1]
             h[2] = ht[2]
@@ -547,7 +552,7 @@ def assemble_contact_law(law: ContactLaw = ContactLaw()):
                                                          fn, kn, radius_eff, m_i, spin, normal, arm_i, arm_j, rs, dt)
                 for c in range(wp.static(rolling_state)):
                     h[wp.static(o_roll) + c] = rs[c]
-        return force, torque, resist_i, resist_j, h, 1
+        return force, torque, resist_i, resist_j, h, 1, ct
 
     _assembled[law] = contact
     return contact

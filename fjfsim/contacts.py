@@ -321,6 +321,7 @@ class Contacts:
         self.previous_of = self._sort_map
         for k in _SORTED_FIELDS:
             wp.copy(getattr(state if k in State.FIELDS else m, k), sc[k])
+        state.body_damping_rate.zero_()  # slots moved: the next step's dashpots are not limited (one step)
         for k in N.record_fields(self.WallSlots):
             wp.copy(getattr(self.wall_slots, k), getattr(sc["wall_slots"], k))
         ids = m.body_id.numpy()[:nb]

@@ -116,7 +116,21 @@ def deepest_overlap(overlap: float, approach: float, approach_change: float, dt:
     return wp.max(overlap + 0.5 * dt * wp.max(approach + approach_change, -approach), overlap)
 
 
-_force_kernels: dict = {}
+@wp.func
+def tangential_inverse_mass_bound(mass: float, inertia: wp.vec3, arm: wp.vec3):
+    """1/m + |r|^2 / I_min >= 1/m + (r x u) . I_w^-1 (r x u) for every direction u [1/kg]: the most a tangential
+    force at lever ``arm`` can accelerate the body's point (exact for a sphere: 7/(2m))."""
+    return 1.0 / mass + wp.dot(arm, arm) / wp.min(wp.min(inertia[0], inertia[1]), inertia[2])
+
+
+@wp.func
+def damping_scale(limit: float, dt: float, rate_i: float, rate_j: float):
+    """Factor on a contact's tangential dashpot: 1 while dt (D_i + D_j) <= ``limit``, else limit / (dt (D_i + D_j)),
+    D the summed dashpot rates sum_k c_k w_k [1/s] of each body's contacts at the last step (walls: 0)."""
+    rate = dt * (rate_i + rate_j)
+    if rate > limit:
+        return limit / rate
+    return 1.0
 
 
 _force_kernels: dict = {}
@@ -202,35 +216,38 @@ def force_kernel(law: ContactLaw, parallel: bool, deterministic: bool = False):
                      body_angular_velocity_change_in: wp.array(dtype=wp.vec3), pair_index: wp.array2d(dtype=int),
                      pair_history: wp.array2d(dtype=hist_t), body_force: wp.array(dtype=wp.vec3),
                      body_torque: wp.array(dtype=wp.vec3), body_resistance: wp.array(dtype=float),
+                     body_damping_rate_in: wp.array(dtype=float), body_damping_rate_out: wp.array(dtype=float),
                      s: int, k: int, bj: int, row: int, mb: float, ib: wp.vec3, qb: wp.quat, spin_b: wp.vec3,
-                     radius_eff: float, share: float, overlap: float, n: wp.vec3, arm_i: wp.vec3, arm_j: wp.vec3,
-                     w_half: wp.vec3, w_change: wp.vec3):
+                     rate_b: float, radius_eff: float, share: float, overlap: float, n: wp.vec3, arm_i: wp.vec3,
+                     arm_j: wp.vec3, w_half: wp.vec3, w_change: wp.vec3):
         """The law at one sphere pair (entry k of sphere s's list, the other body bj): writes its history (and the
-        entry's touching mark) and the reaction on bj; returns the force [N], torque [N m] and rolling resistance
-        [N m] on body b, and 1 if the bodies touch."""
+        entry's touching mark), the reaction on bj and bj's dashpot rate; returns the force [N], torque [N m] and
+        rolling resistance [N m] on body b, 1 if the bodies touch, and b's dashpot rate c_t w_b [1/s]."""
         entry = pair_index[s, k]
         touching = entry < 0  # a contact under way: its history is read (and reset when it ends)
         j = neighbor_slot(entry)
         mj = body_mass[bj]
+        ij = body_inertia[bj]
         # a lone contact: the mass the two bodies show at the contact point, rotation included; contacts in
         # parallel share the translational one (together they hold the rotation the lone one would let go)
         mass_eff = mb * mj / (mb + mj)
         if wp.static(parallel):  # (a sphere's r x n is zero: models without clumps need none of this)
             if share >= 1.0:
                 mass_eff = 1.0 / (inverse_mass_at(mb, ib, qb, arm_i, n)
-                                  + inverse_mass_at(mj, body_inertia[bj], body_orientation_in[bj], arm_j, n))
+                                  + inverse_mass_at(mj, ij, body_orientation_in[bj], arm_j, n))
         h = hist_t()
         if touching:
             h = pair_history[s, k]
         spin_j = body_angular_velocity_in[bj] + 0.5 * body_angular_velocity_change_in[bj]
-        f, tq, res_i, res_j, h, active = contact(
-            pairs, row + body_material[bj], radius_eff, mass_eff, share, overlap, n, w_half + 0.5 * w_change,
+        scale = damping_scale(params.damping_rate_limit, params.dt, rate_b, body_damping_rate_in[bj])
+        f, tq, res_i, res_j, h, active, ct = contact(
+            pairs, row + body_material[bj], radius_eff, mass_eff, share, scale, overlap, n, w_half + 0.5 * w_change,
             wp.dot(w_half, n), wp.dot(w_change, n), spin_b - spin_j, arm_i, arm_j, h, params.dt)
         if active == 0:
             if touching:  # the contact ended: its history is reset (the law returned zero)
                 pair_history[s, k] = h
                 pair_index[s, k] = j
-            return wp.vec3(0.0), wp.vec3(0.0), 0.0, 0
+            return wp.vec3(0.0), wp.vec3(0.0), 0.0, 0, 0.0
         pair_history[s, k] = h
         if not touching:
             pair_index[s, k] = -1 - j
@@ -238,7 +255,11 @@ def force_kernel(law: ContactLaw, parallel: bool, deterministic: bool = False):
         wp.atomic_add(body_torque, bj, wp.cross(arm_j, -f) - tq)
         if res_j > 0.0:
             wp.atomic_add(body_resistance, bj, res_j)
-        return f, wp.cross(arm_i, f) + tq, res_i, 1
+        rate_i = float(0.0)
+        if ct > 0.0:
+            wp.atomic_add(body_damping_rate_out, bj, ct * tangential_inverse_mass_bound(mj, ij, arm_j))
+            rate_i = ct * tangential_inverse_mass_bound(mb, ib, arm_i)
+        return f, wp.cross(arm_i, f) + tq, res_i, 1, rate_i
 
     options = {"deterministic": wp.DeterministicMode.RUN_TO_RUN} if deterministic else None
 
@@ -271,6 +292,7 @@ def force_kernel(law: ContactLaw, parallel: bool, deterministic: bool = False):
         wall_position_in: wp.array(dtype=wp.vec3),
         wall_orientation_in: wp.array(dtype=wp.quat),
         max_point_speed_in: wp.array(dtype=float),
+        body_damping_rate_in: wp.array(dtype=float),
         # Control
         wall_velocity: wp.array(dtype=wp.vec3),
         wall_angular_velocity: wp.array(dtype=wp.vec3),
@@ -292,6 +314,7 @@ def force_kernel(law: ContactLaw, parallel: bool, deterministic: bool = False):
         body_torque: wp.array(dtype=wp.vec3),
         body_resistance: wp.array(dtype=float),
         max_point_speed_out: wp.array(dtype=float),
+        body_damping_rate_out: wp.array(dtype=float),
         diagnostics: wp.array(dtype=float),
     ):
         """Every contact of body b's spheres: the pairs of their half lists and their wall contacts."""
@@ -323,6 +346,7 @@ def force_kernel(law: ContactLaw, parallel: bool, deterministic: bool = False):
         mb = body_mass[b]
         ib = body_inertia[b]
         qb = body_orientation_in[b]
+        rate_b = body_damping_rate_in[b]
         row = body_material[b] * pairs.n_materials
         s0 = body_sphere_start[b]
         s1 = s0 + body_sphere_count[b]
@@ -331,6 +355,7 @@ def force_kernel(law: ContactLaw, parallel: bool, deterministic: bool = False):
         f_b = wp.vec3(0.0)
         t_b = wp.vec3(0.0)
         resist_b = float(0.0)
+        damping_b = float(0.0)  # this step's sum_k c_k w_k of body b's contacts [1/s]
         largest = float(0.0)
         n_active = int(0)
         # pass 1: the geometry of every sphere pair in the lists (without parallel: the law at once; with it: the
@@ -385,12 +410,13 @@ def force_kernel(law: ContactLaw, parallel: bool, deterministic: bool = False):
                     # past the table's capacity: evaluated now, with the share of the (full) table
                     n_group = record(groups, diagnostics, b, n_group, bj, kn, n)
                     share = group_share(groups, b, n_group, bj, kn, n)
-                f, tq, res, active = pair_contact(
+                f, tq, res, active, rate = pair_contact(
                     params, pairs, body_mass, body_inertia, body_material, body_orientation_in,
                     body_angular_velocity_in, body_angular_velocity_change_in, pair_index, pair_history, body_force,
-                    body_torque, body_resistance, s, k, bj, row, mb, ib, qb, spin_b, radius_eff, share, overlap, n,
-                    arm_i, arm_j, w_half, w_change)
+                    body_torque, body_resistance, body_damping_rate_in, body_damping_rate_out, s, k, bj, row, mb, ib,
+                    qb, spin_b, rate_b, radius_eff, share, overlap, n, arm_i, arm_j, w_half, w_change)
                 if active != 0:
+                    damping_b += rate
                     f_b += f
                     t_b += tq
                     resist_b += res
@@ -490,13 +516,14 @@ def force_kernel(law: ContactLaw, parallel: bool, deterministic: bool = False):
                 share = group_share(groups, b, n_group, bj, groups.stiffness[b, g], n)
                 overlap = groups.overlap[b, g]
                 s = groups.sphere[b, g]
-                f, tq, res, active = pair_contact(
+                f, tq, res, active, rate = pair_contact(
                     params, pairs, body_mass, body_inertia, body_material, body_orientation_in,
                     body_angular_velocity_in, body_angular_velocity_change_in, pair_index, pair_history, body_force,
-                    body_torque, body_resistance, s, groups.slot[b, g], bj, row, mb, ib, qb, spin_b,
-                    groups.radius_eff[b, g], share, overlap, n, groups.arm_i[b, g], groups.arm_j[b, g],
-                    groups.velocity[b, g], groups.velocity_change[b, g])
+                    body_torque, body_resistance, body_damping_rate_in, body_damping_rate_out, s, groups.slot[b, g],
+                    bj, row, mb, ib, qb, spin_b, rate_b, groups.radius_eff[b, g], share, overlap, n,
+                    groups.arm_i[b, g], groups.arm_j[b, g], groups.velocity[b, g], groups.velocity_change[b, g])
                 if active != 0:
+                    damping_b += rate
                     f_b += f
                     t_b += tq
                     resist_b += res
@@ -530,10 +557,12 @@ def force_kernel(law: ContactLaw, parallel: bool, deterministic: bool = False):
                 if wp.static(parallel):
                     if share >= 1.0:
                         mass_eff = 1.0 / inverse_mass_at(mb, ib, qb, arm, n)
-                f, tq, res_i, res_j, h, active = contact(
-                    pairs, row + wall_material[w], r, mass_eff, share, overlap, n, w_half + 0.5 * dvi, approach,
-                    approach_change, spin_b - wall_angular_velocity[w], arm, wp.vec3(0.0), hit_history[s, m],
-                    dt)
+                w_i = tangential_inverse_mass_bound(mb, ib, arm)
+                f, tq, res_i, res_j, h, active, ct = contact(
+                    pairs, row + wall_material[w], r, mass_eff, share,
+                    damping_scale(params.damping_rate_limit, dt, rate_b, 0.0), overlap, n, w_half + 0.5 * dvi,
+                    approach, approach_change, spin_b - wall_angular_velocity[w], arm, wp.vec3(0.0),
+                    hit_history[s, m], dt)
                 wall_slot_wall[s, m] = w
                 wall_slot_normal[s, m] = -n
                 wall_slot_history[s, m] = h
@@ -541,6 +570,7 @@ def force_kernel(law: ContactLaw, parallel: bool, deterministic: bool = False):
                     wall_slot_wall[s, m] = -1
                     continue
                 n_active += 1
+                damping_b += ct * w_i
                 f_b += f
                 t_b += wp.cross(arm, f) + tq
                 resist_b += res_i
@@ -558,6 +588,8 @@ def force_kernel(law: ContactLaw, parallel: bool, deterministic: bool = False):
             wp.atomic_add(body_torque, b, t_b)
             if resist_b > 0.0:
                 wp.atomic_add(body_resistance, b, resist_b)
+            if damping_b > 0.0:
+                wp.atomic_add(body_damping_rate_out, b, damping_b)
 
     _force_kernels[key] = body_forces
     return body_forces

@@ -16,7 +16,8 @@ DIAG_OVERLAP = wp.constant(0)  # largest overlap / smaller radius [-]
 DIAG_NONFINITE = wp.constant(1)  # 1 if a body's state became NaN or infinite
 DIAG_SPEED = wp.constant(2)  # largest body speed or spin surface speed [m/s]
 DIAG_GROUP_OVERFLOW = wp.constant(3)  # most contacts one body had beyond GROUP_CAPACITY (counted as alone)
-N_DIAGNOSTICS = 4
+DIAG_DAMPING_RATE = wp.constant(4)  # largest dt x (summed tangential dashpot rate of a body's contacts) [-]
+N_DIAGNOSTICS = 5
 
 # the spheres' displacements since the last list build, at the current positions (float array: reset by the force
 # kernel, accumulated by integrate_bodies; at a build zero, and an empty range of each component)
@@ -34,6 +35,7 @@ class StepParameters:
     max_wall_contacts: int  # contacts one sphere may have with walls at once
     wall_speed: float  # largest speed of a wall point [m/s]
     n_walls: int  # walls moved by the integration launch (its first n_walls threads)
+    damping_rate_limit: float  # largest dt (D_i + D_j) of a contact's tangential dashpots [-] (kernels_forces)
 
 
 @wp.func
@@ -84,6 +86,7 @@ def integrate_bodies(
     body_force: wp.array(dtype=wp.vec3),
     body_torque: wp.array(dtype=wp.vec3),
     body_resistance: wp.array(dtype=float),
+    body_damping_rate_in: wp.array(dtype=float),
     # State out
     body_position_out: wp.array(dtype=wp.vec3),
     body_orientation_out: wp.array(dtype=wp.quat),
@@ -96,6 +99,7 @@ def integrate_bodies(
     max_point_speed_out: wp.array(dtype=float),
     wall_position_out: wp.array(dtype=wp.vec3),
     wall_orientation_out: wp.array(dtype=wp.quat),
+    body_damping_rate_out: wp.array(dtype=float),
     # Out
     diagnostics: wp.array(dtype=float),
 ):
@@ -165,6 +169,8 @@ def integrate_bodies(
     body_force[b] = wp.vec3(0.0)
     body_torque[b] = wp.vec3(0.0)
     body_resistance[b] = 0.0
+    body_damping_rate_in[b] = 0.0  # the next step's force launch accumulates into it (the states alternate)
+    wp.atomic_max(diagnostics, DIAG_DAMPING_RATE, dt * body_damping_rate_out[b])
 
     s0 = body_sphere_start[b]
     far = float(0.0)

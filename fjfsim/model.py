@@ -73,7 +73,7 @@ class State:
 
     FIELDS = ("body_position", "body_orientation", "body_velocity", "body_angular_velocity",
               "body_angular_momentum", "body_velocity_change", "body_angular_velocity_change",
-              "sphere_position", "wall_position", "wall_orientation", "max_point_speed")
+              "sphere_position", "wall_position", "wall_orientation", "max_point_speed", "body_damping_rate")
 
     INITIAL_POINT_SPEED = 1.0e3
     """[m/s] assumed before the first step has measured the largest point speed (widens the contact margin once)."""
@@ -96,6 +96,9 @@ class State:
             np.array([w.orientation for w in model.walls] or [[0, 0, 0, 1.0]], np.float32), dtype=wp.quat, device=d)
         # largest speed of a body's surface point in the last step [m/s] (sizes the contact margin)
         self.max_point_speed = wp.full(1, self.INITIAL_POINT_SPEED, dtype=float, device=d)
+        # sum over the body's touching contacts of c_t (1/m + |r|^2/I_min) in the last step [1/s]: limits the
+        # tangential dashpots of the next (fjfsim.kernels_forces.damping_scale)
+        self.body_damping_rate = wp.zeros(nb, dtype=float, device=d)
 
     def assign(self, other: State) -> None:
         """Copy ``other`` into this state."""

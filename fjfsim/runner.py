@@ -156,6 +156,9 @@ def check_solver(solver) -> tuple[float, dict]:
     max_speed = check_range("solver.max_speed_m_s", options.pop("max_speed_m_s", 50.0), 0.0, low_open=True)
     if options.get("skin_fraction") is not None:
         options["skin_fraction"] = check_range("solver.skin_fraction", options["skin_fraction"], 0.0, low_open=True)
+    if "damping_rate_limit" in options:
+        options["damping_rate_limit"] = check_range("solver.damping_rate_limit", options["damping_rate_limit"], 0.0,
+                                                    low_open=True)
     if "max_overlap_fraction" in options:
         options["max_overlap_fraction"] = check_range("solver.max_overlap_fraction", options["max_overlap_fraction"],
                                                       0.0, 1.0, low_open=True)
@@ -425,6 +428,7 @@ def _run(instance, ctx, scene, output_dir, *, rerun, final_state, resolved_confi
         "time_step_s": float(sim.dt) if sim is not None else None,
         "sphere_steps_per_s": (sim.sphere_steps / wall) if sim is not None and wall > 0 else 0.0,
         "time_step_criterion": getattr(sim, "time_step_report", None) if sim is not None else None,
+        "dashpot_rate_dt_max": float(sim.max_damping_rate_dt) if sim is not None else None,
         **({"restart": ctx.restart} if ctx.restart is not None else {}),
         **(result.measurement if result.complete else result.report),
     }

@@ -28,10 +28,10 @@ from .errors import UserError
 from .materials import rayleigh_time_step
 from .model import Model
 from .rotations import rotate, rotate_inverse
-from .solver import Solver
+from .solver import DAMPING_RATE_LIMIT, Solver
 
 MAX_STABLE_RAYLEIGH_FRACTION = 0.5
-DEFAULT_RAYLEIGH_FRACTION = 0.11
+DEFAULT_RAYLEIGH_FRACTION = 0.22
 """Default fraction of the Rayleigh time step (docs/physics.md, "Time step"; tools/timestep_study.py)."""
 
 DEFAULT_MAX_STEPS = 10_000_000
@@ -143,7 +143,8 @@ class Simulation:
     ``domain`` = (lower, upper) corners [m]: bodies whose centre leaves it are removed at each check
     (a fruit falling off the disc edge). Every ``check_interval`` steps a passing state is kept as the
     snapshot a blow-up restores. The solver is built here (``gravity``, ``max_wall_contacts``,
-    ``parallel_contact_damping``, ``deterministic``: see :class:`fjfsim.solver.Solver`) unless one is given;
+    ``parallel_contact_damping``, ``deterministic``, ``damping_rate_limit``: see :class:`fjfsim.solver.Solver`)
+    unless one is given;
     ``contacts`` options: see :class:`fjfsim.contacts.Contacts`.
     """
 
@@ -151,13 +152,15 @@ class Simulation:
                  max_overlap_fraction: float = DEFAULT_MAX_OVERLAP_FRACTION, check_interval: int = 200,
                  domain=None, solver: Solver | None = None, max_wall_contacts: int = 4,
                  parallel_contact_damping: bool = True, deterministic: bool = False,
-                 max_steps: int = DEFAULT_MAX_STEPS, **contact_options):
+                 damping_rate_limit: float = DAMPING_RATE_LIMIT, max_steps: int = DEFAULT_MAX_STEPS,
+                 **contact_options):
         if not (dt > 0.0 and math.isfinite(dt)):
             raise ValueError(f"time step dt = {dt!r} s must be positive")
         self.model = model
         self.dt = float(dt)
         self.solver = solver or Solver(model, gravity=gravity, max_wall_contacts=max_wall_contacts,
-                                       parallel_contact_damping=parallel_contact_damping, deterministic=deterministic)
+                                       parallel_contact_damping=parallel_contact_damping, deterministic=deterministic,
+                                       damping_rate_limit=damping_rate_limit)
         self.contacts: Contacts = self.solver.contacts(**contact_options)
         self.control = model.control()
         self.state_0 = model.state()
@@ -172,6 +175,9 @@ class Simulation:
         self.time = 0.0
         self.steps = 0
         self.sphere_steps = 0  # sum over steps of the sphere elements simulated (throughput accounting)
+        # the largest dt x (summed tangential dashpot rate of a body's contacts) seen at the checks [-]: above the
+        # solver's damping_rate_limit the dashpots were scaled down (fjfsim.kernels_forces.damping_scale)
+        self.max_damping_rate_dt = 0.0
         self.output_writers: list = []  # writer(sim) after every step(n) call (fjfsim.io.export.VtkSeries)
         self.time_step_report = None  # the clumps' step criterion at dt (StepCriterion.summary), set by a scene
         self._last_good = self.snapshot()
@@ -274,6 +280,7 @@ class Simulation:
         overlap exceeded ``max_overlap_fraction`` of a radius since the last check; else keep the state as the
         last valid one (if ``snapshot``) and remove bodies outside the domain."""
         diag = self.solver.read_diagnostics(reset=True)
+        self.max_damping_rate_dt = max(self.max_damping_rate_dt, float(diag["max_damping_rate_dt"]))
         problem = None
         if diag["nonfinite"]:
             problem = "a non-finite state (NaN or infinity)"

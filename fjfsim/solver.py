@@ -22,13 +22,18 @@ from .contacts import Contacts
 from .model import Control, Model, State
 
 
+DAMPING_RATE_LIMIT = 1.0
+"""Default largest dt (D_i + D_j) a contact's tangential dashpot may see (:func:`fjfsim.kernels_forces.damping_scale`)."""
+
+
 class Solver:
     """Steps a :class:`Model`'s states with gravity [m/s^2]; ``max_wall_contacts`` per sphere at once;
     ``parallel_contact_damping=False`` drops the parallel-contact share (as codes without it), ``deterministic``
     makes the force summation order fixed on a GPU too (:mod:`fjfsim.kernels_forces`)."""
 
     def __init__(self, model: Model, gravity=(0.0, 0.0, -9.81), max_wall_contacts: int = 4,
-                 parallel_contact_damping: bool = True, deterministic: bool = False):
+                 parallel_contact_damping: bool = True, deterministic: bool = False,
+                 damping_rate_limit: float = DAMPING_RATE_LIMIT):
         self.model = model
         self.parallel_contact_damping = bool(parallel_contact_damping)
         self.deterministic = bool(deterministic)
@@ -37,6 +42,9 @@ class Solver:
         if self.gravity.shape != (3,) or not np.isfinite(self.gravity).all():
             raise ValueError(f"gravity must be three finite numbers [m/s^2], got {gravity!r}")
         self.max_wall_contacts = int(max_wall_contacts)
+        self.damping_rate_limit = float(damping_rate_limit)
+        if not self.damping_rate_limit > 0.0:
+            raise ValueError(f"damping_rate_limit must be positive (inf: no limit), got {damping_rate_limit!r}")
         d, nb, ns = self.device, model.body_array_length, model.sphere_array_length
         mw = self.max_wall_contacts
         hist_t = model.contact_law.history_type
@@ -63,6 +71,7 @@ class Solver:
         p.max_wall_contacts = self.max_wall_contacts
         p.wall_speed = float(wall_speed)
         p.n_walls = len(self.model.walls)
+        p.damping_rate_limit = min(self.damping_rate_limit, 1.0e30)
         return p
 
     def _dims(self) -> dict:
@@ -86,11 +95,12 @@ class Solver:
             m.wall_material,
             si.body_position, si.body_orientation, si.body_velocity, si.body_angular_velocity, si.body_velocity_change,
             si.body_angular_velocity_change, si.sphere_position, si.wall_position, si.wall_orientation,
-            si.max_point_speed,
+            si.max_point_speed, si.body_damping_rate,
             control.wall_velocity, control.wall_angular_velocity,
             c.pair_list, c.wall_candidate, c.wall_candidate_count, c.wall_slots, c.moved,
             self.hit_wall, self.hit_normal, self.hit_overlap, self.hit_history, self.hit_count, self.groups,
-            self.body_force, self.body_torque, self.body_resistance, so.max_point_speed, self.diagnostics])
+            self.body_force, self.body_torque, self.body_resistance, so.max_point_speed, so.body_damping_rate,
+            self.diagnostics])
         integrate = rec("integrate", I.integrate_bodies, [
             p, m.body_mass, m.body_inertia, m.body_active, m.body_sphere_start, m.body_sphere_count, m.body_reach,
             m.sphere_offset,
@@ -98,10 +108,10 @@ class Solver:
             si.body_angular_momentum, si.wall_position, si.wall_orientation,
             control.wall_velocity, control.wall_angular_velocity,
             c.position_at_build, c.moved,
-            self.body_force, self.body_torque, self.body_resistance,
+            self.body_force, self.body_torque, self.body_resistance, si.body_damping_rate,
             so.body_position, so.body_orientation, so.body_velocity, so.body_angular_velocity,
             so.body_angular_momentum, so.body_velocity_change, so.body_angular_velocity_change, so.sphere_position,
-            so.max_point_speed, so.wall_position, so.wall_orientation, self.diagnostics])
+            so.max_point_speed, so.wall_position, so.wall_orientation, so.body_damping_rate, self.diagnostics])
         return {"forces": forces, "integrate": integrate}, dims
 
     def step(self, state_in: State, state_out: State, control: Control, contacts: Contacts, dt: float) -> None:
@@ -134,4 +144,5 @@ class Solver:
         if reset:
             self.diagnostics.zero_()
         return {"max_overlap_fraction": v[I.DIAG_OVERLAP], "nonfinite": bool(v[I.DIAG_NONFINITE] > 0),
-                "max_speed_m_s": v[I.DIAG_SPEED], "group_overflows": int(v[I.DIAG_GROUP_OVERFLOW])}
+                "max_speed_m_s": v[I.DIAG_SPEED], "group_overflows": int(v[I.DIAG_GROUP_OVERFLOW]),
+                "max_damping_rate_dt": v[I.DIAG_DAMPING_RATE]}

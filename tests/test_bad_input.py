@@ -167,6 +167,8 @@ def test_blown_up_simulation_stops_with_step_time_particle_and_keeps_last_valid_
         ("solver", {"skin_fraction": 0}, "solver.skin_fraction = 0 is outside the allowed range (0, inf)"),
         ("solver", {"skin_fraction": -0.25}, "solver.skin_fraction = -0.25 is outside"),
         ("solver", {"max_speed_m_s": 0}, "solver.max_speed_m_s = 0 is outside"),
+        ("solver", {"damping_rate_limit": 0}, "solver.damping_rate_limit = 0 is outside the allowed range (0, inf)"),
+        ("solver", {"damping_rate_limit": "high"}, "solver.damping_rate_limit = 'high' is not a number"),
         ("solver", {"parallel_contact_damping": "yes"}, "solver.parallel_contact_damping = 'yes' must be true or false"),
         ("solver", {"skin": 0.01}, "solver.skin is not a solver setting; settings: ["),
         ("rerun", "maybe", "output.rerun = 'maybe' must be true or false"),  # bool("maybe") is True

@@ -76,8 +76,8 @@ def test_static_kick_gives_the_hertz_force_and_no_damping():
 def evaluate_contact(pairs: PairParameters, args: wp.array2d(dtype=float), vec: wp.array2d(dtype=wp.vec3),
                      history: wp.array(dtype=HIST), force_out: wp.array(dtype=wp.vec3), history_out: wp.array(dtype=HIST)):
     i = wp.tid()
-    f, tq, r_i, r_j, h, active = contact(pairs, 0, args[i, 0], args[i, 1], 1.0, args[i, 2], vec[i, 0], vec[i, 1],
-                                         args[i, 3], args[i, 4], wp.vec3(0.0), wp.vec3(0.01, 0.0, 0.0), wp.vec3(0.01, 0.0, 0.0), history[i], args[i, 5])
+    f, tq, r_i, r_j, h, active, ct = contact(pairs, 0, args[i, 0], args[i, 1], 1.0, 1.0, args[i, 2], vec[i, 0],
+                                             vec[i, 1], args[i, 3], args[i, 4], wp.vec3(0.0), wp.vec3(0.01, 0.0, 0.0), wp.vec3(0.01, 0.0, 0.0), history[i], args[i, 5])
     force_out[i] = f
     history_out[i] = h
 

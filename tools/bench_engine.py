@@ -29,6 +29,7 @@ import argparse
 import json
 import math
 import multiprocessing as mp
+import os
 import resource
 import sys
 import tempfile
@@ -202,6 +203,7 @@ def build(case: str, seed: int, device: str, n_bodies: int | None = None):
     from fjfsim.factory import BoxRegion, JujubeSizes, ParticleFactory
     from fjfsim.simulation import DEFAULT_RAYLEIGH_FRACTION, Simulation, time_step
 
+    DEFAULT_RAYLEIGH_FRACTION = float(os.environ.get("FJFSIM_BENCH_RAYLEIGH_FRACTION", DEFAULT_RAYLEIGH_FRACTION))
     rng = np.random.default_rng(seed)
     mats = paper_calibrated_materials()
     clumps = case in ("clumps", "heap", "fill")
@@ -368,7 +370,12 @@ def main(argv=None):
     ap.add_argument("--profile", action="store_true", help="print where the wall time goes (per phase for repose)")
     ap.add_argument("--fruit", type=int, default=400, help="fruit in the repose case")
     ap.add_argument("--bodies", type=int, default=None, help="bodies in the other cases (default: each case's own)")
+    ap.add_argument("--rayleigh-fraction", type=float, default=None,
+                    help="the time step of the engine cases (not repose) as a fraction of the Rayleigh step "
+                         "(default: the engine's DEFAULT_RAYLEIGH_FRACTION; to compare engines at one step)")
     a = ap.parse_args(argv)
+    if a.rayleigh_fraction is not None:
+        os.environ["FJFSIM_BENCH_RAYLEIGH_FRACTION"] = repr(a.rayleigh_fraction)  # read by run_case (and its workers)
     rows = []
     for case in a.cases:
         if a.parallel > 1:

@@ -21,6 +21,7 @@ picks the scene's fill.
 
     python tools/timestep_study.py restitution
     python tools/timestep_study.py column --n 2000 --fractions 0.11 0.22 0.3 0.4 --correction on --json
+    python tools/timestep_study.py column --n 2000 --fractions 0.11 0.22 0.3 --correction on --damping-rate-limit 1 1e30 --settle 1 --watch 0.5 --json
     nice -n 10 python tools/timestep_study.py heaps --seeds 5 --fractions 0.05 0.22 0.11 0.3
     nice -n 10 python tools/timestep_study.py heaps --seeds 1 --fractions 0.11 --fill place --shear-modulus 3e4
 """
@@ -64,7 +65,7 @@ def restitution_row(fraction: float, e: float) -> dict:
 
 
 def column_row(args) -> dict:
-    fraction, correction, n, settle, watch, seed = args
+    fraction, correction, n, settle, watch, seed, limit = args
     import trimesh
     import warp as wp
 
@@ -94,9 +95,11 @@ def column_row(args) -> dict:
         b.add_clump(sizes.shape(lengths[k], widths[k]), "fjf", c, orientation=quats[k])
     model = b.finalize("cpu")
     dt = time_step(model, fraction, min_radius=sizes.extreme_radii()[0])
-    sim = Simulation(model, dt, solver=Solver(model, parallel_contact_damping=correction), check_interval=100)
+    sim = Simulation(model, dt, solver=Solver(model, parallel_contact_damping=correction, damping_rate_limit=limit),
+                     check_interval=100)
     t0 = time.perf_counter()
-    row = {"rayleigh_fraction": fraction, "parallel_contact_damping": correction, "n_fruit": n, "dt_s": sim.dt}
+    row = {"rayleigh_fraction": fraction, "parallel_contact_damping": correction, "damping_rate_limit": limit,
+           "n_fruit": n, "dt_s": sim.dt}
     try:
         sim.run(settle)
         spins = []
@@ -104,6 +107,7 @@ def column_row(args) -> dict:
             sim.run(watch / 10)
             spins.append(float(np.abs(sim.body("angular_velocity")).max()))
         row.update(stable=True, kinetic_energy_per_fruit_J=sim.kinetic_energy() / n, max_spin_rad_s=max(spins),
+                   dashpot_rate_dt_max=sim.max_damping_rate_dt,
                    max_speed_m_s=float(np.linalg.norm(sim.body("velocity"), axis=1).max()),
                    column_top_m=float(sim.body("position")[:, 2].max()), start_top_m=float(height))
     except SimulationBlowUp as exc:
@@ -112,9 +116,10 @@ def column_row(args) -> dict:
     return row
 
 
-def heap_row(fraction: float, seed: int, fill: str | None, out, heap: dict, shear_modulus=None) -> dict:
+def heap_row(fraction: float, seed: int, fill: str | None, out, heap: dict, shear_modulus=None,
+             damping_rate_limit=None) -> dict:
     """One heap of scene settings ``heap`` at ``fraction`` x the Rayleigh step (``fill`` None: the scene's
-    default fill; ``shear_modulus`` [Pa] None: the shipped fruit's)."""
+    default fill; ``shear_modulus`` [Pa] None: the shipped fruit's; ``damping_rate_limit`` None: the solver's)."""
     import warp as wp
 
     wp.config.quiet = True
@@ -126,12 +131,15 @@ def heap_row(fraction: float, seed: int, fill: str | None, out, heap: dict, shea
     material = shipped_config("material/paper_calibrated")
     if shear_modulus is not None:
         material["fjf"]["shear_modulus"] = shear_modulus
-    res = run_scene("repose", params, material, out / f"f{fraction}_s{seed}_{fill}_G{shear_modulus}",
-                    seed=seed, rayleigh_fraction=fraction, rerun=False, final_state=False)
+    solver = {} if damping_rate_limit is None else {"damping_rate_limit": damping_rate_limit}
+    res = run_scene("repose", params, material,
+                    out / f"f{fraction}_s{seed}_{fill}_G{shear_modulus}_L{damping_rate_limit}", seed=seed,
+                    rayleigh_fraction=fraction, solver=solver, rerun=False, final_state=False)
     keys = ("angle_of_repose_deg", "uncertainty_deg", "heap_height_m", "final_ke_per_fruit_j", "n_on_disc",
             "settled", "fill_settled", "fill_height_m", "lift_start_s", "sim_time_s", "steps")
     return {"rayleigh_fraction": fraction, "seed": seed, "fill": fill, "shear_modulus_pa": material["fjf"]["shear_modulus"],
-            "n_particles": heap["n_particles"], "complete": res.get("complete"),
+            "n_particles": heap["n_particles"], "damping_rate_limit": damping_rate_limit,
+            "dashpot_rate_dt_max": res.get("dashpot_rate_dt_max"), "complete": res.get("complete"),
             "error": res.get("error"), "time_step_s": res.get("time_step_s"),
             **{k: res.get(k) for k in keys}, "wall_s": time.perf_counter() - t0}
 
@@ -148,6 +156,8 @@ def main(argv=None):
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--correction", choices=["both", "on", "off"], default="both",
                     help="column: with the parallel-contact share, without it, or both")
+    ap.add_argument("--damping-rate-limit", type=float, nargs="+", default=None,
+                    help="solver damping_rate_limit value(s) (1e30: none; default: the solver's)")
     ap.add_argument("--json", action="store_true")
     ap.add_argument("--seeds", type=int, default=5, help="heaps: seeds 0 .. N-1 per fraction")
     ap.add_argument("--first-seed", type=int, default=0, help="heaps: the first seed")
@@ -157,23 +167,32 @@ def main(argv=None):
     ap.add_argument("--height", type=float, default=0.4, help="heaps: cylinder height [m]")
     ap.add_argument("--disc", type=float, default=0.25, help="heaps: disc diameter [m]")
     ap.add_argument("--lift", type=float, default=0.1, help="heaps: lift speed [m/s]")
+    ap.add_argument("--scene-fill", action="store_true",
+                    help="heaps: the scene's own pour (its fill region and rate) instead of 3000/s from the top 0.1 m")
     ap.add_argument("--shear-modulus", type=float, default=None, help="heaps: the fruit's shear modulus [Pa]")
     a = ap.parse_args(argv)
+    if a.study == "heaps" and a.damping_rate_limit is None:
+        a.damping_rate_limit = [None]
     if a.study == "heaps":  # streamed: a long study shows its rows as they come
         from pathlib import Path
 
         heap = {"n_particles": a.fruit, "cylinder_inner_diameter_m": a.cylinder,
-                "cylinder_height_m": a.height, "disc_diameter_m": a.disc,
-                "lift_speed_m_s": a.lift, "fill_region_height_m": 0.1, "generation_rate_per_s": 3000.0}
+                "cylinder_height_m": a.height, "disc_diameter_m": a.disc, "lift_speed_m_s": a.lift}
+        if not a.scene_fill:
+            heap.update(fill_region_height_m=0.1, generation_rate_per_s=3000.0)
         for seed in range(a.first_seed, a.first_seed + a.seeds):
             for f in a.fractions:
-                print(json.dumps(heap_row(f, seed, a.fill, Path(a.out), heap, a.shear_modulus)), flush=True)
+                for lim in a.damping_rate_limit:
+                    print(json.dumps(heap_row(f, seed, a.fill, Path(a.out), heap, a.shear_modulus, lim)), flush=True)
         return 0
     if a.study == "restitution":
         rows = [restitution_row(f, e) for f in a.fractions for e in (0.05, 0.1, 0.25, 0.5, 0.75, 0.95)]
     else:
         corrections = (True, False) if a.correction == "both" else (a.correction == "on",)
-        jobs = [(f, c, a.n, a.settle, a.watch, a.seed) for f in a.fractions for c in corrections]
+        from fjfsim.solver import DAMPING_RATE_LIMIT
+
+        jobs = [(f, c, a.n, a.settle, a.watch, a.seed, lim) for f in a.fractions for c in corrections
+                for lim in (a.damping_rate_limit or [DAMPING_RATE_LIMIT])]
         with mp.get_context("spawn").Pool(a.jobs) as pool:
             rows = pool.map(column_row, jobs)
     for row in rows:

@@ -1,0 +1,129 @@
+"""The stability limit of the tangential dashpots (docs/physics.md, "Time step": the dashpots of a body's many
+contacts).
+
+An explicit dashpot of rate c/m is stable for dt c/m < 2; a clump in a settled bed has ten to twenty touching
+sphere contacts whose tangential dashpots add up on its light rotational modes, and at 0.22 x Rayleigh their sum
+passes the limit: the bed jitters (spins to 11 rad/s, KE 7e-7 J per fruit in a 2000-clump column) while each
+contact alone is stable. The force kernel sums D = sum_k c_t,k (1/m + |r_k|^2 / I_min) over each body's contacts
+and scales a contact's dashpot by min(1, limit / (dt (D_i + D_j))) at the next step.
+"""
+
+import math
+
+import numpy as np
+import pytest
+import trimesh
+
+from fjfsim import shapes
+from fjfsim.contact import DAMPING_FACTOR, contact_resolution_factor, damping_ratio, restitution_correction
+from fjfsim.factory import JujubeSizes, random_quaternions
+from fjfsim.materials import effective_shear, effective_young, materials_from_config, paper_calibrated_materials
+from fjfsim.model import ModelBuilder, Wall
+from fjfsim.simulation import Simulation, time_step
+
+MIN_IMPACT_SPEED = 1.0e-6  # fjfsim.contact's floor of a first touch's impact speed [m/s]
+
+
+def settled_bed(fraction, limit, n=600, settle=0.8, watch=0.2, seed=0):
+    """A column of ``n`` jujube clumps dropped from a lattice into a steel box, settled ``settle`` s at
+    ``fraction`` x Rayleigh with dashpot ``limit``: (kinetic energy per fruit [J], largest spin over the last
+    ``watch`` s [rad/s], largest dt D of the run)."""
+    rng = np.random.default_rng(seed)
+    sizes = JujubeSizes(0.030, 0.002, 0.022, 0.0015, truncate_sd=2.0)  # the scenes' documented assumption
+    side, spacing = 0.3, 0.036
+    per = int(side / spacing)
+    height = spacing * (n // (per * per) + 2)
+    b = ModelBuilder(paper_calibrated_materials())
+    box = trimesh.creation.box(extents=(side, side, height + 0.2))
+    box.apply_translation((0, 0, 0.5 * (height + 0.2)))
+    b.add_wall(Wall.from_trimesh("box", box, "steel"))
+    lengths, widths = sizes.sample(rng, n)
+    quats = random_quaternions(rng, n)
+    for k in range(n):
+        ix, iy, iz = k % per, (k // per) % per, k // (per * per)
+        c = np.array([(ix + 0.5) * spacing - side / 2, (iy + 0.5) * spacing - side / 2, (iz + 0.5) * spacing])
+        b.add_clump(sizes.shape(lengths[k], widths[k]), "fjf", c, orientation=quats[k])
+    model = b.finalize("cpu")
+    sim = Simulation(model, time_step(model, fraction, min_radius=sizes.extreme_radii()[0]), damping_rate_limit=limit,
+                     check_interval=100)
+    sim.run(settle)
+    spin = 0.0
+    for _ in range(4):
+        sim.run(watch / 4)
+        spin = max(spin, float(np.abs(sim.body("angular_velocity")).max()))
+    return sim.kinetic_energy() / n, spin, sim.max_damping_rate_dt
+
+
+@pytest.mark.slow
+def test_a_bed_of_clumps_at_0_3_rayleigh_rests_with_the_dashpot_limit_and_jitters_without_it():
+    ke, spin, rate = settled_bed(0.3, limit=1.0)
+    ke_free, spin_free, rate_free = settled_bed(0.3, limit=1.0e30)
+    assert rate > 1.5 and rate_free > 1.5  # the summed dashpots are past the limit here (an explicit one's 2)
+    assert ke_free > 1.0e-8 and spin_free > 3.0  # without the limit: the rotational jitter
+    assert ke < 1.0e-9 and spin < 1.0, (ke, spin)  # with it: at rest (measured 1.2e-10 J, 0.24 rad/s)
+
+
+def test_the_summed_dashpot_rate_of_a_sphere_resting_on_a_wall_is_c_t_times_seven_halves_over_m():
+    """A lone sphere at rest on a plate: D = c_t (1/m + r^2 / (2/5 m R^2)) ~ 3.5 c_t / m (r = R - delta/2), with
+    c_t = 2 sqrt(5/6) zeta' sqrt(8 G* a m) at the Hertz resting overlap (a = sqrt(R delta), zeta' the
+    step-corrected damping ratio of its first touch)."""
+    fjf = {"density": 807.87, "poisson": 0.248, "shear_modulus": 4.65e5}
+    steel = {"density": 7850.0, "poisson": 0.3, "shear_modulus": 7.94e10}
+    pair = {"restitution": 0.3, "static_friction": 0.5, "rolling_friction": 0.0}
+    mats = materials_from_config({"fjf": fjf, "steel": steel, "fjf_fjf": pair, "fjf_steel": pair})
+    r, g = 0.01, 9.81
+    b = ModelBuilder(mats)
+    plate = trimesh.creation.box(extents=(0.2, 0.2, 0.02))
+    plate.apply_translation((0, 0, -0.01))
+    b.add_wall(Wall.from_trimesh("plate", plate, "steel"))
+    b.add_clump(shapes.sphere(r), "fjf", (0.0, 0.0, r))  # touching, at rest: its first touch sees the floor speed
+    model = b.finalize("cpu")
+    sim = Simulation(model, time_step(model, 0.11), check_interval=100)
+    sim.run(0.3)  # settled
+    sim.max_damping_rate_dt = 0.0
+    sim.run(0.05)
+    measured = sim.max_damping_rate_dt / sim.dt
+
+    m = fjf["density"] * 4.0 / 3.0 * math.pi * r**3
+    fruit, plate_steel = (mats.materials[mats.index(name)] for name in ("fjf", "steel"))
+    e_star, g_star = effective_young(fruit, plate_steel), effective_shear(fruit, plate_steel)
+    delta = (3.0 * m * g / (4.0 * e_star * math.sqrt(r))) ** (2.0 / 3.0)
+    zeta = damping_ratio(pair["restitution"])
+    b1, b2 = restitution_correction(zeta)
+    y = contact_resolution_factor(e_star, r, m, MIN_IMPACT_SPEED, sim.dt)
+    zeta_step = zeta + (b1 + b2 * y) * y
+    c_t = DAMPING_FACTOR * zeta_step * math.sqrt(8.0 * g_star * math.sqrt(r * delta) * m)
+    arm = r - 0.5 * delta  # the contact point from the centre
+    assert measured == pytest.approx(c_t * (1.0 / m + arm**2 / (0.4 * m * r * r)), rel=1e-3)
+
+
+def oblique_bounce(limit, restitution=0.05, fraction=0.22):
+    """A sphere thrown at 1 m/s, 45 deg, onto a steel plate, gravity on, 0.1 s: (final state, largest dt D)."""
+    fjf = {"density": 807.87, "poisson": 0.248, "shear_modulus": 4.65e5}
+    steel = {"density": 7850.0, "poisson": 0.3, "shear_modulus": 7.94e10}
+    pair = {"restitution": restitution, "static_friction": 0.5, "rolling_friction": 0.0}
+    mats = materials_from_config({"fjf": fjf, "steel": steel, "fjf_fjf": pair, "fjf_steel": pair})
+    b = ModelBuilder(mats)
+    plate = trimesh.creation.box(extents=(0.4, 0.4, 0.02))
+    plate.apply_translation((0, 0, -0.01))
+    b.add_wall(Wall.from_trimesh("plate", plate, "steel"))
+    b.add_clump(shapes.sphere(0.01), "fjf", (-0.1, 0.0, 0.0105), velocity=(0.707, 0.0, -0.707))
+    model = b.finalize("cpu")
+    sim = Simulation(model, time_step(model, fraction), damping_rate_limit=limit, check_interval=50)
+    sim.run(0.1)
+    return np.concatenate([sim.body("position"), sim.body("velocity"), sim.body("angular_velocity")]), \
+        sim.max_damping_rate_dt
+
+
+def test_a_lone_contact_of_the_shipped_fruit_on_steel_is_untouched_by_the_limit():
+    """e = 0.35 (material/paper_calibrated's fjf-steel), 0.22 x Rayleigh: one sphere's own dt c_t w stays below
+    L = 1, so the bounce is bit for bit the one without the limit; at e = 0.05 it is 1.6 and the limit acts (an
+    explicit dashpot at dt c/m = 1.6 turns the slip back by 0.6 of itself per step where the exact decay keeps
+    e^-1.6 = 0.2 of it; limited to 1, it stops it)."""
+    limited, rate = oblique_bounce(1.0, restitution=0.35)
+    free, _ = oblique_bounce(1.0e30, restitution=0.35)
+    assert 0.3 < rate < 1.0
+    np.testing.assert_array_equal(limited, free)
+    soft_limited, soft_rate = oblique_bounce(1.0, restitution=0.05)
+    soft_free, _ = oblique_bounce(1.0e30, restitution=0.05)
+    assert soft_rate > 1.2 and not np.array_equal(soft_limited, soft_free)
