@@ -404,3 +404,27 @@ class PlacedFill(Fill):
     def restore(self, state: dict) -> None:
         super().restore(state)
         self._laid_at, self.full = [float(t) for t in state["laid_at"]], bool(state["full"])
+
+
+def jujube_column(builder, n: int, rng: np.random.Generator, sizes: JujubeSizes, side_m: float = 0.3,
+                  spacing_m: float = 0.036, material: str = "fjf", wall_material: str = "steel") -> float:
+    """Add to ``builder`` a box ``side_m`` [m] wide of ``wall_material`` and ``n`` jujube clumps of ``material`` on a
+    square lattice of ``spacing_m`` [m] above its floor, sizes from ``sizes`` and orientations uniform, drawn from
+    ``rng``: the column of clumps that settles into a bed in the time-step studies (docs/physics.md, "Time step").
+    Returns the lattice's height [m] (its layers and two spacings)."""
+    import trimesh
+
+    from .model import Wall
+
+    per = int(side_m / spacing_m)
+    height = spacing_m * (n // (per * per) + 2)
+    box = trimesh.creation.box(extents=(side_m, side_m, height + 0.2))
+    box.apply_translation((0, 0, 0.5 * (height + 0.2)))
+    builder.add_wall(Wall.from_trimesh("box", box, wall_material))
+    lengths, widths = sizes.sample(rng, n)
+    quats = random_quaternions(rng, n)
+    for k in range(n):
+        ix, iy, iz = k % per, (k // per) % per, k // (per * per)
+        c = np.array([(ix + 0.5) * spacing_m - side_m / 2, (iy + 0.5) * spacing_m - side_m / 2, (iz + 0.5) * spacing_m])
+        builder.add_clump(sizes.shape(lengths[k], widths[k]), material, c, orientation=quats[k])
+    return height

@@ -29,7 +29,8 @@ DAMPING_RATE_LIMIT = 1.0
 class Solver:
     """Steps a :class:`Model`'s states with gravity [m/s^2]; ``max_wall_contacts`` per sphere at once;
     ``parallel_contact_damping=False`` drops the parallel-contact share (as codes without it), ``deterministic``
-    makes the force summation order fixed on a GPU too (:mod:`fjfsim.kernels_forces`)."""
+    makes the force summation order fixed on a GPU too (:mod:`fjfsim.kernels_forces`); ``damping_rate_limit`` L
+    caps dt (D_i + D_j) a contact's tangential dashpot sees (:func:`fjfsim.kernels_forces.damping_scale`)."""
 
     def __init__(self, model: Model, gravity=(0.0, 0.0, -9.81), max_wall_contacts: int = 4,
                  parallel_contact_damping: bool = True, deterministic: bool = False,

@@ -16,7 +16,7 @@ import trimesh
 
 from fjfsim import shapes
 from fjfsim.contact import DAMPING_FACTOR, contact_resolution_factor, damping_ratio, restitution_correction
-from fjfsim.factory import JujubeSizes, random_quaternions
+from fjfsim.factory import JujubeSizes, jujube_column
 from fjfsim.materials import effective_shear, effective_young, materials_from_config, paper_calibrated_materials
 from fjfsim.model import ModelBuilder, Wall
 from fjfsim.simulation import Simulation, time_step
@@ -30,19 +30,8 @@ def settled_bed(fraction, limit, n=600, settle=0.8, watch=0.2, seed=0):
     ``watch`` s [rad/s], largest dt D of the run)."""
     rng = np.random.default_rng(seed)
     sizes = JujubeSizes(0.030, 0.002, 0.022, 0.0015, truncate_sd=2.0)  # the scenes' documented assumption
-    side, spacing = 0.3, 0.036
-    per = int(side / spacing)
-    height = spacing * (n // (per * per) + 2)
     b = ModelBuilder(paper_calibrated_materials())
-    box = trimesh.creation.box(extents=(side, side, height + 0.2))
-    box.apply_translation((0, 0, 0.5 * (height + 0.2)))
-    b.add_wall(Wall.from_trimesh("box", box, "steel"))
-    lengths, widths = sizes.sample(rng, n)
-    quats = random_quaternions(rng, n)
-    for k in range(n):
-        ix, iy, iz = k % per, (k // per) % per, k // (per * per)
-        c = np.array([(ix + 0.5) * spacing - side / 2, (iy + 0.5) * spacing - side / 2, (iz + 0.5) * spacing])
-        b.add_clump(sizes.shape(lengths[k], widths[k]), "fjf", c, orientation=quats[k])
+    jujube_column(b, n, rng, sizes)
     model = b.finalize("cpu")
     sim = Simulation(model, time_step(model, fraction, min_radius=sizes.extreme_radii()[0]), damping_rate_limit=limit,
                      check_interval=100)

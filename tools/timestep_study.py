@@ -66,33 +66,21 @@ def restitution_row(fraction: float, e: float) -> dict:
 
 def column_row(args) -> dict:
     fraction, correction, n, settle, watch, seed, limit = args
-    import trimesh
     import warp as wp
 
     wp.config.quiet = True
     from fjfsim.materials import paper_calibrated_materials
-    from fjfsim.model import ModelBuilder, Wall
+    from fjfsim.model import ModelBuilder
     from fjfsim.simulation import Simulation, SimulationBlowUp, time_step
     from fjfsim.solver import Solver
 
-    from fjfsim.factory import JujubeSizes, random_quaternions
+    from fjfsim.factory import JujubeSizes, jujube_column
 
     rng = np.random.default_rng(seed)
     mats = paper_calibrated_materials()
     sizes = JujubeSizes(0.030, 0.002, 0.022, 0.0015, truncate_sd=2.0)  # the scenes' documented assumption
-    side, spacing = 0.3, 0.036
-    per = int(side / spacing)
-    height = spacing * (n // (per * per) + 2)
     b = ModelBuilder(mats)
-    box = trimesh.creation.box(extents=(side, side, height + 0.2))
-    box.apply_translation((0, 0, 0.5 * (height + 0.2)))
-    b.add_wall(Wall.from_trimesh("box", box, "steel"))
-    lengths, widths = sizes.sample(rng, n)
-    quats = random_quaternions(rng, n)
-    for k in range(n):
-        ix, iy, iz = k % per, (k // per) % per, k // (per * per)
-        c = np.array([(ix + 0.5) * spacing - side / 2, (iy + 0.5) * spacing - side / 2, (iz + 0.5) * spacing])
-        b.add_clump(sizes.shape(lengths[k], widths[k]), "fjf", c, orientation=quats[k])
+    height = jujube_column(b, n, rng, sizes)
     model = b.finalize("cpu")
     dt = time_step(model, fraction, min_radius=sizes.extreme_radii()[0])
     sim = Simulation(model, dt, solver=Solver(model, parallel_contact_damping=correction, damping_rate_limit=limit),
