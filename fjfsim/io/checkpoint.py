@@ -171,8 +171,7 @@ def restore_checkpoint(sim, checkpoint: Checkpoint) -> None:
     m.body_material_names[:] = mm["body_material_names"]
     m.shapes[:] = _shapes_of(m, ClumpShape)
     for state in (sim.state_0, sim.state_1):
-        # a checkpoint of an engine before the dashpot limit holds no body_damping_rate: no limit for one step
-        state.restore({k: a[f"state.{k}"] for k in type(state).FIELDS if f"state.{k}" in a})
+        state.restore({k: a[f"state.{k}"] for k in type(state).FIELDS})
     sim.state_1.body_damping_rate.zero_()  # the next step's force launch accumulates into it
     for k in _CONTROL_FIELDS:
         getattr(sim.control, k)[:] = a[f"control.{k}"]
