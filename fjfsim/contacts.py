@@ -263,14 +263,16 @@ class Contacts:
         m = model
         kernel = N.pair_list_kernel(m.contact_law)
         previous = self._lists[self._current]
-        grid = self._grid_for(n)
-        grid.build(state.sphere_position[:n], 2.0 * m.max_radius + skin)
+        nb = m.n_slots
+        grid = self._grid_for(nb)
+        grid.build(state.body_position[:nb], 2.0 * m.max_reach + skin)  # the body centres (N.pair_list_kernel)
         while True:
             built = self._lists[1 - self._current]
             self._required.zero_()
-            wp.launch(kernel, dim=n, device=self.device, inputs=[
-                grid.id, m.max_radius, skin, m.body_active, m.sphere_body, m.sphere_radius, state.sphere_position,
-                self.previous_of, previous, built, self.position_at_build, self.neighbor_capacity, self._required])
+            wp.launch(kernel, dim=nb, device=self.device, inputs=[
+                grid.id, m.max_reach, skin, m.body_active, m.body_sphere_start, m.body_sphere_count, m.body_reach,
+                m.sphere_radius, state.body_position, state.sphere_position, self.previous_of, previous, built,
+                self.position_at_build, self.neighbor_capacity, self._required])
             need = int(self._required.numpy()[0])
             if need == 0:
                 break

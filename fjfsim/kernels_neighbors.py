@@ -1,5 +1,5 @@
 """Warp kernels of the neighbour search and the spatial sort: the half pair lists with their history carried over
-(:func:`pair_list_kernel`), the spheres' wall-triangle candidates, and the Z-order sort of the body slots.
+(:func:`pair_list_kernel`, found body by body through a hash grid of the body centres), the spheres' wall-triangle candidates, and the Z-order sort of the body slots.
 """
 
 import warp as wp
@@ -116,13 +116,16 @@ def pair_list_kernel(law: ContactLaw):
     @wp.kernel(module="unique")
     def build_pair_list(
         grid: wp.uint64,
-        max_radius: float,
+        max_reach: float,
         skin: float,
         # Model
         body_active: wp.array(dtype=int),
-        sphere_body: wp.array(dtype=int),
+        body_sphere_start: wp.array(dtype=int),
+        body_sphere_count: wp.array(dtype=int),
+        body_reach: wp.array(dtype=float),
         sphere_radius: wp.array(dtype=float),
         # State in
+        body_position_in: wp.array(dtype=wp.vec3),
         sphere_position_in: wp.array(dtype=wp.vec3),
         # Contacts in: the previous list (in the slots before the sort) and the map to it
         previous_of: wp.array(dtype=int),
@@ -133,63 +136,83 @@ def pair_list_kernel(law: ContactLaw):
         capacity: int,
         required: wp.array(dtype=int),
     ):
-        """Half list of sphere pairs (j > i, other body) closer than r_i + r_j + skin, each row sorted by j; an entry
-        whose carried-over history is a contact under way is stored as -1 - j (:func:`neighbor_slot`), so the force
-        kernel reads no history for the others. The carry-over finds a pair in the previous rows by binary search."""
-        i = wp.tid()
+        """The rows of body b's spheres in the half list of sphere pairs (j > i, other body) closer than
+        r_i + r_j + skin, each row sorted by j. Found body by body (``grid``: the body centres): a body c > b whose
+        bounding sphere (``body_reach``) comes within ``skin`` of b's may hold such a pair, and only then are its
+        spheres tested (|x_i - x_j| <= r_i + r_j + skin implies |x_b - x_c| <= reach_b + reach_c + skin), so the
+        list is the one a sphere-by-sphere search gives, at a fifth of the candidates for five-sphere clumps. A
+        body's spheres are contiguous and their slots follow the body slots, so c > b is j > i. An entry whose
+        carried-over history is a contact under way is stored as -1 - j (:func:`neighbor_slot`), so the force
+        kernel reads no history for the others. The carry-over finds a pair in the previous rows by binary
+        search."""
+        b = wp.tid()
         index = built.index
-        x = sphere_position_in[i]
-        position_at_build[i] = x
-        built.count[i] = 0
-        b = sphere_body[i]
+        s0 = body_sphere_start[b]
+        s1 = s0 + body_sphere_count[b]
+        for i in range(s0, s1):
+            position_at_build[i] = sphere_position_in[i]
+            built.count[i] = 0
         if body_active[b] == 0:
             return
-        r = sphere_radius[i]
-        n = int(0)
-        query = wp.hash_grid_query(grid, x, r + max_radius + skin)
-        j = int(0)
-        while wp.hash_grid_query_next(query, j):
-            if j <= i:
+        xb = body_position_in[b]
+        reach_b = body_reach[b] + skin
+        query = wp.hash_grid_query(grid, xb, reach_b + max_reach)  # (max_reach: the largest body_reach)
+        c = int(0)
+        while wp.hash_grid_query_next(query, c):
+            if c <= b:
                 continue
-            bj = sphere_body[j]
-            if bj == b or body_active[bj] == 0:
+            if body_active[c] == 0:
                 continue
-            reach = r + sphere_radius[j] + skin
-            d = sphere_position_in[j] - x
-            if wp.dot(d, d) > reach * reach:
+            dc = body_position_in[c] - xb
+            reach = reach_b + body_reach[c]
+            if wp.dot(dc, dc) > reach * reach:
                 continue
-            if n < capacity:
-                # insertion into the sorted row
-                k = n
-                while k > 0:
-                    if index[i, k - 1] < j:
-                        break
-                    index[i, k] = index[i, k - 1]
-                    k -= 1
-                index[i, k] = j
-            n += 1
-        if n > capacity:
-            wp.atomic_max(required, 0, n)
-            n = capacity
-        built.count[i] = n
-        oi = previous_of[i]
-        for k in range(n):
-            j = index[i, k]
-            h = hist_t()
-            oj = previous_of[j]
-            if oi >= 0 and oj >= 0:
-                m = find_in_row(previous.index, oi, previous.count[oi], oj)
-                if m >= 0:
-                    if previous.index[oi, m] < 0:
-                        h = previous.history[oi, m]
-                else:
-                    m = find_in_row(previous.index, oj, previous.count[oj], oi)
+            t0 = body_sphere_start[c]
+            t1 = t0 + body_sphere_count[c]
+            for i in range(s0, s1):
+                x = sphere_position_in[i]
+                r = sphere_radius[i]
+                n = built.count[i]
+                for j in range(t0, t1):
+                    reach_ij = r + sphere_radius[j] + skin
+                    d = sphere_position_in[j] - x
+                    if wp.dot(d, d) > reach_ij * reach_ij:
+                        continue
+                    if n < capacity:
+                        # insertion into the sorted row
+                        k = n
+                        while k > 0:
+                            if index[i, k - 1] < j:
+                                break
+                            index[i, k] = index[i, k - 1]
+                            k -= 1
+                        index[i, k] = j
+                    n += 1
+                built.count[i] = n
+        for i in range(s0, s1):
+            n = built.count[i]
+            if n > capacity:
+                wp.atomic_max(required, 0, n)
+                n = capacity
+                built.count[i] = n
+            oi = previous_of[i]
+            for k in range(n):
+                j = index[i, k]
+                h = hist_t()
+                oj = previous_of[j]
+                if oi >= 0 and oj >= 0:
+                    m = find_in_row(previous.index, oi, previous.count[oi], oj)
                     if m >= 0:
-                        if previous.index[oj, m] < 0:
-                            h = swapped(previous.history[oj, m])
-            built.history[i, k] = h
-            if h[HISTORY_IMPACT_SPEED] != 0.0:
-                index[i, k] = -1 - j
+                        if previous.index[oi, m] < 0:
+                            h = previous.history[oi, m]
+                    else:
+                        m = find_in_row(previous.index, oj, previous.count[oj], oi)
+                        if m >= 0:
+                            if previous.index[oj, m] < 0:
+                                h = swapped(previous.history[oj, m])
+                built.history[i, k] = h
+                if h[HISTORY_IMPACT_SPEED] != 0.0:
+                    index[i, k] = -1 - j
 
     _pair_list_kernels[law] = build_pair_list
     return build_pair_list

@@ -64,7 +64,8 @@ def test_a_heap_continued_from_a_checkpoint_taken_during_the_fill_is_bitwise_the
                                                                                                         fill):
     """Issue 22: the fill could not be resumed (the factory's state -- what it inserted and drew, its random generator,
     when each clump was laid -- was not checkpointed); a run stopped during it now goes on as it would have."""
-    slow = {**TINY_HEAP, "fill": fill, "generation_rate_per_s": 150.0, "place_rate_per_s": 150.0}  # ~0.08 s of filling
+    # ~0.08 s of filling; 20 fruit, so that a flank can be fitted whatever the rounding of the engine
+    slow = {**TINY_HEAP, "n_particles": 20, "fill": fill, "generation_rate_per_s": 250.0, "place_rate_per_s": 250.0}
     out = tmp_path / "straight"
     results = run_scene("repose", slow, default_material(), out, rerun=False, checkpoint_interval_s=0.02)
     assert results["complete"], results["error"]

@@ -175,9 +175,11 @@ def test_a_pair_whose_order_the_sort_flips_keeps_its_history_with_the_sign_of_it
     PairList = contact_records(hist_t)[0]
     previous = new_record(PairList, 2, 1, "cpu", {"index": prev_index, "count": prev_count, "history": prev_history})
     built = new_record(PairList, 2, 4, "cpu", {"index": index, "count": count, "history": history})
+    ones = wp.array([1, 1], dtype=int)  # two bodies of one sphere each: active, one sphere
     wp.launch(pair_list_kernel(law), dim=2, inputs=[
-        grid.id, 0.01, 0.002, wp.array([1, 1], dtype=int), wp.array([0, 1], dtype=int), wp.array([0.01, 0.01], dtype=float),
-        positions, wp.array([1, 0], dtype=int),  # new sphere 0 was slot 1, new 1 was slot 0
+        grid.id, 0.01, 0.002, ones, wp.array([0, 1], dtype=int), ones, wp.array([0.01, 0.01], dtype=float),
+        wp.array([0.01, 0.01], dtype=float), positions, positions,
+        wp.array([1, 0], dtype=int),  # new sphere 0 was slot 1, new 1 was slot 0
         previous, built, wp.zeros(2, dtype=wp.vec3), 4,
         wp.zeros(1, dtype=int)])
     assert count.numpy().tolist() == [1, 0] and index.numpy()[0, 0] == -1 - 1  # still under way

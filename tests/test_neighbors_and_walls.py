@@ -71,6 +71,25 @@ def test_verlet_list_finds_every_touching_pair_between_rebuilds():
     assert sim.contacts.n_builds > 3
 
 
+def test_the_body_by_body_search_lists_every_sphere_pair_within_the_skin_each_row_sorted():
+    """The half list is found body by body (bounding spheres within the skin, then their sphere pairs); at a build
+    it must hold exactly the pairs a brute-force search over all sphere pairs gives: j > i, other bodies, closer
+    than r_i + r_j + skin (clumps of five spheres and single spheres of other sizes, i.e. different reaches)."""
+    sim = random_pile()
+    sim.step(1500)
+    for _ in range(3):
+        sim.step(53)
+        c, m, state = sim.contacts, sim.model, sim.state
+        c.rebuild(m, state)  # the list of these positions
+        x, r, body = sphere_slots(sim)
+        d = np.linalg.norm(x[:, None] - x[None], axis=-1)
+        i, j = np.nonzero(np.triu(d < r[:, None] + r[None] + c.skin, 1) & (body[:, None] != body[None]))
+        idx, cnt = c.neighbors()
+        listed = [(a, int(b)) for a in range(len(r)) for b in idx[a, : cnt[a]]]
+        assert set(listed) == set(zip(i.tolist(), j.tolist())) and len(listed) == len(i)
+        assert all(np.all(np.diff(idx[a, : cnt[a]]) > 0) for a in range(len(r)))  # rows sorted (binary search)
+
+
 def test_neighbor_lists_grow_when_full_and_keep_results():
     small, large = random_pile(neighbor_capacity=2), random_pile(neighbor_capacity=32)
     small.step(200)

@@ -9,8 +9,8 @@ must undo. Each case is settled for ``--settle`` simulated seconds, then timed o
 ``--steps`` steps after compilation (process CPU time and wall time). ``fill`` times the pour
 of ``heap`` itself (the factory inserting and the fruit falling: the flowing phase), from the
 first insertion until ``--steps`` steps after the last. ``repose`` runs the repose scene
-shortened to a small real heap (``--fruit`` fruit, default 400, in a 0.16 m cylinder) and times
-it phase by phase (fill, settle, lift, final settle); it needs ``--profile``.
+shortened to a small real heap (``--fruit`` fruit, default 400, in a 0.16 m cylinder; ``--fruit 0``: the default
+heap itself) and times it phase by phase (fill, settle, lift, final settle); it needs ``--profile``.
 
 ``--profile`` adds a breakdown of the wall time: the force and integration launches, the list
 rebuilds (sort, pair lists, wall candidates), the host side of ``collide`` (the rebuild test),
@@ -254,8 +254,9 @@ def pour(sim, steps_after: int = 0) -> None:
     sim.step(steps_after)
 
 
-def run_repose(n_fruit: int, seed: int, device: str, prof) -> dict:
-    """The repose scene at a small real heap's size (docs/benchmarks.md), timed phase by phase."""
+def run_repose(n_fruit: int, seed: int, device: str, prof, default_scene: bool = False) -> dict:
+    """The repose scene at a small real heap's size (docs/benchmarks.md), or with ``default_scene`` the scene's
+    every default (2000 fruit, configs/scene/repose.yaml), timed phase by phase."""
     import warp as wp
 
     wp.config.quiet = True
@@ -264,13 +265,15 @@ def run_repose(n_fruit: int, seed: int, device: str, prof) -> dict:
 
     params = {"n_particles": n_fruit, "cylinder_inner_diameter_m": 0.16, "cylinder_height_m": 0.6,
               "disc_diameter_m": 0.3}
+    if default_scene:
+        params = {}
     t0, c0 = time.perf_counter(), time.process_time()
     with tempfile.TemporaryDirectory() as out:
         results = run_scene("repose", params, shipped_config("material/paper_calibrated"), Path(out) / "run",
                             seed=seed, device=device, rerun=False, final_state=False)
     wall, cpu = time.perf_counter() - t0, time.process_time() - c0
     sim = prof.sim
-    return {"case": "repose", "n_spheres": sim.model.n_live_spheres, "n_bodies": n_fruit, "steps": sim.steps,
+    return {"case": "repose", "n_spheres": sim.model.n_live_spheres, "n_bodies": sim.model.n_live, "steps": sim.steps,
             "wall_s": wall, "cpu_s": cpu, "sphere_steps_per_s": sim.sphere_steps / wall,
             "sphere_steps_per_cpu_s": sim.sphere_steps / cpu, "rebuilds": sim.contacts.n_builds,
             "angle_deg": results.get("angle_of_repose_deg"),
@@ -287,7 +290,7 @@ def run_case(case: str, steps: int, settle: float, seed: int, device: str, profi
     if case == "repose":
         if prof is None:
             raise SystemExit("the repose case needs --profile")
-        row = run_repose(n_fruit, seed, device, prof)
+        row = run_repose(n_fruit, seed, device, prof, default_scene=n_fruit == 0)
         prof.flush("end")
         row["profile"] = prof.table()
         return row
@@ -368,7 +371,7 @@ def main(argv=None):
     ap.add_argument("--parallel", type=int, default=1, help="run this many identical processes at once")
     ap.add_argument("--json", action="store_true")
     ap.add_argument("--profile", action="store_true", help="print where the wall time goes (per phase for repose)")
-    ap.add_argument("--fruit", type=int, default=400, help="fruit in the repose case")
+    ap.add_argument("--fruit", type=int, default=400, help="fruit in the repose case (0: the scene's every default: 2000 fruit in its own cylinder)")
     ap.add_argument("--bodies", type=int, default=None, help="bodies in the other cases (default: each case's own)")
     ap.add_argument("--rayleigh-fraction", type=float, default=None,
                     help="the time step of the engine cases (not repose) as a fraction of the Rayleigh step "

@@ -255,8 +255,8 @@ def seeds_needed(tolerance: float, confidence: float, noise_sd: float, maximum: 
 # -- what can be shown, before any simulation ------------------------------------------------------
 
 SEED_SD_ESTIMATES = {
-    ("repose", "angle_of_repose_deg"): (2.2, "the default 2000-fruit heap: 10 seeds at one point, 29.52 +/- 2.68 deg, "
-                                             "fitted 2.21 deg (docs/calibration_full, 2026-12-16)"),
+    ("repose", "angle_of_repose_deg"): (1.8, "the default 2000-fruit heap at fjfsim 0.3's default step: 10 seeds, "
+                                             "1.79 deg (docs/measurement.md, 2026-12-24; round two's engine: 2.2)"),
 }
 """Seed-to-seed SDs measured on a scene's default configuration [observable units], with where they come from:
 the pre-flight's estimate when ``calibration.seed_sd`` is not given."""
