@@ -94,6 +94,7 @@ class Contacts:
         self._current = 0
         self.wall_candidate = wp.zeros((ns, self.wall_candidate_capacity), dtype=int, device=d)
         self.wall_candidate_count = wp.zeros(ns, dtype=int, device=d)
+        self.wall_gap = wp.full(ns, 1.0e30, dtype=float, device=d)  # [m] (N.build_wall_candidates)
         self.wall_slots = N.new_record(self.WallSlots, ns, mw, d)
         self._sort_map = wp.array(np.arange(ns, dtype=np.int32), dtype=int, device=d)  # written by each sort
         self.previous_of = self._identity  # the slot each sphere had at the previous build
@@ -135,7 +136,7 @@ class Contacts:
         index = self.pair_index.numpy()
         return np.where(index < 0, -1 - index, index), self.pair_count.numpy()
 
-    SNAPSHOT_FIELDS = ("wall_candidate", "wall_candidate_count", "position_at_build", "moved")
+    SNAPSHOT_FIELDS = ("wall_candidate", "wall_candidate_count", "wall_gap", "position_at_build", "moved")
     SNAPSHOT_SCALARS = ("neighbor_capacity", "wall_candidate_capacity", "_skin_scale", "steps_since_build",
                         "n_builds", "wall_sweep", "_built_version", "needs_build", "builds_since_sort")
 
@@ -288,8 +289,10 @@ class Contacts:
             self._required.zero_()
             wp.launch(N.build_wall_candidates, dim=n, device=self.device, inputs=[
                 skin, len(m.walls), m.body_active, m.sphere_body, m.sphere_radius, m.wall_mesh, m.wall_first_triangle,
+                m.triangle_v0, m.triangle_v1, m.triangle_v2,
                 state.sphere_position, state.wall_position, state.wall_orientation,
-                self.wall_candidate, self.wall_candidate_count, self.wall_candidate_capacity, self._required])
+                self.wall_candidate, self.wall_candidate_count, self.wall_gap, self.wall_candidate_capacity,
+                self._required])
             need = int(self._required.numpy()[0])
             if need == 0:
                 break

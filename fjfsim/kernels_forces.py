@@ -35,9 +35,10 @@ from .kernels_integration import (  # noqa: E402
     MOVED_LOW,
     MOVED_MAX_SQ,
     MOVED_SPEED,
+    MOVED_WALL_SWEEP,
     StepParameters,
 )
-from .kernels_neighbors import contact_records, neighbor_slot  # noqa: E402
+from .kernels_neighbors import closest_point_on_triangle, contact_records, neighbor_slot  # noqa: E402
 
 GROUP_CAPACITY = 32
 """Touching contacts per body remembered for the parallel-contact share; beyond it a contact counts as alone."""
@@ -45,41 +46,12 @@ GROUP_CAPACITY = 32
 OVERLAP_REPORTED = wp.constant(0.05)
 """Overlaps above this fraction of the smaller radius are recorded in the diagnostics (blow-up check)."""
 
+WALL_GAP_TOLERANCE = wp.constant(1.0e-6)
+"""[m] a sphere's wall candidates are skipped only when its bound on the gap exceeds the reach by this much (the
+gap at the build comes from another float32 computation of the distance than the step's)."""
+
 CONTACT_MARGIN_FACTOR = wp.constant(1.1)
 """Pairs closer than this x dt x (largest point speed) are evaluated (a contact may start inside the step)."""
-
-
-@wp.func
-def closest_point_on_triangle(p: wp.vec3, a: wp.vec3, b: wp.vec3, c: wp.vec3):
-    """Closest point of triangle abc to p, and 1 if it lies inside the face, 0 on an edge or vertex (Ericson 5.1.5)."""
-    ab = b - a
-    ac = c - a
-    ap = p - a
-    d1 = wp.dot(ab, ap)
-    d2 = wp.dot(ac, ap)
-    if d1 <= 0.0 and d2 <= 0.0:
-        return a, 0
-    bp = p - b
-    d3 = wp.dot(ab, bp)
-    d4 = wp.dot(ac, bp)
-    if d3 >= 0.0 and d4 <= d3:
-        return b, 0
-    vc = d1 * d4 - d3 * d2
-    if vc <= 0.0 and d1 >= 0.0 and d3 <= 0.0:
-        return a + ab * (d1 / (d1 - d3)), 0
-    cp = p - c
-    d5 = wp.dot(ab, cp)
-    d6 = wp.dot(ac, cp)
-    if d6 >= 0.0 and d5 <= d6:
-        return c, 0
-    vb = d5 * d2 - d1 * d6
-    if vb <= 0.0 and d2 >= 0.0 and d6 <= 0.0:
-        return a + ac * (d2 / (d2 - d6)), 0
-    va = d3 * d6 - d5 * d4
-    if va <= 0.0 and (d4 - d3) >= 0.0 and (d5 - d6) >= 0.0:
-        return b + (c - b) * ((d4 - d3) / ((d4 - d3) + (d5 - d6))), 0
-    denom = 1.0 / (va + vb + vc)
-    return a + ab * (vb * denom) + ac * (vc * denom), 1
 
 
 @wp.func
@@ -300,6 +272,8 @@ def force_kernel(law: ContactLaw, parallel: bool, deterministic: bool = False):
         pair_list: PairList,
         wall_candidate: wp.array2d(dtype=int),
         wall_candidate_count: wp.array(dtype=int),
+        wall_gap: wp.array(dtype=float),
+        position_at_build: wp.array(dtype=wp.vec3),
         wall_slots: WallSlots,
         moved: wp.array(dtype=float),
         # Scratch
@@ -430,7 +404,14 @@ def force_kernel(law: ContactLaw, parallel: bool, deterministic: bool = False):
             xl = wp.vec3(0.0)
             q = wp.quat_identity()
             reach = r + margin + CONTACT_MARGIN_FACTOR * dt * params.wall_speed
-            for c in range(wall_candidate_count[s]):
+            n_candidates = int(wall_candidate_count[s])
+            if n_candidates > 0:  # none is within reach while the gap at the build, less the sphere's and the walls'
+                # displacements since, exceeds it (most spheres with candidates touch no wall)
+                free = wall_gap[s] - moved[MOVED_WALL_SWEEP] - (reach - r) - WALL_GAP_TOLERANCE
+                moved_since = x - position_at_build[s]
+                if free > 0.0 and free * free > wp.dot(moved_since, moved_since):
+                    n_candidates = 0
+            for c in range(n_candidates):
                 t = wall_candidate[s, c]
                 w = triangle_wall[t]
                 if w != w_frame:

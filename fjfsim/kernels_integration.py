@@ -25,7 +25,8 @@ MOVED_MAX_SQ = wp.constant(0)  # largest |x_s - x_s,build|^2 of a sphere [m^2]
 MOVED_LOW = wp.constant(1)  # slots 1-3: smallest x, y, z component of a sphere's displacement [m]
 MOVED_HIGH = wp.constant(4)  # slots 4-6: largest x, y, z component [m]
 MOVED_SPEED = wp.constant(7)  # largest body point speed [m/s]
-N_MOVED = 8
+MOVED_WALL_SWEEP = wp.constant(8)  # the most any wall point has moved since the build, sum of wall_speed dt [m]
+N_MOVED = 9
 
 
 @wp.struct
@@ -110,11 +111,14 @@ def integrate_bodies(
     q_new = exp(omega_half dt) q (spheres, with isotropic inertia, take omega = L / I). The rolling
     resistance T acts along -omega_hat and may stop, but never reverse, the spin along omega_hat.
     Then the spheres' world centres x_s = x + R(q) offset_s, and the statistics of their
-    displacement at these centres since the last neighbour-list build (:data:`MOVED_MAX_SQ` ...). The first ``params.n_walls``
+    displacement at these centres since the last neighbour-list build (:data:`MOVED_MAX_SQ` ...), and the walls'
+    sweep since it (:data:`MOVED_WALL_SWEEP`). The first ``params.n_walls``
     threads also move the walls (prescribed: x_w += v_w dt; q_w <- exp(omega_w dt) q_w), so a step is two launches.
     """
     b = wp.tid()
     dt = params.dt
+    if b == 0:
+        moved[MOVED_WALL_SWEEP] = moved[MOVED_WALL_SWEEP] + params.wall_speed * dt
     if b < params.n_walls:
         wall_position_out[b] = wall_position_in[b] + dt * wall_velocity[b]
         wall_orientation_out[b] = wp.normalize(rotation_quat(wall_angular_velocity[b], dt) * wall_orientation_in[b])

@@ -218,6 +218,39 @@ def pair_list_kernel(law: ContactLaw):
     return build_pair_list
 
 
+@wp.func
+def closest_point_on_triangle(p: wp.vec3, a: wp.vec3, b: wp.vec3, c: wp.vec3):
+    """Closest point of triangle abc to p, and 1 if it lies inside the face, 0 on an edge or vertex (Ericson 5.1.5)."""
+    ab = b - a
+    ac = c - a
+    ap = p - a
+    d1 = wp.dot(ab, ap)
+    d2 = wp.dot(ac, ap)
+    if d1 <= 0.0 and d2 <= 0.0:
+        return a, 0
+    bp = p - b
+    d3 = wp.dot(ab, bp)
+    d4 = wp.dot(ac, bp)
+    if d3 >= 0.0 and d4 <= d3:
+        return b, 0
+    vc = d1 * d4 - d3 * d2
+    if vc <= 0.0 and d1 >= 0.0 and d3 <= 0.0:
+        return a + ab * (d1 / (d1 - d3)), 0
+    cp = p - c
+    d5 = wp.dot(ab, cp)
+    d6 = wp.dot(ac, cp)
+    if d6 >= 0.0 and d5 <= d6:
+        return c, 0
+    vb = d5 * d2 - d1 * d6
+    if vb <= 0.0 and d2 >= 0.0 and d6 <= 0.0:
+        return a + ac * (d2 / (d2 - d6)), 0
+    va = d3 * d6 - d5 * d4
+    if va <= 0.0 and (d4 - d3) >= 0.0 and (d5 - d6) >= 0.0:
+        return b + (c - b) * ((d4 - d3) / ((d4 - d3) + (d5 - d6))), 0
+    denom = 1.0 / (va + vb + vc)
+    return a + ab * (vb * denom) + ac * (vc * denom), 1
+
+
 @wp.kernel
 def build_wall_candidates(
     skin: float,
@@ -228,6 +261,9 @@ def build_wall_candidates(
     sphere_radius: wp.array(dtype=float),
     wall_mesh: wp.array(dtype=wp.uint64),
     wall_first_triangle: wp.array(dtype=int),
+    triangle_v0: wp.array(dtype=wp.vec3),
+    triangle_v1: wp.array(dtype=wp.vec3),
+    triangle_v2: wp.array(dtype=wp.vec3),
     # State in
     sphere_position_in: wp.array(dtype=wp.vec3),
     wall_position_in: wp.array(dtype=wp.vec3),
@@ -235,24 +271,35 @@ def build_wall_candidates(
     # Contacts out
     candidate: wp.array2d(dtype=int),
     candidate_count: wp.array(dtype=int),
+    wall_gap: wp.array(dtype=float),
     capacity: int,
     required: wp.array(dtype=int),
 ):
-    """Triangles whose bounding box comes within r + skin of each sphere (BVH query in each wall's frame)."""
+    """Triangles whose bounding box comes within r + skin of each sphere (BVH query in each wall's frame), and the
+    sphere's gap to them: min over the candidates of (distance to the triangle - r) [m] (1e30: none; the same
+    closest point as the force kernel's). Until the next build no candidate is nearer than gap - |x - x_build| - the
+    walls' sweep (the force kernel skips the sphere's candidates while that exceeds its contact reach)."""
     s = wp.tid()
     candidate_count[s] = 0
+    wall_gap[s] = 1.0e30
     if body_active[sphere_body[s]] == 0:
         return
-    reach = sphere_radius[s] + skin
+    r = sphere_radius[s]
+    reach = r + skin
     n = int(0)
+    gap = float(1.0e30)
     for w in range(n_walls):
         xl = wp.quat_rotate_inv(wall_orientation_in[w], sphere_position_in[s] - wall_position_in[w])
         query = wp.mesh_query_aabb(wall_mesh[w], xl - wp.vec3(reach), xl + wp.vec3(reach))
         face = int(0)
         while wp.mesh_query_aabb_next(query, face):
+            t = wall_first_triangle[w] + face
             if n < capacity:
-                candidate[s, n] = wall_first_triangle[w] + face
+                candidate[s, n] = t
             n += 1
+            cp, on_face = closest_point_on_triangle(xl, triangle_v0[t], triangle_v1[t], triangle_v2[t])
+            gap = wp.min(gap, wp.length(xl - cp) - r)
+    wall_gap[s] = gap
     if n > capacity:
         wp.atomic_max(required, 0, n)
         n = capacity

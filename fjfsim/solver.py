@@ -98,7 +98,8 @@ class Solver:
             si.body_angular_velocity_change, si.sphere_position, si.wall_position, si.wall_orientation,
             si.max_point_speed, si.body_damping_rate,
             control.wall_velocity, control.wall_angular_velocity,
-            c.pair_list, c.wall_candidate, c.wall_candidate_count, c.wall_slots, c.moved,
+            c.pair_list, c.wall_candidate, c.wall_candidate_count, c.wall_gap, c.position_at_build, c.wall_slots,
+            c.moved,
             self.hit_wall, self.hit_normal, self.hit_overlap, self.hit_history, self.hit_count, self.groups,
             self.body_force, self.body_torque, self.body_resistance, so.max_point_speed, so.body_damping_rate,
             self.diagnostics])
@@ -125,7 +126,7 @@ class Solver:
             state_out.assign(state_in)
             return
         key = (id(state_in), id(state_out), id(control), id(contacts.pair_list), id(contacts.wall_slots),
-               id(contacts.wall_candidate), id(contacts.moved), m.multisphere, control.version, float(dt))
+               id(contacts.wall_candidate), id(contacts.wall_gap), id(contacts.moved), m.multisphere, control.version, float(dt))
         entry = self._launches.get(key)
         if entry is None:
             if len(self._launches) > 16:

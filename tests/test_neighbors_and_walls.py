@@ -225,3 +225,47 @@ def test_spheres_falling_together_onto_a_floor_land_on_it():
     z = sim.body("position")[:, 2]
     assert np.all((z > 0.95 * r) & (z < r)), z
     assert sim.contacts.n_builds > 1
+
+
+def wall_scene_without_gap_skip(sim):
+    """``sim`` with its wall gaps forced to -inf at every build: every candidate triangle is tested at every step."""
+    contacts = sim.contacts
+    build = contacts._build_wall_candidates
+
+    def build_and_forget(*args, **kwargs):
+        build(*args, **kwargs)
+        contacts.wall_gap.fill_(-1.0e30)
+
+    contacts._build_wall_candidates = build_and_forget
+    return sim
+
+
+@pytest.mark.parametrize("moving", ["spheres", "wall"])
+def test_skipping_far_wall_candidates_by_the_gap_at_the_build_changes_no_contact(moving):
+    """The force kernel skips a sphere's wall candidates while its gap at the last build, less its own displacement
+    and the walls' sweep since, exceeds its reach. That must be exact: spheres thrown at a wall between rebuilds
+    (their displacement counts) and a plate rising into resting clumps (the sweep counts) move bit for bit as with
+    every candidate tested."""
+    def scene():
+        b = ModelBuilder(paper_calibrated_materials())
+        b.add_wall(Wall.from_trimesh("plate", two_triangle_floor(), "steel"))
+        rng = np.random.default_rng(3)
+        for k in range(12):
+            c = (rng.uniform(-0.06, 0.06), rng.uniform(-0.06, 0.06), 0.012 + 0.03 * (k % 3))
+            v = (0.0, 0.0, -2.5) if moving == "spheres" else (0.0, 0.0, 0.0)
+            b.add_clump(shapes.jujube(0.028, 0.02), "fjf", c, velocity=v, orientation=rng.normal(size=4))
+        model = b.finalize("cpu")
+        gravity = (0.0, 0.0, 0.0) if moving == "spheres" else (0.0, 0.0, -9.81)
+        sim = Simulation(model, time_step(model, 0.22), gravity=gravity)
+        if moving == "wall":
+            sim.set_wall_motion("plate", velocity=(0, 0, 0.4))
+        return sim
+
+    with_skip, without = scene(), wall_scene_without_gap_skip(scene())
+    for sim in (with_skip, without):
+        sim.run(0.12)
+    assert with_skip.contacts.n_builds == without.contacts.n_builds > 3
+    touched = np.abs(with_skip.body("velocity")[:, 2]).max()
+    assert touched > 0.3  # the wall was hit (or carried them)
+    for name in ("position", "velocity", "angular_velocity"):
+        np.testing.assert_array_equal(with_skip.body(name), without.body(name), err_msg=name)
