@@ -51,8 +51,10 @@ class Contacts:
 
     Per sphere slot: ``pair_list`` and ``wall_slots``, the per-contact records
     (:func:`fjfsim.kernels_neighbors.contact_records` lists their fields); ``wall_candidate`` (triangle indices,
-    shape (sphere_capacity, capacity)) and ``wall_candidate_count``. ``position_at_build`` [m] and ``moved``: the spheres'
-    displacement statistics since the build (:data:`fjfsim.kernels_integration.MOVED_MAX_SQ` ..., written by the integrator).
+    shape (sphere_capacity, capacity)), ``wall_candidate_count`` and ``wall_gap`` (the sphere's gap to its candidates at
+    the build [m]: the force kernel skips them while it stays beyond reach). ``position_at_build`` [m] and ``moved``:
+    the spheres' displacement statistics since the build and the walls' sweep
+    (:data:`fjfsim.kernels_integration.MOVED_MAX_SQ` ..., written by the integrator).
     """
 
     def __init__(self, model: Model, skin: float | None = None, neighbor_capacity: int = 16,

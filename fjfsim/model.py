@@ -162,6 +162,8 @@ class Model:
     body frame [kg m^2], ``body_material``, ``body_sphere_start``, ``body_sphere_count``, ``body_active``
     (1 simulated, 0 removed or empty), ``body_id``. Per sphere slot, shape (sphere_capacity,):
     ``sphere_body`` (its body's slot), ``sphere_offset`` centre in the body frame [m], ``sphere_radius`` [m].
+    Host: ``max_radius`` and ``max_reach`` (largest sphere radius and ``body_reach`` of a body added [m]; the
+    neighbour search's grid cells).
     """
 
     def __init__(self, materials: MaterialTable, walls: list[Wall], body_capacity: int, sphere_capacity: int, device):
