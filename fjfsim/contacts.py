@@ -246,7 +246,7 @@ class Contacts:
         n = model.n_sphere_slots
         skin = self.skin
         if n > 0:
-            self._build_pairs(model, state, n, skin)
+            self._build_pairs(model, state, skin)
             if model.walls:
                 self._build_wall_candidates(model, state, n, WALL_SKIN_FACTOR * skin)
         self.moved.assign(self._moved_at_build)
@@ -262,7 +262,7 @@ class Contacts:
             self._grid_dim = dim
         return self._grid
 
-    def _build_pairs(self, model: Model, state: State, n: int, skin: float) -> None:
+    def _build_pairs(self, model: Model, state: State, skin: float) -> None:
         m = model
         kernel = N.pair_list_kernel(m.contact_law)
         previous = self._lists[self._current]

@@ -47,8 +47,8 @@ OVERLAP_REPORTED = wp.constant(0.05)
 """Overlaps above this fraction of the smaller radius are recorded in the diagnostics (blow-up check)."""
 
 WALL_GAP_TOLERANCE = wp.constant(1.0e-6)
-"""[m] a sphere's wall candidates are skipped only when its bound on the gap exceeds the reach by this much (the
-gap at the build comes from another float32 computation of the distance than the step's)."""
+"""[m] a sphere's wall candidates are skipped only when its bound on the gap exceeds the reach by this much (the gap
+at the build and the step's distance are float32 closest points in the wall's frame at two different poses)."""
 
 CONTACT_MARGIN_FACTOR = wp.constant(1.1)
 """Pairs closer than this x dt x (largest point speed) are evaluated (a contact may start inside the step)."""
