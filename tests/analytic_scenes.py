@@ -64,3 +64,30 @@ def groove(scene, p, material, output_dir, *, seed, rayleigh_fraction, solver, d
     rate = 0.2 + 4.0 * max(math.sin(th) - 0.5 * mu * math.cos(th), 0.0)
     noise = np.random.default_rng([seed, int(p["incline_deg"])]).normal(0.0, 0.04)
     return {"complete": True, "mass_flow_rate_kg_s": rate * (1.0 + noise)}
+
+
+def sized(scene, p, material, output_dir, *, seed, rayleigh_fraction, solver, device):
+    """A groove and a heap whose responses depend on the batch's size the way a cheap twin's may: the groove's
+    flow rate A(n) (sin th - 0.5 mu_s r cos th) + 0.1 n / 300 kg/s with A(100) = 4 and A(300) = 6 (at 300 fruit
+    1.5 times as sensitive to the friction as at 100), 4 % seed scatter; the heap's angle 20 + 12 mu_ff
+    (1 + n / 2000) deg with 2 deg x sqrt(200 / n) scatter. ``sized.calls`` records (scene, n, kinetic ratio)."""
+    import numpy as np
+
+    n = float(p["n_particles"])
+    ratio = material.get("extensions", {}).get("kinetic_friction", {}).get("kinetic_ratio", 1.0)
+    sized.calls.append((scene, n, ratio))
+    if scene == "groove":
+        th = math.radians(p["incline_deg"])
+        mu = material["fjf_steel"]["static_friction"] * ratio
+        a = 4.0 + 2.0 * (n - 100.0) / 200.0
+        rate = 0.1 * n / 300.0 + a * max(math.sin(th) - 0.5 * mu * math.cos(th), 0.0)
+        noise = np.random.default_rng([seed, int(p["incline_deg"]), int(n)]).normal(0.0, 0.04)
+        return {"complete": True, "mass_flow_rate_kg_s": rate * (1.0 + noise)}
+    if scene == "repose":
+        angle = 20.0 + 12.0 * material["fjf_fjf"]["static_friction"] * (1.0 + n / 2000.0)
+        noise = np.random.default_rng([seed, int(n)]).normal(0.0, 2.0 * math.sqrt(200.0 / n))
+        return {"complete": True, "angle_of_repose_deg": float(angle + noise), "heap_height_m": 0.1}
+    raise KeyError(f"no sized stand-in for scene {scene!r}")
+
+
+sized.calls = []

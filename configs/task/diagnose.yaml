@@ -29,6 +29,13 @@ diagnosis:
   max_particles: null       # largest n_particles a data row may ask (null: twice the scene's default size)
   min_conditions: 3         # fewer: residuals and goodness of fit only (no cross-validation, no cause)
   search_budget_s: null     # seconds for the searches after the selection (null: 10 % of the time so far, >= 5 s)
+  fidelity:                 # cheap twins: a row asking >= 2x a twin's fruit runs the candidates on it, corrected
+    groove:                 # by runs at the data's size (fjfsim/diagnosis/fidelity.py); {}: every row at its size
+      n_particles: 100
+      chute_length_m: 0.6
+      reservoir_length_m: 0.2
+    repose:
+      n_particles: 200
   separation:               # the measurement that would tell indistinguishable causes apart
     scenes: null            # scenes searched (null: every registered scene with declared conditions)
     points: 5               # values of each condition variable across its range (Scene.conditions)

@@ -22,6 +22,7 @@ import numpy as np
 from . import statistics as st
 from .candidates import Candidate
 from .design import ProfileDesign
+from .fidelity import SizeCorrection
 from .fitting import Fitting, model_key
 from .inference import FitInference
 from .surrogate import JointPoint, ModelSurrogate, Profile
@@ -29,7 +30,7 @@ from .surrogate import JointPoint, ModelSurrogate, Profile
 _MEMO: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
 
 
-class Problem(ProfileDesign, Fitting, FitInference):
+class Problem(ProfileDesign, Fitting, FitInference, SizeCorrection):
     """The measured conditions, the base model's runs and every simulation a diagnosis makes."""
 
     def __init__(self, rows, params, runner, settings, log=print):
@@ -59,9 +60,10 @@ class Problem(ProfileDesign, Fitting, FitInference):
         self.noise_frozen = False
         self.deadline: float | None = None
         """time.perf_counter() after which a fit simulates nothing more (the searches after the selection)."""
+        self._init_size_correction(getattr(settings, "fidelity", None) or {})
         groups: dict = {}
         self.run_group = np.array([groups.setdefault((r.scene, json.dumps(p, sort_keys=True, default=str)), len(groups))
-                                   for r, p in zip(self.rows, self.params)], int)
+                                   for r, p in zip(self.rows, self.sim_params)], int)
         """Conditions with one group id are observables of the same simulations (a heap's angle and height)."""
         """Once True (:meth:`freeze_noise`), new replicate sets no longer change the noise estimate."""
 
@@ -99,7 +101,7 @@ class Problem(ProfileDesign, Fitting, FitInference):
         return self.measured_variance + np.asarray(sim_variances, float)
 
     def dof(self, sim_variances) -> np.ndarray:
-        return st.welch_dof(self.sd, self.n, sim_variances, self.sim_dof)
+        return st.welch_dof_variances(self.measured_variance, self.measured_dof, sim_variances, self.sim_dof)
 
     def chi2_terms(self, means, sim_variances) -> np.ndarray:
         residual = self.y - np.asarray(means, float)
@@ -128,13 +130,13 @@ class Problem(ProfileDesign, Fitting, FitInference):
         for i, r in enumerate(self.rows):
             if r.scene in deterministic:
                 continue
-            run = self.note(self.runner.responses(None, None, r.scene, self.params[i], r.observable, 2))["responses"][0]
+            run = self.note(self.runner.responses(None, None, r.scene, self.sim_params[i], r.observable, 2))["responses"][0]
             ok = run[np.isfinite(run)]
             deterministic[r.scene] = bool(ok.size == 2 and ok[0] == ok[1])
         for i, r in enumerate(self.rows):
             self.stochastic[i] = not deterministic[r.scene]
             self.replicates[i] = self.s.replicates if self.stochastic[i] else 1
-        runs = self._map(lambda i: self.note(self.runner.responses(None, None, self.rows[i].scene, self.params[i],
+        runs = self._map(lambda i: self.note(self.runner.responses(None, None, self.rows[i].scene, self.sim_params[i],
                                                                    self.rows[i].observable, int(self.replicates[i]))),
                          range(self.N))
         responses = np.full((1, self.N, int(self.replicates.max())), np.nan)
@@ -143,17 +145,19 @@ class Problem(ProfileDesign, Fitting, FitInference):
         means, variances = self._summarise(responses, np.arange(self.N), {i: _run_keys(run) for i, run in enumerate(runs)})
         self.base_means, self.base_variances = means[0], variances[0]
         self.base_runs = runs
+        self.run_base_at_size()
         return runs
 
     def restrict(self, valid: Sequence[int]) -> None:
         """Keep only conditions ``valid`` (those whose base runs did not all fail)."""
         idx = np.asarray(valid, int)
         for name in ("y", "sd", "n", "measured_variance", "stochastic", "replicates", "_ss", "_df", "base_means",
-                     "base_variances", "run_group"):
+                     "base_variances", "run_group", "twinned", "y_data", "data_variance", "data_dof", "measured_dof",
+                     "slope", "size_means", "_size_ss", "_size_df"):
             setattr(self, name, getattr(self, name)[idx])
-        self.rows = [self.rows[i] for i in idx]
-        self.params = [self.params[i] for i in idx]
-        self.base_runs = [self.base_runs[i] for i in idx]
+        for name in ("rows", "params", "sim_params", "base_runs", "size_runs"):
+            setattr(self, name, [getattr(self, name)[i] for i in idx])
+        self._size_pooled = {(int(np.flatnonzero(idx == i)[0]), k) for i, k in self._size_pooled if i in idx}
         self._deterministic = None
         self.N = len(idx)
 
@@ -180,10 +184,10 @@ class Problem(ProfileDesign, Fitting, FitInference):
         """The runner's responses of condition i, remembered per runner (a later diagnosis of the same
         conditions asks the same points again; the result store would answer too, more slowly)."""
         memo = _MEMO.setdefault(self.runner, {})
-        key = (model_key(model), values.round(12).tobytes(), self.rows[i].scene, json.dumps(self.params[i], sort_keys=True,
-               default=str), self.rows[i].observable, int(self.replicates[i]))
+        key = (model_key(model), values.round(12).tobytes(), self.rows[i].scene, json.dumps(self.sim_params[i],
+               sort_keys=True, default=str), self.rows[i].observable, int(self.replicates[i]))
         if key not in memo:
-            memo[key] = self.runner.responses(model, values, self.rows[i].scene, self.params[i],
+            memo[key] = self.runner.responses(model, values, self.rows[i].scene, self.sim_params[i],
                                               self.rows[i].observable, int(self.replicates[i]))
         return self.note(memo[key])
 

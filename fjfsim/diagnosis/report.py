@@ -73,6 +73,8 @@ def markdown(r: dict, plots: list[str] = ()) -> str:
         f = r["goodness_of_fit_final"]
         lines += [f"With the causes fitted: chi^2 = {f['chi2']:.3g} on {f['dof']} dof, p = {f['p']:.3g}."]
     lines += [""]
+    if r.get("at_data_size"):
+        lines += ["### Cheap twins and the check at the data's size", "", _at_size_table(r["at_data_size"]), ""]
     if r["failed_conditions"]:
         lines += [f"Conditions left out because every base-model run failed: {', '.join(r['failed_conditions'])}.", ""]
     lines += ["### Systematic patterns", "", _patterns_table(r), ""]
@@ -204,6 +206,22 @@ def _conditions_table(r: dict) -> str:
             row += [c.get("final_mean"), c.get("final_z")]
         rows.append(row)
     return markdown_table(headers, rows) + "\n\\* p < alpha (not corrected for the number of conditions)."
+
+
+def _at_size_table(check: dict) -> str:
+    """The twinned conditions (fjfsim/diagnosis/fidelity.py): twin, sensitivity, the fitted model at the data's size."""
+    g = check["goodness_of_fit"]
+    rows = [[c["name"], ", ".join(f"{k} = {v}" for k, v in c["twin"].items()),
+             f"{c['slope']:.3g}" + ("" if c["slope_measured"] else " (not resolved: 1)"),
+             c["twin_change"], c["size_change"], c["measured"], c["predicted_at_size"], c["simulated_at_size"], c["z"]]
+            for c in check["conditions"]]
+    values = ", ".join(f"{n} = {v:.4g}" for n, v in zip(check["model"], check["values"]))
+    return (markdown_table(["condition", "twin", "sensitivity b", "twin's change at the fit", "change at size",
+                            "measured", "predicted at size", "run at size", "t"], rows)
+            + f"\n\nEvery candidate ran on the twins; the data were mapped onto them through the base model's runs at "
+              f"both sizes and b, measured where the twin's change at the fit exceeds 2 SE. The fitted model ({values}) "
+              f"run at the data's size: chi^2 = {g['chi2']:.3g} on {g['dof']} dof, p = {g['p']:.3g} "
+              f"({check['simulations_at_size']} simulations at the data's size in all).")
 
 
 def _patterns_table(r: dict) -> str:

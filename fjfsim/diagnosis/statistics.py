@@ -42,11 +42,17 @@ def combined_variance(sd_meas, n_meas, var_sim) -> np.ndarray:
 
 def welch_dof(sd_meas, n_meas, var_sim, dof_sim) -> np.ndarray:
     """Welch-Satterthwaite degrees of freedom of the residual (inf where every term is known)."""
-    a = np.asarray(sd_meas, float) ** 2 / np.asarray(n_meas, float)
-    b = np.asarray(var_sim, float)
-    na, nb = np.asarray(n_meas, float), np.asarray(dof_sim, float)
+    n = np.asarray(n_meas, float)
+    return welch_dof_variances(np.asarray(sd_meas, float) ** 2 / n, np.where(n > 1, n - 1.0, np.inf), var_sim, dof_sim)
+
+
+def welch_dof_variances(var_a, dof_a, var_b, dof_b) -> np.ndarray:
+    """Welch-Satterthwaite degrees of freedom of a sum of two variance estimates with their dof
+    (nu = (a + b)^2 / (a^2 / nu_a + b^2 / nu_b); a term of infinite dof or zero variance counts as known)."""
+    a, b = np.asarray(var_a, float), np.asarray(var_b, float)
+    na, nb = np.asarray(dof_a, float), np.asarray(dof_b, float)
     with np.errstate(divide="ignore", invalid="ignore"):
-        ta = np.where(na > 1, a ** 2 / (na - 1), 0.0)
+        ta = np.where(np.isfinite(na) & (na > 0), a ** 2 / na, 0.0)
         tb = np.where((b > 0) & np.isfinite(nb) & (nb > 0), b ** 2 / nb, 0.0)
         nu = (a + b) ** 2 / (ta + tb)
     return np.where(ta + tb > 0, nu, np.inf)

@@ -98,6 +98,22 @@ BULK_CONDITIONS: tuple[ConditionTemplate, ...] = (
 SD 1.5 deg and 5 %, n = 3) and the guide-groove flow rate at 15, 25 and 35 deg (SD 5 %, n = 3)."""
 
 
+LAB_HEAP = {**SMALL_HEAP, "n_particles": 400}
+"""A lab's heap: 400 fruit in the small heap's 160 mm cylinder on its 300 mm disc (ASSUMPTION: the size a lab
+with a hand-filled cylinder would test; not from the paper)."""
+
+LAB_BULK_CONDITIONS: tuple[ConditionTemplate, ...] = (
+    ConditionTemplate("repose_angle", "repose", "angle_of_repose_deg", 1.5, 3, dict(LAB_HEAP)),
+    ConditionTemplate("repose_height", "repose", "heap_height_m", 0.05, 3, dict(LAB_HEAP), relative=True),
+    *(ConditionTemplate(f"groove_{a}deg", "groove", "mass_flow_rate_kg_s", 0.05, 3, {"incline_deg": float(a)},
+                        relative=True) for a in (15, 20, 25, 30, 35)),
+)
+"""The bulk tests at the sizes a lab would send: a 400-fruit heap (angle and height; SD 1.5 deg and 5 %, n = 3)
+and the guide groove with its default 300-fruit batch on its 1 m chute at 15, 20, 25, 30 and 35 deg (SD 5 %,
+n = 3): what issue 21's lab-size dataset holds. Diagnosed with the cheap twins of :data:`CHEAP_TWINS`
+corrected by runs at these sizes (:mod:`.fidelity`)."""
+
+
 def shipped_material(name: str = "paper_calibrated") -> dict:
     """A shipped material config (configs/material/<name>.yaml) read as Hydra reads it."""
     return shipped_config(f"material/{name}")

@@ -97,11 +97,16 @@ class DiagnosisSettings:
     best found when it runs out."""
     separation: Mapping = field(default_factory=dict)
     """Search for the measurement that tells indistinguishable causes apart (:mod:`.separation`)."""
+    fidelity: Mapping = field(default_factory=dict)
+    """Per scene, its cheap twin's parameters: a row asking for at least twice the twin's fruit runs every candidate
+    on the twin, corrected by runs at the data's size (:mod:`.fidelity`); {}: every row at its own size."""
 
     def __post_init__(self):
+        from .fidelity import fidelity_settings
         from .separation import separation_settings
 
         object.__setattr__(self, "separation", separation_settings(self.separation))
+        object.__setattr__(self, "fidelity", fidelity_settings(self.fidelity))
 
 
 def settings_from_mapping(section: Mapping | None) -> DiagnosisSettings:
@@ -219,6 +224,11 @@ def diagnose(dataset: Dataset, base_material: dict, runner: ConditionRunner,
     selection = select(problem, candidates, s, log)
     candidates = selection["candidates"]  # a base parameter profiled past its range is its widened candidate
     final: Fit = selection["final"]
+    final, out["at_data_size"] = problem.check_at_size(final)  # twinned rows: the fit run at the data's size
+    if out["at_data_size"]:
+        g = out["at_data_size"]["goodness_of_fit"]
+        log(f"[diagnose] checked at the data's size: {', '.join(out['at_data_size']['model'])} = "
+            f"{', '.join(f'{v:.4g}' for v in final.values)}, chi2 {g['chi2']:.3g} on {g['dof']} dof (p = {g['p']:.2g})")
     # the selection refined the noise estimate of the stochastic conditions: the base model's statistics again
     for j, entry in zip(valid, _condition_table(problem)):
         table[j] = entry
@@ -227,13 +237,18 @@ def diagnose(dataset: Dataset, base_material: dict, runner: ConditionRunner,
     out["steps"] = [_step_dict(st_) for st_ in selection["steps"]]
     out["replaced_extensions"] = selection["replaced"]
     final_gof = st.goodness_of_fit(final.chi2, n, len(final.model))
+    if out["at_data_size"]:  # runs at the data's size judge the fit, not the corrected twins
+        out["goodness_of_fit_final_twins"] = final_gof
+        final_gof = out["at_data_size"]["goodness_of_fit"]
     out["goodness_of_fit_final"] = final_gof
+    final_at_size = problem.at_size_means(final.means)  # a twinned row's prediction at the data's size
+    held_at_size = None if final.held_out is None else problem.at_size_means(final.held_out)
     for j, i in enumerate(valid):
-        table[i]["final_mean"] = float(final.means[j])
+        table[i]["final_mean"] = float(final_at_size[j])
         table[i]["final_z"] = float((problem.y[j] - final.means[j])
                                     / math.sqrt(problem.measured_variance[j] + final.variances[j]))
-        if final.held_out is not None:
-            table[i]["held_out_mean"] = float(final.held_out[j])
+        if held_at_size is not None:
+            table[i]["held_out_mean"] = float(held_at_size[j])
     budget = s.search_budget_s if s.search_budget_s is not None else \
         max(SEARCH_SHARE * (time.perf_counter() - t0), SEARCH_FLOOR_S)
     problem.deadline = time.perf_counter() + budget
@@ -297,7 +312,9 @@ def _condition_table(problem: Problem) -> list[dict]:
                  "simulated_replicates": int(ok.size), "failed_replicates": int(reps.size - ok.size),
                  "deterministic": bool(not problem.stochastic[i]), "seeds": [int(x) for x in run["seeds"][0]],
                  "failures": [f.error.splitlines()[0] for f in run["failures"]]}
-        if ok.size:
+        if problem.twinned[i]:
+            _twinned_entry(problem, i, entry)
+        elif ok.size:
             var_sim = float(problem.base_variances[i]) if np.isfinite(problem.base_variances[i]) else 0.0
             variance = float(problem.measured_variance[i] + var_sim)
             dof = float(st.welch_dof(r.sd, r.n, var_sim, problem.sim_dof[i]))
@@ -313,6 +330,37 @@ def _condition_table(problem: Problem) -> list[dict]:
                          significant=bool(sig["p"] < problem.s.alpha))
         table.append(entry)
     return table
+
+
+def _twinned_entry(problem: Problem, i: int, entry: dict) -> None:
+    """A twinned row's entry (:mod:`.fidelity`): the base model at the data's size, and the residual's
+    significance on the corrected twin scale that every chi^2 of the diagnosis uses (its SE counts the data,
+    the base runs at the data's size and the twin's base runs)."""
+    run = problem.size_runs[i]
+    reps = run["responses"][0]
+    ok = reps[np.isfinite(reps)]
+    entry.update(seeds=[int(x) for x in run["seeds"][0]], simulated_replicates=int(ok.size),
+                 failed_replicates=int(reps.size - ok.size),
+                 failures=entry["failures"] + [f.error.splitlines()[0] for f in run["failures"]],
+                 twin={k: v for k, v in problem.sim_params[i].items() if problem.params[i].get(k) != v},
+                 twin_simulated_mean=None if not np.isfinite(problem.base_means[i]) else float(problem.base_means[i]),
+                 twin_slope=float(problem.slope[i]))
+    if not ok.size or not np.isfinite(problem.base_means[i]):
+        return
+    var_sim = float(problem.base_variances[i])
+    variance = float(problem.measured_variance[i] + var_sim)
+    dof = float(problem.dof(problem.base_variances)[i])
+    b = float(problem.slope[i])
+    sig = st.residual_significance(problem.y[i] - problem.base_means[i], variance, dof)
+    noise = float(problem.size_noise_variance[i]) if problem.stochastic[i] else 0.0
+    twin_noise = float(problem.noise_variance[i])
+    entry.update(simulated_mean=float(ok.mean()), simulated_sd=0.0 if ok.size < 2 else float(np.std(ok, ddof=1)),
+                 noise_sd=math.sqrt(noise) if np.isfinite(noise) else None,
+                 noise_dof=int(problem._size_df[i]) if problem.stochastic[i] else None,
+                 twin_noise_sd=math.sqrt(twin_noise) if np.isfinite(twin_noise) else None,
+                 residual=float(entry["measured_mean"] - ok.mean()), standard_error=b * math.sqrt(variance),
+                 variance=b * b * variance, dof=dof, z=float(sig["z"]), p=float(sig["p"]), chi2=float(sig["chi2"]),
+                 significant=bool(sig["p"] < problem.s.alpha))
 
 
 def _patterns(problem: Problem, table, alpha) -> list[dict]:
@@ -538,6 +586,8 @@ def _verdict(out: dict, problem: Problem, s) -> str:
                      f"{_value(hi)}] with the data pulling beyond it; extrapolated, it would fit as well near "
                      f"{_value(r['value_needed'])}: if such a value is possible, recalibrating it may explain the data "
                      "instead (widen its range in diagnosis.parameters to test that).")
+        if out.get("at_data_size"):
+            text += " " + _at_size_text(out["at_data_size"])
         for a in out["ambiguity"]:
             text += " " + _ambiguity_text(a, out["causes"])
         return text
@@ -553,6 +603,20 @@ def _verdict(out: dict, problem: Problem, s) -> str:
                 f"most off: {worst}.")
     return (f"no significant discrepancy: the base model agrees with the data ({_gof_text(gof)}); "
             f"{_selection_text(out)}; no recalibration or extension named.")
+
+
+def _at_size_text(check: dict) -> str:
+    """The fitted model run at the data's size where the diagnosis simulated cheap twins (:mod:`.fidelity`)."""
+    g = check["goodness_of_fit"]
+    rows = check["conditions"]
+    measured = [f"{r['name']} {r['slope']:.2f}" for r in rows if r["slope_measured"]]
+    worst = max(rows, key=lambda r: abs(r["z"] or 0.0))
+    miss = "" if worst["z"] is None else f" (largest miss {worst['name']}, {worst['z']:+.1f} SE)"
+    return (f"Checked at the data's size ({len(rows)} conditions were simulated on cheap twins, corrected by runs at "
+            f"their own size): the fitted model there gives chi^2 = {g['chi2']:.3g} on {g['dof']} dof, p = {g['p']:.2g}"
+            f"{miss}; the twins' sensitivity relative to the data's size"
+            + (f" measured at the fit: {', '.join(measured)}" if measured else ": not measurable at the fit, taken as 1")
+            + ".")
 
 
 def _selection_text(out: dict) -> str:

@@ -1,0 +1,225 @@
+"""Multi-fidelity diagnosis: rows measured at a size that is costly to simulate run every candidate on their
+scene's *cheap twin*, corrected by a few runs at the data's size (:class:`SizeCorrection`, methods of
+:class:`.problem.Problem`).
+
+**Twins** (``diagnosis.fidelity``: per scene, the parameters its twin overrides, e.g. the groove's 100 fruit
+on a 0.6 m chute). A row is *twinned* when it asks for at least ``MIN_RATIO`` times the twin's fruit (the
+default 300-fruit groove, a 400-fruit heap; the shipped small demonstration is not). Its base model runs
+both at the data's size and on the twin, with the same seeds; every profile, fit and test after that runs
+on the twin only.
+
+**Correction.** Per twinned condition i, the data are mapped onto the twin's scale,
+
+    y'_i = c_i(0) + (y_i - L_i(0)) / b_i,        var'_i = (s_i^2 / n_i + var L_i(0)) / b_i^2,
+
+with L_i(0) and c_i(0) the base model's means at the data's size and on the twin, var L_i(0) the variance
+of the former and b_i the twin's sensitivity relative to the data's size (1 until measured), so that every
+chi^2 of the diagnosis is unchanged code on the twin's responses. (At the base model the twin's own
+noise is counted once more than it needs to be: conservative.)
+
+**The check at the data's size** (:meth:`SizeCorrection.check_at_size`): the selected model's fit is run at
+the data's size; b_i = (L_i(u) - L_i(0)) / (c_i(u) - c_i(0)) where the twin's change exceeds 2 SE of the
+change (else 1), clipped to [1/4, 4]; the model is refitted on the corrected twin and the refit run at the
+data's size again. Its chi^2 there, against the data with no twin in between, is the check the report
+states. No range end is ever simulated at the data's size.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping
+
+import numpy as np
+
+from . import statistics as st
+
+MIN_RATIO = 2.0
+"""A row is simulated on its scene's twin when it asks for at least this many times the twin's fruit."""
+SLOPE_SE = 2.0
+"""The twin's change at the fit must exceed this many SE of the change for b to be measured (else 1)."""
+SLOPE_RANGE = (0.25, 4.0)
+"""b is clipped to this range (a twin that moves the other way or barely at all is a poor twin: reported)."""
+
+
+def fidelity_settings(value) -> dict:
+    """``diagnosis.fidelity`` checked: {scene: {parameter: value}} with ``n_particles`` in each, every
+    parameter one of the scene's config (a ValueError naming the setting otherwise)."""
+    from fjfsim.runs.measured import DataError, scene_config
+
+    if value is None:
+        return {}
+    if not isinstance(value, Mapping):
+        raise ValueError(f"diagnosis.fidelity = {value!r} must map scene names to their cheap twin's parameters")
+    out = {}
+    for scene, overrides in value.items():
+        if not isinstance(overrides, Mapping):
+            raise ValueError(f"diagnosis.fidelity.{scene} = {overrides!r} must map parameters to values")
+        try:
+            known = scene_config(str(scene))
+        except DataError as exc:
+            raise ValueError(f"diagnosis.fidelity.{scene}: {exc}") from None
+        unknown = sorted(set(overrides) - set(known))
+        if unknown:
+            raise ValueError(f"diagnosis.fidelity.{scene}: unknown parameter(s) {unknown} of scene {scene}")
+        n = overrides.get("n_particles")
+        if isinstance(n, bool) or not isinstance(n, int) or n < 1:
+            raise ValueError(f"diagnosis.fidelity.{scene}.n_particles = {n!r} must be a whole number >= 1 "
+                             "(a twin is a smaller batch of the same scene)")
+        out[str(scene)] = dict(overrides)
+    return out
+
+
+def twin_parameters(rows, params, fidelity: Mapping) -> tuple[list[dict], np.ndarray]:
+    """Each row's simulated parameters (its twin's where it is twinned: see the module docstring) and the mask
+    of twinned rows."""
+    sim, twinned = [], np.zeros(len(rows), bool)
+    for i, (r, p) in enumerate(zip(rows, params)):
+        twin = fidelity.get(r.scene)
+        size = p.get("n_particles")
+        if twin and size is not None and float(size) >= MIN_RATIO * float(twin["n_particles"]):
+            sim.append({**p, **twin})
+            twinned[i] = True
+        else:
+            sim.append(dict(p))
+    return sim, twinned
+
+
+class SizeCorrection:
+    """The data at the twins' scale and the check at the data's size (the module docstring)."""
+
+    def _init_size_correction(self, fidelity: Mapping) -> None:
+        self.sim_params, self.twinned = twin_parameters(self.rows, self.params, fidelity)
+        """What the candidates' runs simulate (a twinned row: its twin) and which rows are twinned."""
+        self.y_data = self.y.copy()
+        self.data_variance = self.sd ** 2 / self.n
+        self.data_dof = np.where(self.n > 1, self.n - 1.0, np.inf)
+        self.measured_dof = self.data_dof.copy()
+        self.slope = np.ones(self.N)
+        self.size_means = np.full(self.N, np.nan)
+        self._size_ss = np.zeros(self.N)
+        self._size_df = np.zeros(self.N)
+        self._size_pooled: set = set()
+        self.size_runs: list = [None] * self.N
+        self.size_simulations: set[str] = set()
+
+    @property
+    def size_noise_variance(self) -> np.ndarray:
+        """Seed variance of one run at the data's size per twinned condition, pooled over its replicate sets."""
+        with np.errstate(invalid="ignore", divide="ignore"):
+            return np.where(self._size_df > 0, self._size_ss / np.where(self._size_df > 0, self._size_df, 1.0), np.nan)
+
+    def _at_size(self, model, values, only) -> tuple[np.ndarray, np.ndarray, list]:
+        """Means and variances of means at the data's size of the twinned conditions in ``only`` (NaN
+        elsewhere), each replicate set pooled once into the size noise; and the runs."""
+        model = tuple(model or ())
+        means, counts, runs = np.full(self.N, np.nan), np.zeros(self.N), [None] * self.N
+        conditions = [i for i in np.flatnonzero(only)]
+        got = self._map(lambda i: self.note(self.runner.responses(model or None, np.atleast_2d(values) if model else
+                                                                  None, self.rows[i].scene, self.params[i],
+                                                                  self.rows[i].observable, int(self.replicates[i]))),
+                        conditions)
+        for i, run in zip(conditions, got):
+            runs[i] = run
+            self.size_simulations.update(str(k) for k in np.ravel(run["keys"]))
+            row = run["responses"][0]
+            good = row[np.isfinite(row)]
+            counts[i] = good.size
+            if good.size:
+                means[i] = float(good.mean())
+            ident = (i, tuple(str(k) for k in run["keys"][0]))
+            if good.size >= 2 and ident not in self._size_pooled and self.stochastic[i]:
+                self._size_pooled.add(ident)
+                self._size_ss[i] += float(np.sum((good - good.mean()) ** 2))
+                self._size_df[i] += good.size - 1
+        noise = np.where(self.stochastic, self.size_noise_variance, 0.0)
+        with np.errstate(invalid="ignore", divide="ignore"):
+            variances = np.where(counts > 0, noise / np.maximum(counts, 1), np.nan)
+        return means, variances, runs
+
+    def run_base_at_size(self) -> None:
+        """The base model at the data's size at every twinned condition (beside its twin's base runs)."""
+        if not self.twinned.any():
+            return
+        means, _, runs = self._at_size((), None, self.twinned)
+        self.size_means = np.where(self.twinned, means, np.nan)
+        self.size_runs = [runs[i] if self.twinned[i] else None for i in range(self.N)]
+        self.apply_correction()
+
+    def size_base_variance(self) -> np.ndarray:
+        """Variance of the base model's mean at the data's size (twinned conditions; 0 elsewhere)."""
+        reps = np.array([0 if r is None else int(np.isfinite(r["responses"][0]).sum()) for r in self.size_runs])
+        noise = np.where(self.stochastic, self.size_noise_variance, 0.0)
+        with np.errstate(invalid="ignore", divide="ignore"):
+            return np.where(self.twinned & (reps > 0), noise / np.maximum(reps, 1), 0.0)
+
+    def apply_correction(self) -> None:
+        """Map the twinned conditions' data onto their twins' scale (the module docstring); every surrogate is redone."""
+        t = self.twinned
+        if not t.any():
+            return
+        v_size = np.nan_to_num(self.size_base_variance())
+        b = self.slope
+        self.y = np.where(t, self.base_means + (self.y_data - self.size_means) / b, self.y_data)
+        self.measured_variance = np.where(t, (self.data_variance + v_size) / b ** 2, self.data_variance)
+        size_dof = np.where(self._size_df > 0, self._size_df, np.inf)
+        self.measured_dof = np.where(t, st.welch_dof_variances(self.data_variance, self.data_dof, v_size, size_dof),
+                                     self.data_dof)
+        self._deterministic = None
+        self._version += 1
+
+    def at_size_means(self, means) -> np.ndarray:
+        """Means on the twins' scale as predictions at the data's size: L(0) + b (c - c(0)) where twinned."""
+        means = np.asarray(means, float)
+        return np.where(self.twinned, self.size_means + self.slope * (means - self.base_means), means)
+
+    def check_at_size(self, fit):
+        """The fit checked at the data's size (the module docstring): (the refitted fit, the check as a dict);
+        (``fit``, None) when no condition is twinned or the model is the base model."""
+        if not self.twinned.any() or not fit.model:
+            return fit, None
+        t = self.twinned
+        twin_m, twin_v = self.simulate(fit.model, fit.u[None, :], only=t)
+        self._record(fit.model, fit.u, twin_m[0], twin_v[0])
+        size_m, size_v, _ = self._at_size(fit.model, fit.values[None, :], t)
+        base_v = self.size_base_variance()
+        change_twin = twin_m[0] - self.base_means
+        se_twin = np.sqrt(twin_v[0] + self.base_variances)
+        change_size = size_m - self.size_means
+        with np.errstate(invalid="ignore", divide="ignore"):
+            measured = t & np.isfinite(change_twin) & np.isfinite(change_size) & (np.abs(change_twin) > SLOPE_SE * se_twin)
+            ratio = np.where(measured, change_size / np.where(measured, change_twin, 1.0), 1.0)
+        slope = np.where(measured, np.clip(ratio, *SLOPE_RANGE), 1.0)
+        self.slope = slope
+        self.apply_correction()
+        refit = self.cross_validate(self.fit(fit.model, start=fit.u))
+        if np.allclose(refit.values, fit.values, rtol=0, atol=1e-12):
+            check_m, check_v = size_m, size_v
+        else:
+            check_m, check_v, _ = self._at_size(refit.model, refit.values[None, :], t)
+        # the check: at the data's size, no twin in between (other conditions: the fit's own simulated means)
+        means = np.where(t, check_m, refit.means)
+        sim_var = np.where(t, check_v, refit.variances)
+        residual = self.y_data - means
+        sim_dof = np.where(t, np.where(self._size_df > 0, self._size_df, np.inf), self.sim_dof)
+        dof = st.welch_dof_variances(self.data_variance, self.data_dof, sim_var, sim_dof)
+        terms = st.chi2_terms(residual, self.data_variance + sim_var, dof)
+        finite = np.isfinite(terms)
+        gof = st.goodness_of_fit(float(np.sum(terms[finite])), int(finite.sum()), len(refit.model))
+        predicted = self.at_size_means(refit.means)
+        z = residual / np.sqrt(self.data_variance + sim_var)
+        rows = [{"name": self.rows[i].name, "twin": {k: v for k, v in self.sim_params[i].items()
+                                                      if self.params[i].get(k) != v},
+                 "slope": float(slope[i]), "slope_measured": bool(measured[i]), "slope_raw": float(ratio[i]),
+                 "twin_change": _num(change_twin[i]), "twin_change_se": _num(se_twin[i]),
+                 "size_change": _num(change_size[i]),
+                 "size_change_se": _num(math.sqrt(size_v[i] + base_v[i]) if np.isfinite(size_v[i]) else math.nan),
+                 "predicted_at_size": _num(predicted[i]), "simulated_at_size": _num(check_m[i]),
+                 "measured": float(self.y_data[i]), "z": _num(z[i])} for i in np.flatnonzero(t)]
+        return refit, {"model": [c.name for c in refit.model], "values_first": fit.values.tolist(),
+                       "values": refit.values.tolist(), "conditions": rows, "goodness_of_fit": gof,
+                       "simulations_at_size": len(self.size_simulations)}
+
+
+def _num(x) -> float | None:
+    x = float(x)
+    return x if math.isfinite(x) else None
