@@ -87,3 +87,23 @@ def test_no_twins_diagnoses_every_row_at_its_own_size(tmp_path):
     result, calls = _diagnose(tmp_path, {})
     assert {n for _, n, _ in calls} == {300.0, 400.0}
     assert result["at_data_size"] is None and result["cause"] == "kinetic_friction"
+
+
+def test_a_twin_that_cannot_be_simulated_leaves_its_row_at_its_own_size(tmp_path):
+    """A twin whose every run fails (a heap too small to stand) is no twin: the row runs at its own size and the
+    diagnosis goes on (the groove rows keep their twins)."""
+    def no_small_heap(scene, p, material, output_dir, **kw):
+        if scene == "repose" and p["n_particles"] < 300:
+            return {"complete": False, "error": "not a heap: the fruit lie one layer deep"}
+        return sized(scene, p, material, output_dir, **kw)
+
+    settings = DiagnosisSettings(use=(), candidates=("kinetic_friction",), fidelity=TWINS,
+                                 separation={"scenes": ["groove"]})
+    with ConditionRunner(BASE, ResultStore(tmp_path / "s.sqlite"), n_jobs=1, run_fn=no_small_heap,
+                         output_dir=tmp_path) as r:
+        data = synthetic_dataset(r, LAB, {"kinetic_friction": 0.8}, noise_seed=4, replicates=3, provenance="analytic")
+        result = diagnose(data, BASE, r, settings, **QUIET)
+    table = {c["name"]: c for c in result["conditions"]}
+    assert "twin" not in table["heap"] and table["heap"]["simulated_mean"] is not None
+    assert table["groove_25"]["twin"] == TWINS["groove"]
+    assert result["cause"] == "kinetic_friction" and result["failed_conditions"] == []

@@ -136,9 +136,23 @@ class Problem(ProfileDesign, Fitting, FitInference, SizeCorrection):
         for i, r in enumerate(self.rows):
             self.stochastic[i] = not deterministic[r.scene]
             self.replicates[i] = self.s.replicates if self.stochastic[i] else 1
-        runs = self._map(lambda i: self.note(self.runner.responses(None, None, self.rows[i].scene, self.sim_params[i],
-                                                                   self.rows[i].observable, int(self.replicates[i]))),
-                         range(self.N))
+        def base(i):
+            return self.note(self.runner.responses(None, None, self.rows[i].scene, self.sim_params[i],
+                                                   self.rows[i].observable, int(self.replicates[i])))
+
+        runs = self._map(base, range(self.N))
+        lost = [i for i in range(self.N) if self.twinned[i] and not np.isfinite(runs[i]["responses"][0]).any()]
+        for i in lost:  # a twin that is no test of its own (a heap too small to stand): the row runs at its own size
+            self.log(f"[diagnose] {self.rows[i].name}: every run of its cheap twin {self.sim_params[i]} failed; "
+                     "simulated at its own size instead")
+            self.twinned[i] = False
+            self.sim_params[i] = dict(self.params[i])
+        for i, run in zip(lost, self._map(base, lost)):
+            runs[i] = run
+        if lost:
+            groups: dict = {}
+            self.run_group = np.array([groups.setdefault((r.scene, json.dumps(p, sort_keys=True, default=str)),
+                                                         len(groups)) for r, p in zip(self.rows, self.sim_params)], int)
         responses = np.full((1, self.N, int(self.replicates.max())), np.nan)
         for i, run in enumerate(runs):
             responses[0, i, : run["responses"].shape[1]] = run["responses"][0]
