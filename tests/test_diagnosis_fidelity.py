@@ -69,6 +69,11 @@ def test_lab_size_data_are_diagnosed_on_cheap_twins_and_checked_at_their_size(tm
     assert "Checked at the data's size" in result["verdict"]
     table = {c["name"]: c for c in result["conditions"]}
     assert table["groove_25"]["twin"] == TWINS["groove"] and table["heap"]["twin"] == {"n_particles": 200}
+    # the table states the base model at the data's size, and its chi^2 terms are the ones the selection used
+    assert result["goodness_of_fit"]["chi2"] == pytest.approx(sum(c["chi2"] for c in table.values()), rel=1e-9)
+    assert result["steps"][0]["chi2_before"] >= 0
+    for c in table.values():
+        assert c["residual"] == pytest.approx(c["measured_mean"] - c["simulated_mean"], rel=1e-12)
 
 
 def test_without_the_twins_sensitivity_the_fit_would_be_biased(tmp_path, monkeypatch):
