@@ -7,6 +7,7 @@ import pytest
 
 from analytic_scenes import sized
 from fjfsim.diagnosis import ConditionRunner, DiagnosisSettings, diagnose
+from fjfsim.diagnosis import fidelity
 from fjfsim.diagnosis.fidelity import twin_parameters
 from fjfsim.diagnosis.synthetic import ConditionTemplate, shipped_material, synthetic_dataset
 from fjfsim.runs.measured import MeasuredCondition
@@ -58,7 +59,7 @@ def test_lab_size_data_are_diagnosed_on_cheap_twins_and_checked_at_their_size(tm
     assert lo <= 0.8 <= hi and hi - lo < 0.15
     lab = [(s, n, r) for s, n, r in calls if n in (300.0, 400.0)]
     ratios_at_lab = {r for _, _, r in lab}
-    assert len(ratios_at_lab) <= 3  # the base (1.0), the fit, and the refit if it moved
+    assert len(ratios_at_lab) <= 2 + fidelity.CHECK_ROUNDS  # the base (1.0), each round's point, the last refit
     assert 1.0 in ratios_at_lab and min(ratios_at_lab) < 0.9
     assert sum(1 for s, n, r in calls if n in (100.0, 200.0)) > 2 * len(lab)  # the candidates ran on the twins
     check = result["at_data_size"]

@@ -4,7 +4,7 @@ parameters (``material/paper_calibrated``), over ``--seeds`` seeds (at least 5) 
 
 The paper's set gives 21.2 deg on fjfsim's default heap against its own 29.85 deg. Each assumption is moved, alone,
 to a lower and a higher plausible value (``ASSUMPTIONS``): the cylinder's diameter and height, the fill (the height
-the fruit fall from, the rate they are made at), the size distribution (its spread) and the clump shape (spheres per
+the fruit fall from, the rate they are made at, or fruit laid in place as by hand), the size distribution (its spread) and the clump shape (spheres per
 fruit, width). Per setting: the mean angle and its seed SD; its effect against the baseline (the default scene) with
 a 95 % Welch interval; and the share of the gap to the paper's angle that the move closes. An assumption "could close
 the gap" when an effect's interval reaches the gap (then a larger move of it is the candidate to examine).
@@ -39,6 +39,7 @@ ASSUMPTIONS: dict[str, list[tuple[str, dict]]] = {
     "cylinder_height": [("0.75 m", {"cylinder_height_m": 0.75}), ("1.0 m", {"cylinder_height_m": 1.0})],
     "fill_drop_height": [("0.1 m", {"fill_region_height_m": 0.1}), ("0.3 m", {"fill_region_height_m": 0.3})],
     "fill_rate": [("500 /s", {"generation_rate_per_s": 500.0}), ("2000 /s", {"generation_rate_per_s": 2000.0})],
+    "fill_method": [("laid in place", {"fill": "place"})],
     "size_spread": [("none", {"sizes": {"length_sd_m": 0.0, "width_sd_m": 0.0}}),
                     ("doubled", {"sizes": {"length_sd_m": 0.004, "width_sd_m": 0.003}})],
     "clump_spheres": [("3", {"sizes": {"n_spheres": 3}}), ("7", {"sizes": {"n_spheres": 7}})],

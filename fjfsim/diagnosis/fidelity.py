@@ -18,10 +18,13 @@ chi^2 of the diagnosis is unchanged code on the twin's responses. (At the base m
 noise is counted once more than it needs to be: conservative.)
 
 **The check at the data's size** (:meth:`SizeCorrection.check_at_size`): the selected model's fit is run at
-the data's size; b_i = (L_i(u) - L_i(0)) / (c_i(u) - c_i(0)) where the twin's change exceeds 2 SE of the
-change (else 1), clipped to [1/4, 4]; the model is refitted on the corrected twin and the refit run at the
-data's size again. Its chi^2 there, against the data with no twin in between, is the check the report
-states. No range end is ever simulated at the data's size.
+the data's size and on the twin; b_i is the slope through the base model of the changes L_i(u) - L_i(0)
+against c_i(u) - c_i(0) over every point so far, where the twin's changes resolve it (their squared t values
+sum past 2^2; else 1), clipped to [1/4, 4]; the model
+is refitted on the corrected twin, and while the refit moves (by ``CHECK_MOVED`` of a range or more, up to
+``CHECK_ROUNDS`` times) the same is done at the refit. The last refit is run at the data's size: its chi^2
+there, against the data with no twin in between, is the check the report states. No range end is ever
+simulated at the data's size.
 """
 
 from __future__ import annotations
@@ -37,6 +40,10 @@ MIN_RATIO = 2.0
 """A row is simulated on its scene's twin when it asks for at least this many times the twin's fruit."""
 SLOPE_SE = 2.0
 """The twin's change at the fit must exceed this many SE of the change for b to be measured (else 1)."""
+CHECK_ROUNDS = 3
+"""Most times the fit is run at the data's size to measure b and refitted (each: one set of runs at that size)."""
+CHECK_MOVED = 0.02
+"""A refit that moved less than this (coded units of each candidate's range) from the point run ends the rounds."""
 SLOPE_RANGE = (0.25, 4.0)
 """b is clipped to this range (a twin that moves the other way or barely at all is a poor twin: reported)."""
 
@@ -178,21 +185,35 @@ class SizeCorrection:
         if not self.twinned.any() or not fit.model:
             return fit, None
         t = self.twinned
-        twin_m, twin_v = self.simulate(fit.model, fit.u[None, :], only=t)
-        self._record(fit.model, fit.u, twin_m[0], twin_v[0])
-        size_m, size_v, _ = self._at_size(fit.model, fit.values[None, :], t)
-        base_v = self.size_base_variance()
-        change_twin = twin_m[0] - self.base_means
-        se_twin = np.sqrt(twin_v[0] + self.base_variances)
-        change_size = size_m - self.size_means
-        with np.errstate(invalid="ignore", divide="ignore"):
-            measured = t & np.isfinite(change_twin) & np.isfinite(change_size) & (np.abs(change_twin) > SLOPE_SE * se_twin)
-            ratio = np.where(measured, change_size / np.where(measured, change_twin, 1.0), 1.0)
-        slope = np.where(measured, np.clip(ratio, *SLOPE_RANGE), 1.0)
-        self.slope = slope
-        self.apply_correction()
-        refit = self.cross_validate(self.fit(fit.model, start=fit.u))
-        if np.allclose(refit.values, fit.values, rtol=0, atol=1e-12):
+        point, rounds = fit, []
+        sxy, sxx, resolved = np.zeros(self.N), np.zeros(self.N), np.zeros(self.N)
+        for k in range(CHECK_ROUNDS):
+            twin_m, twin_v = self.simulate(point.model, point.u[None, :], only=t)
+            self._record(point.model, point.u, twin_m[0], twin_v[0])
+            size_m, size_v, _ = self._at_size(point.model, point.values[None, :], t)
+            run_values = point.values
+            base_v = self.size_base_variance()
+            change_twin = twin_m[0] - self.base_means
+            se_twin = np.sqrt(twin_v[0] + self.base_variances)
+            change_size = size_m - self.size_means
+            ok = np.isfinite(change_twin) & np.isfinite(change_size)
+            sxy += np.where(ok, change_twin * change_size, 0.0)  # b through the base: every point run so far
+            sxx += np.where(ok, change_twin ** 2, 0.0)
+            resolved += np.where(ok, (change_twin / se_twin) ** 2, 0.0)
+            with np.errstate(invalid="ignore", divide="ignore"):
+                measured = t & (resolved > SLOPE_SE ** 2)
+                ratio = np.where(measured, sxy / np.where(measured, sxx, 1.0), 1.0)
+            slope = np.where(measured, np.clip(ratio, *SLOPE_RANGE), 1.0)
+            self.slope = slope
+            self.apply_correction()
+            refit = self.cross_validate(self.fit(point.model, start=point.u))
+            moved = float(np.max(np.abs(refit.u - point.u)))
+            rounds.append({"values": point.values.tolist(), "refit": refit.values.tolist(), "moved_coded": moved,
+                           "slopes": {self.rows[i].name: float(slope[i]) for i in np.flatnonzero(t)}})
+            if moved < CHECK_MOVED:
+                break
+            point = refit
+        if np.allclose(refit.values, run_values, rtol=0, atol=1e-12):
             check_m, check_v = size_m, size_v
         else:
             check_m, check_v, _ = self._at_size(refit.model, refit.values[None, :], t)
@@ -216,7 +237,7 @@ class SizeCorrection:
                  "predicted_at_size": _num(predicted[i]), "simulated_at_size": _num(check_m[i]),
                  "measured": float(self.y_data[i]), "z": _num(z[i])} for i in np.flatnonzero(t)]
         return refit, {"model": [c.name for c in refit.model], "values_first": fit.values.tolist(),
-                       "values": refit.values.tolist(), "conditions": rows, "goodness_of_fit": gof,
+                       "values": refit.values.tolist(), "rounds": rounds, "conditions": rows, "goodness_of_fit": gof,
                        "simulations_at_size": len(self.size_simulations)}
 
 
