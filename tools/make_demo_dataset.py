@@ -13,7 +13,8 @@ conditions :data:`fjfsim.diagnosis.synthetic.DEMO_CONDITIONS`. ``demo_bulk``: ki
 at :data:`~fjfsim.diagnosis.synthetic.BULK_CONDITIONS` (a small repose heap and a small guide groove at
 15, 25, 35 deg; ``demo_bulk_lab``, ``--lab-size``: :data:`~fjfsim.diagnosis.synthetic.LAB_BULK_CONDITIONS`, a
 400-fruit heap and the default 300-fruit groove at 15-35 deg), the truth of each stochastic condition the mean over ``--replicates`` seeds from
-``--truth-seed`` (not the diagnosis's seeds 0, 1, 2). The file says it is synthetic and how it was made,
+``--truth-seed`` (not the diagnosis's seeds 0, 1, 2); with ``--lab-size`` each of the n repeats is one of those
+seeds' simulations plus its noise, as a lab tests n heaps (the sample SD holds the seed scatter). The file says it is synthetic and how it was made,
 and holds the answer under ``hidden_effect`` (which the reader drops: no diagnosis can see it).
 """
 
@@ -62,9 +63,11 @@ def main(argv=None):
     command = f"tools/make_demo_dataset.py{' --bulk' if args.bulk else ''}{' --lab-size' if args.lab_size else ''} --hidden {' '.join(pairs)} " \
               f"--noise-seed {args.noise_seed}" + (f" --replicates {args.replicates} --truth-seed {args.truth_seed}"
                                                    if args.bulk else "")
+    drawn = ("each of a condition's n repeats one simulation (its own seed) plus noise drawn from N(0, sd^2) "
+             "(seeded), as a lab tests n heaps" if args.lab_size else
+             "each condition's value drawn n times from N(simulated, sd^2) (seeded)")
     provenance = (f"SYNTHETIC, made by {command}: simulated with material paper_calibrated and the hidden change(s) "
-                  f"{effect}; each condition's value drawn n times from N(simulated, sd^2) (seeded), sample mean and "
-                  "SD written")
+                  f"{effect}; {drawn}, sample mean and SD written")
     scenes = ("a 400-fruit repose heap and the default 300-fruit guide groove at 15-35 deg "
               "(fjfsim.diagnosis.synthetic.LAB_BULK_CONDITIONS)") if args.lab_size else \
         "a small repose heap and a small guide groove (fjfsim.diagnosis.synthetic.BULK_CONDITIONS)" if args.bulk \
@@ -78,7 +81,7 @@ def main(argv=None):
                          output_dir=ROOT / "outputs" / "demo_dataset") as runner:
         dataset = synthetic_dataset(runner, templates, hidden, noise_seed=args.noise_seed,
                                     replicates=args.replicates if args.bulk else 1, name=name, provenance=provenance,
-                                    description=description)
+                                    description=description, seed_per_repeat=args.lab_size)
     doc = dataset_to_mapping(dataset)
     for row in doc["measurements"]:
         row["mean"], row["sd"] = float(f"{row['mean']:.6g}"), float(f"{row['sd']:.4g}")

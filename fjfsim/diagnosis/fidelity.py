@@ -24,7 +24,9 @@ sum past 2^2; else 1), clipped to [1/4, 4]; the model
 is refitted on the corrected twin, and while the refit moves (by ``CHECK_MOVED`` of a range or more, up to
 ``CHECK_ROUNDS`` times) the same is done at the refit. The last refit is run at the data's size: its chi^2
 there, against the data with no twin in between, is the check the report states. No range end is ever
-simulated at the data's size.
+simulated at the data's size. The selection checks after each cause it accepts (:func:`.selection.select`), so
+that the next step and the decision whether the model fits already use the twins' measured b; the
+diagnosis checks its final model once more (free where nothing changed: the runs are in the store).
 """
 
 from __future__ import annotations
@@ -108,6 +110,10 @@ class SizeCorrection:
         self._size_pooled: set = set()
         self.size_runs: list = [None] * self.N
         self.size_simulations: set[str] = set()
+        self._slope_points: dict = {}
+        """Per point run at both sizes: the twin's change, the change at the data's size and the former's SE."""
+        self.size_checks: list[dict] = []
+        """Every check at the data's size made (:meth:`check_at_size`), in order."""
 
     @property
     def size_noise_variance(self) -> np.ndarray:
@@ -186,7 +192,6 @@ class SizeCorrection:
             return fit, None
         t = self.twinned
         point, rounds = fit, []
-        sxy, sxx, resolved = np.zeros(self.N), np.zeros(self.N), np.zeros(self.N)
         for k in range(CHECK_ROUNDS):
             twin_m, twin_v = self.simulate(point.model, point.u[None, :], only=t)
             self._record(point.model, point.u, twin_m[0], twin_v[0])
@@ -197,9 +202,12 @@ class SizeCorrection:
             se_twin = np.sqrt(twin_v[0] + self.base_variances)
             change_size = size_m - self.size_means
             ok = np.isfinite(change_twin) & np.isfinite(change_size)
-            sxy += np.where(ok, change_twin * change_size, 0.0)  # b through the base: every point run so far
-            sxx += np.where(ok, change_twin ** 2, 0.0)
-            resolved += np.where(ok, (change_twin / se_twin) ** 2, 0.0)
+            self._slope_points[(tuple(c.path for c in point.model), point.values.round(12).tobytes())] = (
+                np.where(ok, change_twin, 0.0), np.where(ok, change_size, 0.0), np.where(ok, se_twin, np.inf))
+            # b through the base model, over every point run at both sizes so far (this diagnosis's checks)
+            sxy = sum(ct * cs for ct, cs, _ in self._slope_points.values())
+            sxx = sum(ct ** 2 for ct, _, _ in self._slope_points.values())
+            resolved = sum((ct / se) ** 2 for ct, _, se in self._slope_points.values())
             with np.errstate(invalid="ignore", divide="ignore"):
                 measured = t & (resolved > SLOPE_SE ** 2)
                 ratio = np.where(measured, sxy / np.where(measured, sxx, 1.0), 1.0)
@@ -236,6 +244,8 @@ class SizeCorrection:
                  "size_change_se": _num(math.sqrt(size_v[i] + base_v[i]) if np.isfinite(size_v[i]) else math.nan),
                  "predicted_at_size": _num(predicted[i]), "simulated_at_size": _num(check_m[i]),
                  "measured": float(self.y_data[i]), "z": _num(z[i])} for i in np.flatnonzero(t)]
+        self.size_checks.append({"model": [c.name for c in refit.model], "values": refit.values.tolist(),
+                                 "goodness_of_fit": gof, "rounds": len(rounds)})
         return refit, {"model": [c.name for c in refit.model], "values_first": fit.values.tolist(),
                        "values": refit.values.tolist(), "rounds": rounds, "conditions": rows, "goodness_of_fit": gof,
                        "simulations_at_size": len(self.size_simulations)}

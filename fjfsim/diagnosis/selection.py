@@ -80,6 +80,14 @@ def select(problem: Problem, candidates: Sequence[Candidate], settings, log=prin
         if step["accepted"]:
             current = step.pop("_fit")
             steps.append(step)
+            if problem.twinned.any():  # the twins' sensitivity, measured at this fit, before the next decision
+                current, check = problem.check_at_size(current)
+                g = check["goodness_of_fit"]
+                step["checked_at_size"] = {"values": check["values"], "chi2": g["chi2"], "dof": g["dof"], "p": g["p"],
+                                           "chi2_on_twins": current.chi2}
+                log(f"[diagnose]   checked at the data's size: {', '.join(check['model'])} = "
+                    f"{', '.join(f'{v:.4g}' for v in current.values)}, chi2 {g['chi2']:.3g} (on the corrected twins "
+                    f"{current.chi2:.3g})")
             current, dropped = _backward(problem, current, s.alpha, log)
             for d in dropped:
                 steps.append({"kind": "dropped", "name": d.name, "path": d.path, "reason":

@@ -138,20 +138,29 @@ def hidden_model(hidden: Mapping[str, float], base_material: Mapping) -> tuple[t
 
 def synthetic_dataset(runner: ConditionRunner, templates=DEMO_CONDITIONS, hidden: Mapping[str, float] | None = None,
                       *, noise_seed: int = 0, replicates: int = 1, name: str = "synthetic", provenance: str = "synthetic: simulated, with measurement noise",
-                      description: str = "") -> Dataset:
+                      description: str = "", seed_per_repeat: bool = False) -> Dataset:
     """A dataset simulated with the hidden changes ``hidden`` (None or {}: the base model) at ``templates``,
-    with seeded Gaussian measurement noise."""
+    with seeded Gaussian measurement noise. ``seed_per_repeat``: each of a condition's n repeats is its own
+    simulation (seeds ``base_seed`` ... + n - 1 of the runner) plus its noise, as a lab tests n heaps: the sample
+    SD then holds the seed-to-seed scatter too (otherwise every repeat is the ``replicates``-seed mean plus noise,
+    and that mean's own seed error is in no stated SD)."""
     rng = np.random.default_rng(noise_seed)
     model, values = hidden_model(hidden or {}, runner.base_material)
     rows = []
     for t in templates:
         params = {**scene_config(t.scene), **t.conditions}
-        run = runner.responses(model or None, [values], t.scene, params, t.observable, replicates)["responses"][0]
+        run = runner.responses(model or None, [values], t.scene, params, t.observable,
+                               t.n if seed_per_repeat else replicates)["responses"][0]
         if not np.isfinite(run).any():
             raise RuntimeError(f"synthetic data: every simulation of {t.name} failed")
         truth = float(np.nanmean(run))
         noise = t.sd * abs(truth) if t.relative else t.sd
-        draws = truth + rng.normal(0.0, noise, t.n)
+        if seed_per_repeat:
+            if not np.isfinite(run).all():
+                raise RuntimeError(f"synthetic data: a simulation of {t.name} failed (each repeat needs its own)")
+            draws = run + rng.normal(0.0, noise, t.n)
+        else:
+            draws = truth + rng.normal(0.0, noise, t.n)
         sd = float(np.std(draws, ddof=1)) if t.n >= 2 else float(noise)
         rows.append(MeasuredCondition(t.name, t.scene, t.observable, float(draws.mean()), sd, int(t.n),
                                       dict(t.conditions), provenance))

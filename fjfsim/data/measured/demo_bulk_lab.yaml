@@ -9,8 +9,8 @@ description: 'Demonstration dataset for `fjfsim task=diagnose data=demo_bulk_lab
   guide groove at 15-35 deg (fjfsim.diagnosis.synthetic.LAB_BULK_CONDITIONS).'
 provenance: 'SYNTHETIC, made by tools/make_demo_dataset.py --bulk --lab-size --hidden kinetic_friction=0.8 --noise-seed
   2026 --replicates 3 --truth-seed 1000: simulated with material paper_calibrated and the hidden change(s) kinetic_friction
-  with kinetic_ratio = 0.8 (neutral 1); each condition''s value drawn n times from N(simulated, sd^2) (seeded),
-  sample mean and SD written'
+  with kinetic_ratio = 0.8 (neutral 1); each of a condition''s n repeats one simulation (its own seed) plus noise
+  drawn from N(0, sd^2) (seeded), as a lab tests n heaps, sample mean and SD written'
 measurements:
 - name: repose_angle
   scene: repose
@@ -21,7 +21,7 @@ measurements:
     disc_diameter_m: 0.3
   observable: angle_of_repose_deg
   mean: 21.5557
-  sd: 1.603
+  sd: 2.394
   n: 3
 - name: repose_height
   scene: repose
@@ -32,7 +32,7 @@ measurements:
     disc_diameter_m: 0.3
   observable: heap_height_m
   mean: 0.0728879
-  sd: 0.002994
+  sd: 0.00893
   n: 3
 - name: groove_15deg
   scene: groove
@@ -40,7 +40,7 @@ measurements:
     incline_deg: 15.0
   observable: mass_flow_rate_kg_s
   mean: 0.569593
-  sd: 0.009827
+  sd: 0.01509
   n: 3
 - name: groove_20deg
   scene: groove
@@ -48,7 +48,7 @@ measurements:
     incline_deg: 20.0
   observable: mass_flow_rate_kg_s
   mean: 1.3676
-  sd: 0.03346
+  sd: 0.05027
   n: 3
 - name: groove_25deg
   scene: groove
@@ -56,7 +56,7 @@ measurements:
     incline_deg: 25.0
   observable: mass_flow_rate_kg_s
   mean: 2.14573
-  sd: 0.01464
+  sd: 0.07077
   n: 3
 - name: groove_30deg
   scene: groove
@@ -64,7 +64,7 @@ measurements:
     incline_deg: 30.0
   observable: mass_flow_rate_kg_s
   mean: 3.17317
-  sd: 0.09904
+  sd: 0.1216
   n: 3
 - name: groove_35deg
   scene: groove
@@ -72,7 +72,7 @@ measurements:
     incline_deg: 35.0
   observable: mass_flow_rate_kg_s
   mean: 3.84087
-  sd: 0.1275
+  sd: 0.1991
   n: 3
 hidden_effect:
   kinetic_friction: 0.8
