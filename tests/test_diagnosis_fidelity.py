@@ -64,6 +64,8 @@ def test_lab_size_data_are_diagnosed_on_cheap_twins_and_checked_at_their_size(tm
     assert sum(1 for s, n, r in calls if n in (100.0, 200.0)) > 2 * len(lab)  # the candidates ran on the twins
     check = result["at_data_size"]
     assert check["goodness_of_fit"]["p"] > 0.01
+    # the selection measured the twins' sensitivity at its first cause, before deciding whether the model fits
+    assert result["steps"][0]["checked_at_size"]["values"][0] == pytest.approx(0.8, abs=0.07)
     slopes = {c["name"]: c for c in check["conditions"]}
     measured = [c["slope"] for c in slopes.values() if c["slope_measured"] and c["name"].startswith("groove")]
     assert measured and all(1.1 < b < 2.1 for b in measured)
