@@ -4,6 +4,7 @@
 #   fjfsim task=diagnose data=<file.yaml|file.csv>     (format: fjfsim/runs/measured.py, docs/diagnosis.md)
 #   fjfsim task=diagnose data=demo_synthetic           (shipped synthetic single-particle demonstration)
 #   fjfsim task=diagnose data=demo_bulk                (shipped synthetic groove + repose demonstration)
+#   fjfsim task=diagnose data=demo_bulk_lab            (the same at lab sizes: a 400-fruit heap, the default groove)
 #   fjfsim task=diagnose data=paper                    (the paper's repose angle and flow-test errors)
 # Writes diagnosis.json, diagnosis.md and PNG plots into Hydra's run dir.
 defaults:
