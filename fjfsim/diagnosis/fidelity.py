@@ -124,13 +124,16 @@ class SizeCorrection:
     def _at_size(self, model, values, only) -> tuple[np.ndarray, np.ndarray, list]:
         """Means and variances of means at the data's size of the twinned conditions in ``only`` (NaN
         elsewhere), each replicate set pooled once into the size noise; and the runs."""
-        model = tuple(model or ())
+        model = tuple(model or ()) or None
+        points = None if model is None else np.atleast_2d(values)
         means, counts, runs = np.full(self.N, np.nan), np.zeros(self.N), [None] * self.N
-        conditions = [i for i in np.flatnonzero(only)]
-        got = self._map(lambda i: self.note(self.runner.responses(model or None, np.atleast_2d(values) if model else
-                                                                  None, self.rows[i].scene, self.params[i],
-                                                                  self.rows[i].observable, int(self.replicates[i]))),
-                        conditions)
+        conditions = list(np.flatnonzero(only))
+
+        def at_size(i):  # the row's own parameters (self.params), not its twin's
+            return self.note(self.runner.responses(model, points, self.rows[i].scene, self.params[i],
+                                                   self.rows[i].observable, int(self.replicates[i])))
+
+        got = self._map(at_size, conditions)
         for i, run in zip(conditions, got):
             runs[i] = run
             self.size_simulations.update(str(k) for k in np.ravel(run["keys"]))
@@ -153,7 +156,7 @@ class SizeCorrection:
         """The base model at the data's size at every twinned condition (beside its twin's base runs)."""
         if not self.twinned.any():
             return
-        means, _, runs = self._at_size((), None, self.twinned)
+        means, _, runs = self._at_size(None, None, self.twinned)
         self.size_means = np.where(self.twinned, means, np.nan)
         self.size_runs = [runs[i] if self.twinned[i] else None for i in range(self.N)]
         self.apply_correction()
@@ -192,7 +195,7 @@ class SizeCorrection:
             return fit, None
         t = self.twinned
         point, rounds = fit, []
-        for k in range(CHECK_ROUNDS):
+        for _ in range(CHECK_ROUNDS):
             twin_m, twin_v = self.simulate(point.model, point.u[None, :], only=t)
             self._record(point.model, point.u, twin_m[0], twin_v[0])
             size_m, size_v, _ = self._at_size(point.model, point.values[None, :], t)
