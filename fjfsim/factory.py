@@ -339,17 +339,23 @@ class PlacedFill(Fill):
         p = o[:, :2] + xy
         z = self.floor_z + shape.radii - o[:, 2]
         settled = np.ones(len(z), bool)
+        near = tree.query_ball_point(p, shape.radii + r_max) if tree is not None else [[]] * len(z)
         for k, (pk, ak) in enumerate(zip(p, shape.radii)):
-            rows = [(old_x[h], old_r[h], old_settled[h]) for h in tree.query_ball_point(pk, ak + r_max)] \
-                if tree is not None else []
-            rows += [(xj, aj, False) for xj, aj in zip(new_x, new_r)]
-            for xj, aj, still in rows:
-                d2 = (pk[0] - xj[0]) ** 2 + (pk[1] - xj[1]) ** 2
-                reach = (ak + aj) ** 2
-                if d2 < reach:
-                    height = xj[2] + math.sqrt(reach - d2) - o[k, 2]
-                    if height > z[k]:
-                        z[k], settled[k] = height, still
+            # the spheres below (the pile's, then this call's new ones): the highest touching one holds it
+            rows = np.asarray(near[k], dtype=int)
+            xs = np.concatenate([old_x[rows], new_x]) if len(new_x) else old_x[rows]
+            if not len(xs):
+                continue
+            d2 = (pk[0] - xs[:, 0]) ** 2 + (pk[1] - xs[:, 1]) ** 2
+            reach = (ak + (np.concatenate([old_r[rows], new_r]) if len(new_r) else old_r[rows])) ** 2
+            touch = np.flatnonzero(d2 < reach)
+            if not len(touch):
+                continue
+            height = xs[touch, 2] + np.sqrt(reach[touch] - d2[touch]) - o[k, 2]
+            best = int(np.argmax(height))  # the first of equal heights, as a scan keeping strict maxima
+            if height[best] > z[k]:
+                row = touch[best]
+                z[k], settled[k] = height[best], bool(old_settled[rows[row]]) if row < len(rows) else False
         k = int(np.argmax(z))
         return float(z[k]) + self.clearance, o, bool(settled[k])
 

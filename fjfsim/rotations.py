@@ -11,8 +11,16 @@ def rotate(q_xyzw, v) -> np.ndarray:
     q = np.asarray(q_xyzw, dtype=float)
     u, w = q[..., :3], q[..., 3:4]
     v = np.asarray(v, dtype=float)
-    t = 2.0 * np.cross(u, v)
-    return v + w * t + np.cross(u, t)
+    t = 2.0 * _cross(u, v)
+    return v + w * t + _cross(u, t)
+
+
+def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """a x b over the last axis (broadcast), the same products and differences as ``np.cross`` without its axis
+    handling (a fill's placement rotates one small clump at a time)."""
+    a0, a1, a2 = a[..., 0], a[..., 1], a[..., 2]
+    b0, b1, b2 = b[..., 0], b[..., 1], b[..., 2]
+    return np.stack([a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0], axis=-1)
 
 
 def conjugate(q_xyzw) -> np.ndarray:

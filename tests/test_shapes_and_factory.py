@@ -163,3 +163,36 @@ def test_factory_fruit_from_a_scanned_mesh_scaled_to_the_sampled_length(tmp_path
         factor = length / shapes.length_along_x(template)
         assert s.volume == pytest.approx(template.volume * factor**3)
         np.testing.assert_allclose(s.inertia_per_density, template.inertia_per_density * factor**5)
+
+
+def test_a_placed_fruit_rests_where_its_lowest_sphere_first_touches_the_highest_sphere_below():
+    """PlacedFill's lay height: over a sphere of radius a_j at height z_j and horizontal distance d < a + a_j, a
+    sphere of radius a comes to z_j + sqrt((a + a_j)^2 - d^2) (touching), plus the clearance; over nothing, the
+    floor plus its radius; the settled flag is that of the sphere it rests on."""
+    from types import SimpleNamespace
+
+    from scipy.spatial import cKDTree
+
+    from fjfsim.factory import PlacedFill
+
+    sizes = JujubeSizes(0.030, 0.002, 0.022, 0.0015)
+    fill = PlacedFill(sizes, (0.0, 0.0), 0.1, 0.0, 100.0, 10, "fjf", np.random.default_rng(0), clearance=0.001)
+    ball = SimpleNamespace(offsets=np.zeros((1, 3)), radii=np.array([0.01]))
+    below = np.array([[0.0, 0.0, 0.02], [0.012, 0.0, 0.05], [0.5, 0.0, 0.3]])  # the middle one is the highest touched
+    radii = np.array([0.01, 0.008, 0.01])
+    settled = np.array([True, False, True])
+    q = np.array([0.0, 0.0, 0.0, 1.0])
+    z, _, still = fill._lay(ball, q, np.array([0.004, 0.0]), cKDTree(below[:, :2]), below, radii, settled, [], [], 0.01)
+    assert z == pytest.approx(0.05 + math.sqrt(0.018**2 - 0.008**2) + 0.001, rel=1e-12)
+    assert still is False
+    z, _, still = fill._lay(ball, q, np.array([-0.004, 0.0]), cKDTree(below[:, :2]), below, radii, settled[[0, 0, 0]],
+                            [], [], 0.01)  # d = 0.016 from the middle sphere: out of its reach (0.018) only just not
+    assert z == pytest.approx(max(0.02 + math.sqrt(0.02**2 - 0.004**2), 0.05 + math.sqrt(0.018**2 - 0.016**2)) + 0.001)
+    assert still is True
+    # a sphere laid in this call counts, and is never settled
+    z, _, still = fill._lay(ball, q, np.array([0.3, 0.0]), cKDTree(below[:, :2]), below, radii, settled,
+                            [np.array([0.3, 0.0, 0.1])], [0.01], 0.01)
+    assert z == pytest.approx(0.1 + 0.02 + 0.001) and still is False
+    z, _, still = fill._lay(ball, q, np.array([-0.3, 0.0]), None, np.zeros((0, 3)), np.zeros(0), np.zeros(0, bool),
+                            [], [], 0.01)
+    assert z == pytest.approx(0.01 + 0.001) and still is True
