@@ -145,3 +145,14 @@ def test_summary_names_the_observable_and_the_independent_check(tmp_path):
     text = (tmp_path / "summary.md").read_text()
     assert "seeds 20-24: 29.90 +/- 2.10 (5 of 5 completed), within the claimed +/- 1.88" in text
     assert "not run (`tools/calibrate_full.py --check`)" in text
+
+
+def test_a_factor_level_moved_from_the_papers_table_2_and_a_scene_setting_are_named_as_deviations():
+    factors = [f | {} for f in json.loads(json.dumps([
+        {"label": "A", "path": "fjf.poisson", "low": 0.2, "high": 0.49},
+        {"label": "B", "path": "fjf.shear_modulus", "low": 1.0e5, "high": 9.0e5}]))]
+    found = tool.design_deviations({"factors": factors}, "fjfsim task=calibrate scene.fill=place calibration.n_jobs=2")
+    assert found == ["A (fjf.poisson) high level 0.49 instead of the paper's 0.5",  # the engine's open interval
+                     "B (fjf.shear_modulus) low level 100000 instead of the paper's 30000", "scene setting scene.fill=place"]
+    factors[0]["high"], factors[1]["low"] = 0.5, 3.0e4
+    assert tool.design_deviations({"factors": factors}, "fjfsim task=calibrate") == []

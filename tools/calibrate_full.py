@@ -84,8 +84,27 @@ def run_strategy(strategy: str, args, extra: list[str]) -> dict:
     return summarise(json.loads(path.read_text()), wall, done.returncode, "fjfsim " + " ".join(cmd[3:]))
 
 
+def design_deviations(result: dict, cmd: str) -> list[str]:
+    """What this run changed from the paper's design: factor levels other than its printed Table 2
+    (``fjfsim/data/paper/table2_pb_factors.csv``) and the scene settings set on the command line."""
+    from fjfsim.shipped import paper_table
+
+    paper = {row["factor"]: row for row in paper_table("table2_pb_factors")}
+    out = []
+    for f in result.get("factors") or []:
+        ref = paper.get(f["label"])
+        if ref is None:
+            out.append(f"factor {f['label']} ({f['path']}) is not in the paper's Table 2")
+            continue
+        for end in ("low", "high"):
+            if not np.isclose(float(f[end]), float(ref[end]), rtol=1e-9):
+                out.append(f"{f['label']} ({f['path']}) {end} level {f[end]:g} instead of the paper's {float(ref[end]):g}")
+    out += [f"scene setting {a}" for a in cmd.split() if a.startswith("scene.")]
+    return out
+
+
 def summarise(result: dict, wall_s: float, returncode: int, cmd: str) -> dict:
-    """One strategy's line of summary.json."""
+    """One strategy's line of summary.json (``design_deviations``: :func:`design_deviations`)."""
     v = result.get("verification") or {}
     sims = result["simulations"]
     by = sims.get("by_observable") or {result["observable"]["name"]: sims["used"]}
@@ -104,6 +123,7 @@ def summarise(result: dict, wall_s: float, returncode: int, cmd: str) -> dict:
         "rayleigh_fraction": result.get("rayleigh_fraction"), "synthetic": bool(result.get("synthetic")),
         "stopped": result.get("stopped") or result.get("error"), "returncode": returncode, "command": cmd,
         "observable": result["observable"]["key"], "independent_check": None,
+        "design_deviations": design_deviations(result, cmd),
         "measurement": f"{target['name']}: {target['value']:g} (SD {target['sd']:g}, n = {target['n']}"
                        + (f"; {target['notes']}" if target.get("notes") else "") + ")",
     }
@@ -237,6 +257,7 @@ def markdown(summary: dict) -> str:
                    f"{check['claimed_tolerance_deg']:.2f}")
         lines += [f"## {name}", "", f"`{r['command']}`", "", f"- {r['statement'] or r['stopped']}",
                   f"- observable: `{r.get('observable', '-')}`",
+                  "- deviations from the paper's design: " + ("; ".join(r.get("design_deviations") or []) or "none"),
                   f"- independent check at new seeds: {checked}",
                   f"- report: [{name}/calibration.md]({name}/calibration.md), {material}", ""]
     return "\n".join(lines)
