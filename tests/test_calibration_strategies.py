@@ -451,3 +451,21 @@ def test_pooled_verification_runs_a_twin_as_the_part_done_point_it_cannot_be_tol
         for at in ran:
             runs_at[at] = runs_at.get(at, 0) + 1
     assert result["verification"]["met"]
+
+
+def test_a_path_ending_within_the_tolerance_of_the_target_without_bracketing_it_goes_on_to_the_ccd():
+    """The steepest ascent reaching its range's edge a little short of the target: within the target's tolerance
+    that run is the central composite design's centre (the paper takes the path run nearest the target); outside it
+    the target is unreachable."""
+    with pytest.raises(TargetUnreachable) as info:
+        paper(simulator(Recording()), FACTORS, target(60.0))
+    path = np.asarray(info.value.partial["phases"]["steepest_ascent"]["mean"], float)
+    top = float(np.nanmax(path))
+    run = Recording()
+    result = paper(simulator(run), FACTORS, target(top + 0.3, tolerance=0.5))
+    ascent = result["phases"]["steepest_ascent"]
+    assert ascent["bracket"] is None and ascent["ccd_centre_run"] == int(np.nanargmax(path))
+    assert "within its tolerance 0.5" in ascent["reached_within_tolerance"]
+    assert "ccd" in result["phases"] and run.calls > 17
+    with pytest.raises(TargetUnreachable, match="not reached along the steepest-ascent path"):
+        paper(simulator(Recording()), FACTORS, target(top + 0.3, tolerance=0.2))

@@ -108,7 +108,7 @@ def paper(simulator: Simulator, factors: Sequence[FactorSpec], target: Target, *
     tally = Tally(simulator)
     result = {"strategy": "paper", "observable": observable_dict(obs), "target": target.as_dict(),
               "factors": factor_table(factors, space), "settings": asdict(s), "phases": {}}
-    run = _Run(simulator, tally, factors, space, s, result, target.value)
+    run = _Run(simulator, tally, factors, space, s, result, target.value, target.tolerance)
     screening = _screening(run, pb, dummies)
     path_actual, coded_step, best = _steepest_ascent(run, screening)
     model, ccd_space, idx, alpha = _central_composite(run, screening["chosen"], path_actual[best], coded_step,
@@ -134,6 +134,8 @@ class _Run:
     settings: PaperSettings
     result: dict
     goal: float
+    tolerance: float = 0.0
+    """The target's tolerance: a path run this close to the goal counts as on it (:func:`_steepest_ascent`)."""
 
     @property
     def paths(self) -> list[str]:
@@ -176,7 +178,8 @@ def _screening(run: _Run, pb: np.ndarray, dummies: list[str]) -> dict:
 
 def _steepest_ascent(run: _Run, screening: dict) -> tuple[np.ndarray, np.ndarray, int]:
     """2. Steepest ascent from the centre toward the target along the chosen factors' effects, until the path
-    brackets the target: the path (actual), its coded step, and the index of the path run nearest the target."""
+    brackets the target (or, not bracketing it, comes within the target's tolerance of it): the path (actual), its
+    coded step, and the index of the path run nearest the target."""
     s, labels, goal, k = run.settings, run.labels, run.goal, len(run.factors)
     pb, means, effects, chosen = (screening["coded"], screening["mean"], screening["main_effects"],
                                   screening["chosen"])
@@ -199,6 +202,17 @@ def _steepest_ascent(run: _Run, screening: dict) -> tuple[np.ndarray, np.ndarray
     finite = np.flatnonzero(np.isfinite(y_path))
     crossing = next((int(a) for a, b in zip(finite, finite[1:]) if (y_path[a] - goal) * (y_path[b] - goal) <= 0),
                     None)
+    if crossing is None and len(finite):
+        # no two path runs bracket the goal, but one lies within the tolerance of it (a path ending at its
+        # range's edge just short of the target, within the noise): it is the run nearest the target
+        nearest = int(finite[np.argmin(np.abs(y_path[finite] - goal))])
+        if abs(y_path[nearest] - goal) <= run.tolerance:
+            ascent |= {"bracket": None, "ccd_centre_run": nearest,
+                       "reached_within_tolerance": f"no two path runs bracket the target {goal:g}; run {nearest} "
+                                                   f"({y_path[nearest]:.4g}) is within its tolerance "
+                                                   f"{run.tolerance:g}, so the central composite design is "
+                                                   f"centred there"}
+            return path_actual, coded_step, nearest
     if crossing is None:
         seen = np.concatenate([means[ok], y_path[finite]])
         interval = (float(seen.min()), float(seen.max()))

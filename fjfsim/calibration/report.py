@@ -189,7 +189,10 @@ def _paper_sections(result: dict) -> list[str]:
                 f"From the centre ({sa['centre_response']:.4g}) by {sa['direction']} toward the target; coded step "
                 f"per run: " + ", ".join(f"{lab} {v:+.3g}" for lab, v in zip(labels, sa["coded_step"]) if v) + ".",
                 "", _design_table(sa, labels), ""]
-        if "bracket" in sa:
+        if sa.get("reached_within_tolerance"):
+            out += [f"No two path runs bracket the target; path run {sa['ccd_centre_run'] + 1} is within the "
+                    f"target's tolerance of it, and the central composite design is centred on it.", ""]
+        elif sa.get("bracket"):
             out += [f"The target lies between path runs {sa['bracket'][0] + 1} and {sa['bracket'][1] + 1}; the "
                     f"central composite design is centred on run {sa['ccd_centre_run'] + 1}.", ""]
     if "ccd" in phases:
