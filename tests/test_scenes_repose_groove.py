@@ -180,6 +180,7 @@ def test_a_heap_without_rolling_friction_above_0_11_rayleigh_warns_that_it_reads
     assert smooth.complete, smooth.error
     assert any("no fruit-fruit rolling friction at timestep.rayleigh_fraction = 0.22" in w
                for w in smooth.measurement["warnings"]), smooth.measurement["warnings"]
-    ctx = RunContext(rough_without_rolling(), seed=7, rayleigh_fraction=0.11)
-    fine = load_scene("repose")(TINY_REPOSE, ctx).run()
-    assert not any("rolling friction" in w for w in fine.measurement["warnings"])
+    from fjfsim_scenes.repose import rolling_free_step_warning  # the rule the heap applied, at the other steps
+
+    assert rolling_free_step_warning(0.0, 0.11) is None and rolling_free_step_warning(0.0, 0.05) is None
+    assert rolling_free_step_warning(0.0, 0.3) and rolling_free_step_warning(0.01, 0.22) is None
