@@ -340,14 +340,15 @@ class PlacedFill(Fill):
         z = self.floor_z + shape.radii - o[:, 2]
         settled = np.ones(len(z), bool)
         near = tree.query_ball_point(p, shape.radii + r_max) if tree is not None else [[]] * len(z)
+        new_x, new_r = np.asarray(new_x, float).reshape(-1, 3), np.asarray(new_r, float)  # once, not per sphere
         for k, (pk, ak) in enumerate(zip(p, shape.radii)):
             # the spheres below (the pile's, then this call's new ones): the highest touching one holds it
             rows = np.asarray(near[k], dtype=int)
-            xs = np.concatenate([old_x[rows], new_x]) if len(new_x) else old_x[rows]
+            xs = np.concatenate([old_x[rows], new_x])
             if not len(xs):
                 continue
             d2 = (pk[0] - xs[:, 0]) ** 2 + (pk[1] - xs[:, 1]) ** 2
-            reach = (ak + (np.concatenate([old_r[rows], new_r]) if len(new_r) else old_r[rows])) ** 2
+            reach = (ak + np.concatenate([old_r[rows], new_r])) ** 2
             touch = np.flatnonzero(d2 < reach)
             if not len(touch):
                 continue
