@@ -204,6 +204,9 @@ def build(case: str, seed: int, device: str, n_bodies: int | None = None):
     from fjfsim.simulation import DEFAULT_RAYLEIGH_FRACTION, Simulation, time_step
 
     DEFAULT_RAYLEIGH_FRACTION = float(os.environ.get("FJFSIM_BENCH_RAYLEIGH_FRACTION", DEFAULT_RAYLEIGH_FRACTION))
+    options = {}
+    if os.environ.get("FJFSIM_BENCH_PARALLEL_CONTACT") == "off":  # (an engine without the option: leave it out)
+        options["parallel_contact_damping"] = False
     rng = np.random.default_rng(seed)
     mats = paper_calibrated_materials()
     clumps = case in ("clumps", "heap", "fill")
@@ -223,7 +226,7 @@ def build(case: str, seed: int, device: str, n_bodies: int | None = None):
         nb, ns = factory.capacity()
         model = b.finalize(device, body_capacity=nb, sphere_capacity=ns)
         sim = Simulation(model, time_step(model, DEFAULT_RAYLEIGH_FRACTION, materials=["fjf"], min_radius=sizes.extreme_radii()[0]),
-                         check_interval=500)
+                         check_interval=500, **options)
         sim.factory = factory
         return sim
     k = 0
@@ -243,7 +246,7 @@ def build(case: str, seed: int, device: str, n_bodies: int | None = None):
                     b.add_clump(shapes.sphere(rng.uniform(0.008, 0.012)), "fjf", c)
                 k += 1
     model = b.finalize(device)
-    return Simulation(model, time_step(model, DEFAULT_RAYLEIGH_FRACTION), check_interval=500)
+    return Simulation(model, time_step(model, DEFAULT_RAYLEIGH_FRACTION), check_interval=500, **options)
 
 
 def pour(sim, steps_after: int = 0) -> None:
@@ -376,7 +379,11 @@ def main(argv=None):
     ap.add_argument("--rayleigh-fraction", type=float, default=None,
                     help="the time step of the engine cases (not repose) as a fraction of the Rayleigh step "
                          "(default: the engine's DEFAULT_RAYLEIGH_FRACTION; to compare engines at one step)")
+    ap.add_argument("--parallel-contact", choices=("on", "off"), default="on",
+                    help="off: the engine cases without the parallel-contact share (solver.parallel_contact_damping="
+                         "false), to see what it costs")
     a = ap.parse_args(argv)
+    os.environ["FJFSIM_BENCH_PARALLEL_CONTACT"] = a.parallel_contact
     if a.rayleigh_fraction is not None:
         os.environ["FJFSIM_BENCH_RAYLEIGH_FRACTION"] = repr(a.rayleigh_fraction)  # read by run_case (and its workers)
     rows = []
