@@ -2,8 +2,10 @@
 
 One launch over body slots: every contact of the body -- sphere pairs of its spheres' half lists and the walls
 they touch --, forces accumulated on both bodies. Signatures group arguments as ``# Model`` (static),
-``# State in``, ``# Control``, ``# Contacts`` (history read and written), ``# Scratch`` and ``# Out``; arrays read
-from a state end in ``_in``, arrays written to one in ``_out``.
+``# State in``, ``# Control``, ``# Contacts`` (history read and written), ``# Scratch`` and ``# Out``; the model's
+and a state's arrays come as one struct each (:class:`fjfsim.model.ModelArrays`, :class:`fjfsim.model.StateArrays`),
+the per-body loads as :class:`fjfsim.kernels_integration.BodyLoads`, unpacked at the kernel's top into names whose
+``_in`` / ``_out`` says which state they belong to.
 
 A pair of bodies is handled by the thread of the one with the lower slot: the half lists keep j > i and
 a body's spheres are contiguous, so every sphere pair of two bodies sits in that body's rows. That
@@ -36,8 +38,10 @@ from .kernels_integration import (  # noqa: E402
     MOVED_MAX_SQ,
     MOVED_SPEED,
     MOVED_WALL_SWEEP,
+    BodyLoads,
     StepParameters,
 )
+from .model import ModelArrays, StateArrays  # noqa: E402
 from .kernels_neighbors import closest_point_on_triangle, contact_records, neighbor_slot  # noqa: E402
 
 GROUP_CAPACITY = 32
@@ -240,31 +244,9 @@ def force_kernel(law: ContactLaw, parallel: bool, deterministic: bool = False):
         params: StepParameters,
         # Model
         pairs: PairParameters,
-        body_mass: wp.array(dtype=float),
-        body_inertia: wp.array(dtype=wp.vec3),
-        body_material: wp.array(dtype=int),
-        body_sphere_start: wp.array(dtype=int),
-        body_sphere_count: wp.array(dtype=int),
-        body_active: wp.array(dtype=int),
-        sphere_body: wp.array(dtype=int),
-        sphere_radius: wp.array(dtype=float),
-        triangle_v0: wp.array(dtype=wp.vec3),
-        triangle_v1: wp.array(dtype=wp.vec3),
-        triangle_v2: wp.array(dtype=wp.vec3),
-        triangle_wall: wp.array(dtype=int),
-        wall_material: wp.array(dtype=int),
+        model: ModelArrays,
         # State in
-        body_position_in: wp.array(dtype=wp.vec3),
-        body_orientation_in: wp.array(dtype=wp.quat),
-        body_velocity_in: wp.array(dtype=wp.vec3),
-        body_angular_velocity_in: wp.array(dtype=wp.vec3),
-        body_velocity_change_in: wp.array(dtype=wp.vec3),
-        body_angular_velocity_change_in: wp.array(dtype=wp.vec3),
-        sphere_position_in: wp.array(dtype=wp.vec3),
-        wall_position_in: wp.array(dtype=wp.vec3),
-        wall_orientation_in: wp.array(dtype=wp.quat),
-        max_point_speed_in: wp.array(dtype=float),
-        body_damping_rate_in: wp.array(dtype=float),
+        state_in: StateArrays,
         # Control
         wall_velocity: wp.array(dtype=wp.vec3),
         wall_angular_velocity: wp.array(dtype=wp.vec3),
@@ -284,14 +266,40 @@ def force_kernel(law: ContactLaw, parallel: bool, deterministic: bool = False):
         hit_count: wp.array(dtype=int),
         groups: ContactGroups,
         # Out
-        body_force: wp.array(dtype=wp.vec3),
-        body_torque: wp.array(dtype=wp.vec3),
-        body_resistance: wp.array(dtype=float),
-        max_point_speed_out: wp.array(dtype=float),
-        body_damping_rate_out: wp.array(dtype=float),
+        loads: BodyLoads,
+        state_out: StateArrays,
         diagnostics: wp.array(dtype=float),
     ):
         """Every contact of body b's spheres: the pairs of their half lists and their wall contacts."""
+        body_mass = model.body_mass
+        body_inertia = model.body_inertia
+        body_material = model.body_material
+        body_sphere_start = model.body_sphere_start
+        body_sphere_count = model.body_sphere_count
+        body_active = model.body_active
+        sphere_body = model.sphere_body
+        sphere_radius = model.sphere_radius
+        triangle_v0 = model.triangle_v0
+        triangle_v1 = model.triangle_v1
+        triangle_v2 = model.triangle_v2
+        triangle_wall = model.triangle_wall
+        wall_material = model.wall_material
+        body_position_in = state_in.body_position
+        body_orientation_in = state_in.body_orientation
+        body_velocity_in = state_in.body_velocity
+        body_angular_velocity_in = state_in.body_angular_velocity
+        body_velocity_change_in = state_in.body_velocity_change
+        body_angular_velocity_change_in = state_in.body_angular_velocity_change
+        sphere_position_in = state_in.sphere_position
+        wall_position_in = state_in.wall_position
+        wall_orientation_in = state_in.wall_orientation
+        max_point_speed_in = state_in.max_point_speed
+        body_damping_rate_in = state_in.body_damping_rate
+        body_force = loads.force
+        body_torque = loads.torque
+        body_resistance = loads.resistance
+        max_point_speed_out = state_out.max_point_speed
+        body_damping_rate_out = state_out.body_damping_rate
         b = wp.tid()
         pair_index = pair_list.index
         pair_count = pair_list.count

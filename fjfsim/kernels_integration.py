@@ -6,6 +6,8 @@ Arguments are grouped as in :mod:`fjfsim.kernels_forces` (``# Model``, ``# State
 
 import warp as wp
 
+from .model import ModelArrays, StateArrays
+
 wp.set_module_options({"enable_backward": False})
 
 SMALL_ROTATION = wp.constant(1.0e-3)
@@ -39,6 +41,16 @@ class StepParameters:
     damping_rate_limit: float  # largest dt (D_i + D_j) of a contact's tangential dashpots [-] (kernels_forces)
 
 
+@wp.struct
+class BodyLoads:
+    """What the force launch accumulates per body slot and the integration consumes and clears: the contact force [N],
+    the torque about the centre of mass [N m], the rolling resistance against the spin [N m]."""
+
+    force: wp.array(dtype=wp.vec3)
+    torque: wp.array(dtype=wp.vec3)
+    resistance: wp.array(dtype=float)
+
+
 @wp.func
 def rotation_quat(omega: wp.vec3, dt: float):
     """Quaternion of the rotation by omega dt (exponential map; its series below SMALL_ROTATION)."""
@@ -62,21 +74,9 @@ def world_inverse_inertia_times(q: wp.quat, inertia: wp.vec3, x: wp.vec3):
 def integrate_bodies(
     params: StepParameters,
     # Model
-    body_mass: wp.array(dtype=float),
-    body_inertia: wp.array(dtype=wp.vec3),
-    body_active: wp.array(dtype=int),
-    body_sphere_start: wp.array(dtype=int),
-    body_sphere_count: wp.array(dtype=int),
-    body_reach: wp.array(dtype=float),
-    sphere_offset: wp.array(dtype=wp.vec3),
+    model: ModelArrays,
     # State in
-    body_position_in: wp.array(dtype=wp.vec3),
-    body_orientation_in: wp.array(dtype=wp.quat),
-    body_velocity_in: wp.array(dtype=wp.vec3),
-    body_angular_velocity_in: wp.array(dtype=wp.vec3),
-    body_angular_momentum_in: wp.array(dtype=wp.vec3),
-    wall_position_in: wp.array(dtype=wp.vec3),
-    wall_orientation_in: wp.array(dtype=wp.quat),
+    state_in: StateArrays,
     # Control
     wall_velocity: wp.array(dtype=wp.vec3),
     wall_angular_velocity: wp.array(dtype=wp.vec3),
@@ -84,23 +84,9 @@ def integrate_bodies(
     position_at_build: wp.array(dtype=wp.vec3),
     moved: wp.array(dtype=float),
     # Scratch (read, then cleared)
-    body_force: wp.array(dtype=wp.vec3),
-    body_torque: wp.array(dtype=wp.vec3),
-    body_resistance: wp.array(dtype=float),
-    body_damping_rate_in: wp.array(dtype=float),
+    loads: BodyLoads,
     # State out
-    body_position_out: wp.array(dtype=wp.vec3),
-    body_orientation_out: wp.array(dtype=wp.quat),
-    body_velocity_out: wp.array(dtype=wp.vec3),
-    body_angular_velocity_out: wp.array(dtype=wp.vec3),
-    body_angular_momentum_out: wp.array(dtype=wp.vec3),
-    body_velocity_change_out: wp.array(dtype=wp.vec3),
-    body_angular_velocity_change_out: wp.array(dtype=wp.vec3),
-    sphere_position_out: wp.array(dtype=wp.vec3),
-    max_point_speed_out: wp.array(dtype=float),
-    wall_position_out: wp.array(dtype=wp.vec3),
-    wall_orientation_out: wp.array(dtype=wp.quat),
-    body_damping_rate_out: wp.array(dtype=float),
+    state_out: StateArrays,
     # Out
     diagnostics: wp.array(dtype=float),
 ):
@@ -115,6 +101,36 @@ def integrate_bodies(
     sweep since it (:data:`MOVED_WALL_SWEEP`). The first ``params.n_walls``
     threads also move the walls (prescribed: x_w += v_w dt; q_w <- exp(omega_w dt) q_w), so a step is two launches.
     """
+    body_mass = model.body_mass
+    body_inertia = model.body_inertia
+    body_active = model.body_active
+    body_sphere_start = model.body_sphere_start
+    body_sphere_count = model.body_sphere_count
+    body_reach = model.body_reach
+    sphere_offset = model.sphere_offset
+    body_position_in = state_in.body_position
+    body_orientation_in = state_in.body_orientation
+    body_velocity_in = state_in.body_velocity
+    body_angular_velocity_in = state_in.body_angular_velocity
+    body_angular_momentum_in = state_in.body_angular_momentum
+    wall_position_in = state_in.wall_position
+    wall_orientation_in = state_in.wall_orientation
+    body_damping_rate_in = state_in.body_damping_rate  # cleared here: the next step's force launch accumulates into it
+    body_force = loads.force
+    body_torque = loads.torque
+    body_resistance = loads.resistance
+    body_position_out = state_out.body_position
+    body_orientation_out = state_out.body_orientation
+    body_velocity_out = state_out.body_velocity
+    body_angular_velocity_out = state_out.body_angular_velocity
+    body_angular_momentum_out = state_out.body_angular_momentum
+    body_velocity_change_out = state_out.body_velocity_change
+    body_angular_velocity_change_out = state_out.body_angular_velocity_change
+    sphere_position_out = state_out.sphere_position
+    max_point_speed_out = state_out.max_point_speed
+    wall_position_out = state_out.wall_position
+    wall_orientation_out = state_out.wall_orientation
+    body_damping_rate_out = state_out.body_damping_rate
     b = wp.tid()
     dt = params.dt
     if b == 0:

@@ -63,6 +63,58 @@ class Wall:
         return float(np.linalg.norm(self.vertices, axis=1).max()) if len(self.vertices) else 0.0
 
 
+
+@wp.struct
+class ModelArrays:
+    """The :class:`Model`'s slot arrays and wall triangles as one step-kernel argument (units: :class:`Model`)."""
+
+    body_mass: wp.array(dtype=float)
+    body_inertia: wp.array(dtype=wp.vec3)
+    body_material: wp.array(dtype=int)
+    body_sphere_start: wp.array(dtype=int)
+    body_sphere_count: wp.array(dtype=int)
+    body_active: wp.array(dtype=int)
+    body_reach: wp.array(dtype=float)
+    sphere_body: wp.array(dtype=int)
+    sphere_offset: wp.array(dtype=wp.vec3)
+    sphere_radius: wp.array(dtype=float)
+    triangle_v0: wp.array(dtype=wp.vec3)
+    triangle_v1: wp.array(dtype=wp.vec3)
+    triangle_v2: wp.array(dtype=wp.vec3)
+    triangle_wall: wp.array(dtype=int)
+    wall_material: wp.array(dtype=int)
+
+
+@wp.struct
+class StateArrays:
+    """A :class:`State`'s arrays as one step-kernel argument (their units: :class:`State`); the list of a state's
+    fields (:attr:`State.FIELDS`)."""
+
+    body_position: wp.array(dtype=wp.vec3)
+    body_orientation: wp.array(dtype=wp.quat)
+    body_velocity: wp.array(dtype=wp.vec3)
+    body_angular_velocity: wp.array(dtype=wp.vec3)
+    body_angular_momentum: wp.array(dtype=wp.vec3)
+    body_velocity_change: wp.array(dtype=wp.vec3)
+    body_angular_velocity_change: wp.array(dtype=wp.vec3)
+    sphere_position: wp.array(dtype=wp.vec3)
+    wall_position: wp.array(dtype=wp.vec3)
+    wall_orientation: wp.array(dtype=wp.quat)
+    max_point_speed: wp.array(dtype=float)
+    body_damping_rate: wp.array(dtype=float)
+
+
+def _kernel_arrays(owner, struct_type):
+    """``owner``'s arrays of the fields of ``struct_type`` in one struct (made once: the arrays are never replaced)."""
+    cached = owner.__dict__.get("_kernel_arrays")
+    if cached is None:
+        cached = struct_type()
+        for name in struct_type.vars:
+            setattr(cached, name, getattr(owner, name))
+        owner._kernel_arrays = cached
+    return cached
+
+
 class State:
     """What one step advances, per body slot (shape (body_capacity,)), sphere slot or wall.
 
@@ -71,9 +123,7 @@ class State:
     integrated rotational quantity.
     """
 
-    FIELDS = ("body_position", "body_orientation", "body_velocity", "body_angular_velocity",
-              "body_angular_momentum", "body_velocity_change", "body_angular_velocity_change",
-              "sphere_position", "wall_position", "wall_orientation", "max_point_speed", "body_damping_rate")
+    FIELDS = tuple(StateArrays.vars)
 
     INITIAL_POINT_SPEED = 1.0e3
     """[m/s] assumed before the first step has measured the largest point speed (widens the contact margin once)."""
@@ -99,6 +149,10 @@ class State:
         # sum over the body's touching contacts of c_t (1/m + |r|^2/I_min) in the last step [1/s]: limits the
         # tangential dashpots of the next (fjfsim.kernels_forces.damping_scale)
         self.body_damping_rate = wp.zeros(nb, dtype=float, device=d)
+
+    def kernel_arrays(self) -> StateArrays:
+        """This state's arrays as one kernel argument."""
+        return _kernel_arrays(self, StateArrays)
 
     def assign(self, other: State) -> None:
         """Copy ``other`` into this state."""
@@ -294,6 +348,10 @@ class Model:
         raise KeyError(f"no wall named {name!r}; walls: {[w.name for w in self.walls]}")
 
     # -- state and control ---------------------------------------------------
+    def kernel_arrays(self) -> ModelArrays:
+        """The slot arrays and wall triangles as one kernel argument."""
+        return _kernel_arrays(self, ModelArrays)
+
     def state(self) -> State:
         """A state holding the builder's bodies at their initial state (and the walls' initial poses)."""
         s = State(self)

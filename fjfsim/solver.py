@@ -49,9 +49,10 @@ class Solver:
         d, nb, ns = self.device, model.body_array_length, model.sphere_array_length
         mw = self.max_wall_contacts
         hist_t = model.contact_law.history_type
-        self.body_force = wp.zeros(nb, dtype=wp.vec3, device=d)  # accumulated contact force [N]
-        self.body_torque = wp.zeros(nb, dtype=wp.vec3, device=d)  # accumulated contact torque [N m]
-        self.body_resistance = wp.zeros(nb, dtype=float, device=d)  # rolling resistance against the spin [N m]
+        self.loads = I.BodyLoads()  # what the force launch accumulates per body (kernels_integration.BodyLoads)
+        self.loads.force = wp.zeros(nb, dtype=wp.vec3, device=d)
+        self.loads.torque = wp.zeros(nb, dtype=wp.vec3, device=d)
+        self.loads.resistance = wp.zeros(nb, dtype=float, device=d)
         self.hit_wall = wp.zeros((ns, mw), dtype=int, device=d)
         self.hit_normal = wp.zeros((ns, mw), dtype=wp.vec3, device=d)
         self.hit_overlap = wp.zeros((ns, mw), dtype=float, device=d)
@@ -90,30 +91,16 @@ class Solver:
         dims = self._dims()
         rec = lambda name, kernel, inputs: wp.launch(kernel, dim=max(dims[name], 1), inputs=inputs, device=d,
                                                      record_cmd=True)
+        model, state_in, state_out = m.kernel_arrays(), si.kernel_arrays(), so.kernel_arrays()
         forces = rec("forces", F.force_kernel(m.contact_law, multisphere, self.deterministic), [
-            p, m.pairs, m.body_mass, m.body_inertia, m.body_material, m.body_sphere_start, m.body_sphere_count,
-            m.body_active, m.sphere_body, m.sphere_radius, m.triangle_v0, m.triangle_v1, m.triangle_v2, m.triangle_wall,
-            m.wall_material,
-            si.body_position, si.body_orientation, si.body_velocity, si.body_angular_velocity, si.body_velocity_change,
-            si.body_angular_velocity_change, si.sphere_position, si.wall_position, si.wall_orientation,
-            si.max_point_speed, si.body_damping_rate,
-            control.wall_velocity, control.wall_angular_velocity,
+            p, m.pairs, model, state_in, control.wall_velocity, control.wall_angular_velocity,
             c.pair_list, c.wall_candidate, c.wall_candidate_count, c.wall_gap, c.position_at_build, c.wall_slots,
             c.moved,
             self.hit_wall, self.hit_normal, self.hit_overlap, self.hit_history, self.hit_count, self.groups,
-            self.body_force, self.body_torque, self.body_resistance, so.max_point_speed, so.body_damping_rate,
-            self.diagnostics])
+            self.loads, state_out, self.diagnostics])
         integrate = rec("integrate", I.integrate_bodies, [
-            p, m.body_mass, m.body_inertia, m.body_active, m.body_sphere_start, m.body_sphere_count, m.body_reach,
-            m.sphere_offset,
-            si.body_position, si.body_orientation, si.body_velocity, si.body_angular_velocity,
-            si.body_angular_momentum, si.wall_position, si.wall_orientation,
-            control.wall_velocity, control.wall_angular_velocity,
-            c.position_at_build, c.moved,
-            self.body_force, self.body_torque, self.body_resistance, si.body_damping_rate,
-            so.body_position, so.body_orientation, so.body_velocity, so.body_angular_velocity,
-            so.body_angular_momentum, so.body_velocity_change, so.body_angular_velocity_change, so.sphere_position,
-            so.max_point_speed, so.wall_position, so.wall_orientation, so.body_damping_rate, self.diagnostics])
+            p, model, state_in, control.wall_velocity, control.wall_angular_velocity, c.position_at_build, c.moved,
+            self.loads, state_out, self.diagnostics])
         return {"forces": forces, "integrate": integrate}, dims
 
     def step(self, state_in: State, state_out: State, control: Control, contacts: Contacts, dt: float) -> None:

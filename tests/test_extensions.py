@@ -138,9 +138,9 @@ def test_epsd_rolling_spring_holds_a_sphere_against_a_small_torque_elastically()
     omega = []
     q0 = sim.body("orientation")[0].copy()
     for _ in range(int(0.4 / sim.dt)):
-        t = sim.solver.body_torque.numpy()  # the accumulator the next step's contact torques add to
+        t = sim.solver.loads.torque.numpy()  # the accumulator the next step's contact torques add to
         t[0] = (0.0, torque, 0.0)
-        sim.solver.body_torque.assign(t)
+        sim.solver.loads.torque.assign(t)
         sim.step()
         omega.append(sim.body("angular_velocity")[0, 1])
     q1 = sim.body("orientation")[0]
