@@ -156,3 +156,23 @@ def test_a_factor_level_moved_from_the_papers_table_2_and_a_scene_setting_are_na
                      "B (fjf.shear_modulus) low level 100000 instead of the paper's 30000", "scene setting scene.fill=place"]
     factors[0]["high"], factors[1]["low"] = 0.5, 3.0e4
     assert tool.design_deviations({"factors": factors}, "fjfsim task=calibrate") == []
+
+
+def test_strategies_on_different_engines_or_scenes_give_no_ratio_and_say_why(tmp_path):
+    row = {"verified_mean_deg": 29.6, "verified_sd_deg": 1.8, "verification_seeds": 5, "met": True, "wall_s": 100.0,
+           "target_deg": 29.85, "tolerance_deg": 2.75, "confidence": 0.9, "measurement": "m", "simulations": 40,
+           "simulations_by_fidelity": {"full": 40}, "cost_full_heaps": 40, "stopped": None, "synthetic": False,
+           "p_within": 0.9, "tolerance_allowed_deg": 1.5, "interval_confidence": 0.9, "statement": "s", "command": "c",
+           "fjfsim_version": "0.3.1", "rayleigh_fraction": 0.22, "design_deviations": ["scene setting scene.fill=place"]}
+    bayes_row = row | {"simulations": 12, "cost_full_heaps": 8.0, "simulations_by_fidelity": {"small": 10, "full": 6.5}}
+    same = tool.write_summary({"paper": row, "bayes": bayes_row}, SimpleNamespace(out=tmp_path))
+    assert same["bayes_over_paper"]["cost_full_heaps"] == pytest.approx(8.0 / 40)
+    for change, words in (({"fjfsim_version": "0.2.0"}, "different or unrecorded engines"),
+                          ({"fjfsim_version": None}, "unknown"),
+                          ({"rayleigh_fraction": 0.11}, "different time steps"),
+                          ({"design_deviations": []}, "different designs or scenes")):
+        summary = tool.write_summary({"paper": row, "bayes": bayes_row | change}, SimpleNamespace(out=tmp_path))
+        assert summary["bayes_over_paper"] is None, change
+        assert words in summary["goals"]["why_not_judged"]
+        assert summary["goals"]["verified_with_at_most_a_third_of_the_papers_simulations"] is None
+        assert "No ratio of simulations" in (tmp_path / "summary.md").read_text()

@@ -123,10 +123,34 @@ def summarise(result: dict, wall_s: float, returncode: int, cmd: str) -> dict:
         "rayleigh_fraction": result.get("rayleigh_fraction"), "synthetic": bool(result.get("synthetic")),
         "stopped": result.get("stopped") or result.get("error"), "returncode": returncode, "command": cmd,
         "observable": result["observable"]["key"], "independent_check": None,
-        "design_deviations": design_deviations(result, cmd),
+        "design_deviations": design_deviations(result, cmd), "fjfsim_version": fjfsim_version(),
         "measurement": f"{target['name']}: {target['value']:g} (SD {target['sd']:g}, n = {target['n']}"
                        + (f"; {target['notes']}" if target.get("notes") else "") + ")",
     }
+
+
+def fjfsim_version() -> str:
+    """The version of the fjfsim the calibration subprocesses run (this interpreter's)."""
+    from fjfsim import __version__
+
+    return __version__
+
+
+def not_comparable(a: dict, b: dict) -> str | None:
+    """Why two strategies' rows cannot be set against each other (None: they can): another engine (fjfsim version:
+    its physics may differ), another time step, or another design or scene (``design_deviations``)."""
+    va, vb = a.get("fjfsim_version"), b.get("fjfsim_version")
+    if va is None or vb is None or va != vb:
+        return (f"the strategies ran on different or unrecorded engines (paper: fjfsim {va or 'unknown'}, "
+                f"bayes: fjfsim {vb or 'unknown'}); rerun the older one")
+    if a.get("rayleigh_fraction") != b.get("rayleigh_fraction"):
+        return (f"the strategies ran at different time steps ({a.get('rayleigh_fraction')} and "
+                f"{b.get('rayleigh_fraction')} x Rayleigh)")
+    da, db = sorted(a.get("design_deviations") or []), sorted(b.get("design_deviations") or [])
+    if da != db:
+        return ("the strategies ran different designs or scenes (paper: " + ("; ".join(da) or "none")
+                + "; bayes: " + ("; ".join(db) or "none") + ")")
+    return None
 
 
 def seeds_used(result) -> set[int]:
@@ -198,6 +222,12 @@ def write_summary(rows: dict, args) -> dict:
                             "verified_with_at_most_a_third_of_the_papers_simulations": None,
                             "verified_within_4_h": rows["bayes"]["met"] and rows["bayes"]["wall_s"] <= 4 * 3600,
                             "why_not_judged": f"the paper's workflow stopped: {rows['paper']['stopped']}"}
+    elif {"paper", "bayes"} <= set(rows) and not_comparable(rows["paper"], rows["bayes"]):
+        summary["bayes_over_paper"] = None
+        summary["goals"] = {"bayes_verified": rows["bayes"]["met"],
+                            "verified_with_at_most_a_third_of_the_papers_simulations": None,
+                            "verified_within_4_h": rows["bayes"]["met"] and rows["bayes"]["wall_s"] <= 4 * 3600,
+                            "why_not_judged": not_comparable(rows["paper"], rows["bayes"])}
     elif {"paper", "bayes"} <= set(rows):
         summary["bayes_over_paper"] = {
             "simulations": rows["bayes"]["simulations"] / rows["paper"]["simulations"],
@@ -257,6 +287,8 @@ def markdown(summary: dict) -> str:
                    f"{check['claimed_tolerance_deg']:.2f}")
         lines += [f"## {name}", "", f"`{r['command']}`", "", f"- {r['statement'] or r['stopped']}",
                   f"- observable: `{r.get('observable', '-')}`",
+                  f"- engine: fjfsim {r.get('fjfsim_version') or 'unknown (not recorded)'}, time step "
+                  f"{r.get('rayleigh_fraction') or '-'} x Rayleigh",
                   "- deviations from the paper's design: " + ("; ".join(r.get("design_deviations") or []) or "none"),
                   f"- independent check at new seeds: {checked}",
                   f"- report: [{name}/calibration.md]({name}/calibration.md), {material}", ""]
