@@ -45,6 +45,9 @@ the next free slots, removed ones stay inactive in theirs: both are right unsort
 LIST_GROWTH = 1.25
 """A full list grows to this factor times the entries needed (plus two)."""
 
+ENTRIES_PER_SPHERE = 8
+"""Entries per sphere slot a compressed pair list starts with (it grows to LIST_GROWTH x the entries a build needs)."""
+
 
 class Contacts:
     """Neighbour lists and wall contacts of a :class:`Model` (see the module docstring).
@@ -92,8 +95,11 @@ class Contacts:
         self._required = wp.zeros(1, dtype=int, device=d)
         self.position_at_build = wp.zeros(ns, dtype=wp.vec3, device=d)
         self.PairList, self.WallSlots = N.contact_records(self.history_type)
-        self._lists = [self._pair_list(self.neighbor_capacity), self._pair_list(self.neighbor_capacity)]
+        self.entry_capacity = ns * ENTRIES_PER_SPHERE  # entries of each compressed pair list (grows when needed)
+        self._lists = [self._pair_list(self.entry_capacity), self._pair_list(self.entry_capacity)]
         self._current = 0
+        self.layout_version = 0  # bumped when a pair list is replaced by a larger one (launches record the arrays)
+        self._rows = None  # the build's scratch: each sphere's neighbours, neighbor_capacity wide (N.find_pairs)
         self.wall_candidate = wp.zeros((ns, self.wall_candidate_capacity), dtype=int, device=d)
         self.wall_candidate_count = wp.zeros(ns, dtype=int, device=d)
         self.wall_gap = wp.full(ns, 1.0e30, dtype=float, device=d)  # [m] (N.build_wall_candidates)
@@ -103,8 +109,8 @@ class Contacts:
         self._sort_scratch = None
 
     # -- arrays --------------------------------------------------------------
-    def _pair_list(self, capacity: int, arrays: dict | None = None):
-        return N.new_record(self.PairList, self.model.sphere_array_length, capacity, self.device, arrays)
+    def _pair_list(self, entries: int, arrays: dict | None = None):
+        return N.new_record(self.PairList, self.model.sphere_array_length, entries, self.device, arrays)
 
     @property
     def pair_list(self):
@@ -132,14 +138,17 @@ class Contacts:
         return self.wall_slots.history
 
     def neighbors(self) -> tuple[np.ndarray, np.ndarray]:
-        """The pair list in use as (neighbour sphere slot j of each entry, shape (sphere_capacity, capacity); entries
-        per sphere slot): the entries of contacts under way, stored as -1 - j (:func:`fjfsim.kernels_neighbors.neighbor_slot`),
-        decoded."""
-        index = self.pair_index.numpy()
-        return np.where(index < 0, -1 - index, index), self.pair_count.numpy()
+        """The pair list in use as (neighbour sphere slot j of each entry, one row per sphere slot, -1 past its
+        entries; entries per sphere slot): the entries of contacts under way, stored as -1 - j
+        (:func:`fjfsim.kernels_neighbors.neighbor_slot`), decoded."""
+        index, start, count = (a.numpy() for a in (self.pair_index, self.pair_list.start, self.pair_count))
+        rows = np.full((len(count), max(int(count.max(initial=0)), 1)), -1, dtype=np.int64)
+        for i in np.flatnonzero(count):
+            rows[i, :count[i]] = index[start[i]:start[i] + count[i]]
+        return np.where(rows < -1, -1 - rows, rows), count
 
     SNAPSHOT_FIELDS = ("wall_candidate", "wall_candidate_count", "wall_gap", "position_at_build", "moved")
-    SNAPSHOT_SCALARS = ("neighbor_capacity", "wall_candidate_capacity", "_skin_scale", "steps_since_build",
+    SNAPSHOT_SCALARS = ("neighbor_capacity", "entry_capacity", "wall_candidate_capacity", "_skin_scale", "steps_since_build",
                         "n_builds", "wall_sweep", "_built_version", "needs_build", "builds_since_sort")
 
     @staticmethod
@@ -163,8 +172,9 @@ class Contacts:
         for k, v in saved["_scalars"].items():
             setattr(self, k, v)
         current = {k: wp.clone(saved[f"pair_{k}"]) for k in N.record_fields(self.PairList)}
-        self._lists = [self._pair_list(self.neighbor_capacity, current), self._pair_list(self.neighbor_capacity)]
+        self._lists = [self._pair_list(len(current["index"]), current), self._pair_list(len(current["index"]))]
         self._current = 0
+        self.layout_version += 1
         self.wall_slots = N.new_record(self.WallSlots, 0, 0, self.device, {
             k: wp.clone(saved[f"wall_slot_{k}"]) for k in N.record_fields(self.WallSlots)})
         for name in self.SNAPSHOT_FIELDS:
@@ -263,27 +273,40 @@ class Contacts:
         return self._grid
 
     def _build_pairs(self, model: Model, state: State, skin: float) -> None:
-        m = model
-        kernel = N.pair_list_kernel(m.contact_law)
+        """The half list at ``state``: each sphere's neighbours found body by body (:func:`N.find_pairs`, its rows
+        grown until the fullest fits), their running sum as the rows' starts, then packed into the other list with
+        each pair's history carried over (:func:`N.pair_list_kernel`), which becomes the list in use."""
+        m, d = model, self.device
         previous = self._lists[self._current]
-        nb = m.n_slots
+        built = self._lists[1 - self._current]
+        nb, ns = m.n_slots, m.n_sphere_slots
         grid = self._grid_for(nb)
-        grid.build(state.body_position[:nb], 2.0 * m.max_reach + skin)  # the body centres (N.pair_list_kernel)
+        grid.build(state.body_position[:nb], 2.0 * m.max_reach + skin)  # the body centres (N.find_pairs)
         while True:
-            built = self._lists[1 - self._current]
+            if self._rows is None or self._rows.shape[1] != self.neighbor_capacity:
+                self._rows = wp.zeros((m.sphere_array_length, self.neighbor_capacity), dtype=int, device=d)
             self._required.zero_()
-            wp.launch(kernel, dim=nb, device=self.device, inputs=[
+            wp.launch(N.find_pairs, dim=nb, device=d, inputs=[
                 grid.id, m.max_reach, skin, m.body_active, m.body_sphere_start, m.body_sphere_count, m.body_reach,
-                m.sphere_radius, state.body_position, state.sphere_position, self.previous_of, previous, built,
-                self.position_at_build, self.neighbor_capacity, self._required])
+                m.sphere_radius, state.body_position, state.sphere_position, self._rows, built.count,
+                self.position_at_build, self._required])
             need = int(self._required.numpy()[0])
             if need == 0:
                 break
             self.neighbor_capacity = int(need * LIST_GROWTH) + 2
-            self._lists[1 - self._current] = self._pair_list(self.neighbor_capacity)
+        wp.utils.array_scan(built.count[:ns], built.start[:ns], inclusive=False)
+        ends = (built.start[ns - 1:ns].numpy() + built.count[ns - 1:ns].numpy())
+        entries = int(ends[0])
+        if entries > len(built.index):
+            self.entry_capacity = int(entries * LIST_GROWTH) + 2
+            built = self._lists[1 - self._current] = self._pair_list(self.entry_capacity, {
+                "index": wp.zeros(self.entry_capacity, dtype=int, device=d),
+                "history": wp.zeros(self.entry_capacity, dtype=self.history_type, device=d),
+                "start": built.start, "count": built.count})
+            self.layout_version += 1
+        wp.launch(N.pair_list_kernel(m.contact_law), dim=nb, device=d, inputs=[
+            m.body_sphere_start, m.body_sphere_count, self._rows, self.previous_of, previous, built])
         self._current = 1 - self._current
-        if self._lists[1 - self._current].index.shape[1] != self.neighbor_capacity:
-            self._lists[1 - self._current] = self._pair_list(self.neighbor_capacity)
 
     def _build_wall_candidates(self, model: Model, state: State, n: int, skin: float) -> None:
         m = model
@@ -300,6 +323,7 @@ class Contacts:
                 break
             self.wall_candidate_capacity = int(need * LIST_GROWTH) + 2
             self.wall_candidate = wp.zeros((m.sphere_array_length, self.wall_candidate_capacity), dtype=int, device=self.device)
+            self.layout_version += 1
 
     # -- spatial sort ----------------------------------------------------------
     def _sort(self, model: Model, state: State) -> None:

@@ -117,7 +117,7 @@ class ContactGroups:
     """Per body slot, the touching contacts of one step (shape (body slots, GROUP_CAPACITY)): what the parallel-contact
     share needs (the other body -- a body slot, or -1 - wall --, k_n [N/m] at the deepest overlap of the kick, the
     normal) and, for a sphere pair, the geometry found by the first pass, so the second evaluates the law without
-    traversing the lists again: sphere slot and list position, R* [m], overlap [m], lever arms from both centres of
+    traversing the lists again: sphere slot and list entry, R* [m], overlap [m], lever arms from both centres of
     mass [m], relative point velocity at t - dt/2 and its change over the last step [m/s]."""
 
     other: wp.array2d(dtype=int)
@@ -189,17 +189,17 @@ def force_kernel(law: ContactLaw, parallel: bool, deterministic: bool = False):
     def pair_contact(params: StepParameters, pairs: PairParameters, body_mass: wp.array(dtype=float),
                      body_inertia: wp.array(dtype=wp.vec3), body_material: wp.array(dtype=int),
                      body_orientation_in: wp.array(dtype=wp.quat), body_angular_velocity_in: wp.array(dtype=wp.vec3),
-                     body_angular_velocity_change_in: wp.array(dtype=wp.vec3), pair_index: wp.array2d(dtype=int),
-                     pair_history: wp.array2d(dtype=hist_t), body_force: wp.array(dtype=wp.vec3),
+                     body_angular_velocity_change_in: wp.array(dtype=wp.vec3), pair_index: wp.array(dtype=int),
+                     pair_history: wp.array(dtype=hist_t), body_force: wp.array(dtype=wp.vec3),
                      body_torque: wp.array(dtype=wp.vec3), body_resistance: wp.array(dtype=float),
                      body_damping_rate_in: wp.array(dtype=float), body_damping_rate_out: wp.array(dtype=float),
-                     s: int, k: int, bj: int, row: int, mb: float, ib: wp.vec3, qb: wp.quat, spin_b: wp.vec3,
+                     e: int, bj: int, row: int, mb: float, ib: wp.vec3, qb: wp.quat, spin_b: wp.vec3,
                      rate_b: float, radius_eff: float, share: float, overlap: float, n: wp.vec3, arm_i: wp.vec3,
                      arm_j: wp.vec3, w_half: wp.vec3, w_change: wp.vec3):
-        """The law at one sphere pair (entry k of sphere s's list, the other body bj): writes its history (and the
+        """The law at one sphere pair (entry e of the compressed list, the other body bj): writes its history (and the
         entry's touching mark), the reaction on bj and bj's dashpot rate; returns the force [N], torque [N m] and
         rolling resistance [N m] on body b, 1 if the bodies touch, and b's dashpot rate c_t w_b [1/s]."""
-        entry = pair_index[s, k]
+        entry = pair_index[e]
         touching = entry < 0  # a contact under way: its history is read (and reset when it ends)
         j = neighbor_slot(entry)
         mj = body_mass[bj]
@@ -213,7 +213,7 @@ def force_kernel(law: ContactLaw, parallel: bool, deterministic: bool = False):
                                   + inverse_mass_at(mj, ij, body_orientation_in[bj], arm_j, n))
         h = hist_t()
         if touching:
-            h = pair_history[s, k]
+            h = pair_history[e]
         spin_j = body_angular_velocity_in[bj] + 0.5 * body_angular_velocity_change_in[bj]
         scale = damping_scale(params.damping_rate_limit, params.dt, rate_b, body_damping_rate_in[bj])
         f, tq, res_i, res_j, h, active, ct = contact(
@@ -221,12 +221,12 @@ def force_kernel(law: ContactLaw, parallel: bool, deterministic: bool = False):
             wp.dot(w_half, n), wp.dot(w_change, n), spin_b - spin_j, arm_i, arm_j, h, params.dt)
         if active == 0:
             if touching:  # the contact ended: its history is reset (the law returned zero)
-                pair_history[s, k] = h
-                pair_index[s, k] = j
+                pair_history[e] = h
+                pair_index[e] = j
             return wp.vec3(0.0), wp.vec3(0.0), 0.0, 0, 0.0
-        pair_history[s, k] = h
+        pair_history[e] = h
         if not touching:
-            pair_index[s, k] = -1 - j
+            pair_index[e] = -1 - j
         wp.atomic_add(body_force, bj, -f)
         wp.atomic_add(body_torque, bj, wp.cross(arm_j, -f) - tq)
         if res_j > 0.0:
@@ -303,6 +303,7 @@ def force_kernel(law: ContactLaw, parallel: bool, deterministic: bool = False):
         b = wp.tid()
         pair_index = pair_list.index
         pair_count = pair_list.count
+        pair_start = pair_list.start
         pair_history = pair_list.history
         wall_slot_wall = wall_slots.wall
         wall_slot_normal = wall_slots.normal
@@ -347,8 +348,9 @@ def force_kernel(law: ContactLaw, parallel: bool, deterministic: bool = False):
         for s in range(s0, s1):
             x = sphere_position_in[s]
             r = sphere_radius[s]
-            for k in range(pair_count[s]):
-                entry = pair_index[s, k]
+            e0 = pair_start[s]
+            for e in range(e0, e0 + pair_count[s]):
+                entry = pair_index[e]
                 j = neighbor_slot(entry)
                 xj = sphere_position_in[j]
                 rj = sphere_radius[j]
@@ -357,8 +359,8 @@ def force_kernel(law: ContactLaw, parallel: bool, deterministic: bool = False):
                 reach = r + rj + margin
                 if dist2 > reach * reach or dist2 < MIN_CONTACT_DISTANCE * MIN_CONTACT_DISTANCE:
                     if entry < 0:  # a contact that ended: reset its history
-                        pair_history[s, k] = hist_t()
-                        pair_index[s, k] = j
+                        pair_history[e] = hist_t()
+                        pair_index[e] = j
                     continue
                 dist = wp.sqrt(dist2)
                 bj = sphere_body[j]
@@ -374,13 +376,13 @@ def force_kernel(law: ContactLaw, parallel: bool, deterministic: bool = False):
                     deepest = deepest_overlap(overlap, wp.dot(w_half, n), wp.dot(w_change, n), dt)
                     if deepest <= 0.0:  # apart over the whole kick: the law gives nothing (and resets the history)
                         if entry < 0:
-                            pair_history[s, k] = hist_t()
-                            pair_index[s, k] = j
+                            pair_history[e] = hist_t()
+                            pair_index[e] = j
                         continue
                     kn = 2.0 * pairs.young_eff[row + body_material[bj]] * wp.sqrt(radius_eff * deepest)
                     if n_group < wp.static(GROUP_CAPACITY):
                         groups.sphere[b, n_group] = s
-                        groups.slot[b, n_group] = k
+                        groups.slot[b, n_group] = e
                         groups.radius_eff[b, n_group] = radius_eff
                         groups.overlap[b, n_group] = overlap
                         groups.arm_i[b, n_group] = arm_i
@@ -395,7 +397,7 @@ def force_kernel(law: ContactLaw, parallel: bool, deterministic: bool = False):
                 f, tq, res, active, rate = pair_contact(
                     params, pairs, body_mass, body_inertia, body_material, body_orientation_in,
                     body_angular_velocity_in, body_angular_velocity_change_in, pair_index, pair_history, body_force,
-                    body_torque, body_resistance, body_damping_rate_in, body_damping_rate_out, s, k, bj, row, mb, ib,
+                    body_torque, body_resistance, body_damping_rate_in, body_damping_rate_out, e, bj, row, mb, ib,
                     qb, spin_b, rate_b, radius_eff, share, overlap, n, arm_i, arm_j, w_half, w_change)
                 if active != 0:
                     damping_b += rate
@@ -508,7 +510,7 @@ def force_kernel(law: ContactLaw, parallel: bool, deterministic: bool = False):
                 f, tq, res, active, rate = pair_contact(
                     params, pairs, body_mass, body_inertia, body_material, body_orientation_in,
                     body_angular_velocity_in, body_angular_velocity_change_in, pair_index, pair_history, body_force,
-                    body_torque, body_resistance, body_damping_rate_in, body_damping_rate_out, s, groups.slot[b, g],
+                    body_torque, body_resistance, body_damping_rate_in, body_damping_rate_out, groups.slot[b, g],
                     bj, row, mb, ib, qb, spin_b, rate_b, groups.radius_eff[b, g], share, overlap, n,
                     groups.arm_i[b, g], groups.arm_j[b, g], groups.velocity[b, g], groups.velocity_change[b, g])
                 if active != 0:
@@ -518,7 +520,7 @@ def force_kernel(law: ContactLaw, parallel: bool, deterministic: bool = False):
                     resist_b += res
                     n_active += 1
                     r = sphere_radius[s]
-                    rj = sphere_radius[neighbor_slot(pair_index[s, groups.slot[b, g]])]
+                    rj = sphere_radius[neighbor_slot(pair_index[groups.slot[b, g]])]
                     if overlap > OVERLAP_REPORTED * wp.min(r, rj):
                         largest = wp.max(largest, overlap / wp.min(r, rj))
 

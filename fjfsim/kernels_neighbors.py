@@ -16,8 +16,11 @@ def contact_records(hist_t):
     """The per-contact records of history type ``hist_t``, each field listed here once: ``(PairList, WallSlots)``,
     two ``@wp.struct``s (cached per type). Per sphere slot:
 
-    * ``PairList`` -- the half list: ``index`` (neighbour sphere slot j > i, or -1 - j for a contact under way,
-      :func:`neighbor_slot`; shape (spheres, capacity)), ``history`` (same shape), ``count`` (entries, (spheres,));
+    * ``PairList`` -- the half list, compressed (rows one after the other, as LAMMPS' pages): ``index`` (neighbour
+      sphere slot j > i, or -1 - j for a contact under way, :func:`neighbor_slot`; shape (entries,)), ``history``
+      (same shape), ``start`` (sphere i's first entry, (spheres,)) and ``count`` (its entries, (spheres,)): sphere
+      i's row is ``index[start[i] : start[i] + count[i]]``, so the histories a step reads lie in one run, not in
+      rows as wide as the fullest;
     * ``WallSlots`` -- the sphere's wall contacts of the last step: ``wall`` (-1: empty), ``normal`` (unit, wall to
       sphere), ``history`` (shape (spheres, max wall contacts) each), ``count`` ((spheres,)).
     """
@@ -26,8 +29,9 @@ def contact_records(hist_t):
 
     @wp.struct
     class PairList:
-        index: wp.array2d(dtype=int)
-        history: wp.array2d(dtype=hist_t)
+        index: wp.array(dtype=int)
+        history: wp.array(dtype=hist_t)
+        start: wp.array(dtype=int)
         count: wp.array(dtype=int)
 
     @wp.struct
@@ -50,13 +54,21 @@ def record_fields(record_type) -> list:
     return list(record_type.vars)
 
 
+PER_ENTRY = ("index", "history")
+"""A ``PairList``'s fields with one element per entry (the others have one per sphere slot)."""
+
+
 def new_record(record_type, n_spheres: int, width: int, device, arrays: dict | None = None):
-    """A record (``PairList`` or ``WallSlots``) for ``n_spheres`` slots of ``width`` entries, zero (or
-    :data:`RECORD_FILL`) unless ``arrays`` gives its fields."""
+    """A record for ``n_spheres`` slots, zero (or :data:`RECORD_FILL`) unless ``arrays`` gives its fields: a
+    ``WallSlots`` of ``width`` entries per slot, a ``PairList`` of ``width`` entries in all."""
     r = record_type()
+    pair_list = "start" in record_type.vars
     for name, var in record_type.vars.items():
         if arrays is not None:
             a = arrays[name]
+        elif pair_list:
+            a = wp.full(width if name in PER_ENTRY else n_spheres, RECORD_FILL.get(name, 0), dtype=var.type.dtype,
+                        device=device)
         else:
             shape = (n_spheres, width) if var.type.ndim == 2 else n_spheres
             a = wp.full(shape, RECORD_FILL.get(name, 0), dtype=var.type.dtype, device=device)
@@ -76,26 +88,107 @@ def neighbor_slot(entry: int):
 
 
 @wp.func
-def find_in_row(index: wp.array2d(dtype=int), row: int, count: int, slot: int):
-    """Position of neighbour ``slot`` in a pair-list row sorted by slot (binary search), or -1."""
-    lo = int(0)
-    hi = count
+def find_in_row(index: wp.array(dtype=int), first: int, count: int, slot: int):
+    """Entry of neighbour ``slot`` in the pair-list row ``index[first : first + count]`` sorted by slot (binary
+    search), or -1."""
+    lo = first
+    hi = first + count
     while lo < hi:
         mid = (lo + hi) // 2
-        if neighbor_slot(index[row, mid]) < slot:
+        if neighbor_slot(index[mid]) < slot:
             lo = mid + 1
         else:
             hi = mid
-    if lo < count:
-        if neighbor_slot(index[row, lo]) == slot:
+    if lo < first + count:
+        if neighbor_slot(index[lo]) == slot:
             return lo
     return -1
 
 
+@wp.kernel
+def find_pairs(
+    grid: wp.uint64,
+    max_reach: float,
+    skin: float,
+    # Model
+    body_active: wp.array(dtype=int),
+    body_sphere_start: wp.array(dtype=int),
+    body_sphere_count: wp.array(dtype=int),
+    body_reach: wp.array(dtype=float),
+    sphere_radius: wp.array(dtype=float),
+    # State in
+    body_position_in: wp.array(dtype=wp.vec3),
+    sphere_position_in: wp.array(dtype=wp.vec3),
+    # Contacts out
+    rows: wp.array2d(dtype=int),
+    count: wp.array(dtype=int),
+    position_at_build: wp.array(dtype=wp.vec3),
+    required: wp.array(dtype=int),
+):
+    """The neighbours of body b's spheres in the half list of sphere pairs (j > i, other body) closer than
+    r_i + r_j + skin, each row sorted by j, into ``rows`` (one row per sphere, as wide as the fullest may be: the
+    build's scratch; :func:`pair_list_kernel` packs them). Found body by body (``grid``: the body centres): a body
+    c > b whose bounding sphere (``body_reach``) comes within ``skin`` of b's may hold such a pair, and only then are
+    its spheres tested (|x_i - x_j| <= r_i + r_j + skin implies |x_b - x_c| <= reach_b + reach_c + skin), so the list
+    is the one a sphere-by-sphere search gives, at a fifth of the candidates for five-sphere clumps. A body's spheres
+    are contiguous and their slots follow the body slots, so c > b is j > i. A row fuller than ``rows`` is wide
+    sets ``required`` to its length (the build grows ``rows`` and runs again)."""
+    b = wp.tid()
+    capacity = rows.shape[1]
+    s0 = body_sphere_start[b]
+    s1 = s0 + body_sphere_count[b]
+    for i in range(s0, s1):
+        position_at_build[i] = sphere_position_in[i]
+        count[i] = 0
+    if body_active[b] == 0:
+        return
+    xb = body_position_in[b]
+    reach_b = body_reach[b] + skin
+    query = wp.hash_grid_query(grid, xb, reach_b + max_reach)  # (max_reach: the largest body_reach)
+    c = int(0)
+    while wp.hash_grid_query_next(query, c):
+        if c <= b:
+            continue
+        if body_active[c] == 0:
+            continue
+        dc = body_position_in[c] - xb
+        reach = reach_b + body_reach[c]
+        if wp.dot(dc, dc) > reach * reach:
+            continue
+        t0 = body_sphere_start[c]
+        t1 = t0 + body_sphere_count[c]
+        for i in range(s0, s1):
+            x = sphere_position_in[i]
+            r = sphere_radius[i]
+            n = count[i]
+            for j in range(t0, t1):
+                reach_ij = r + sphere_radius[j] + skin
+                d = sphere_position_in[j] - x
+                if wp.dot(d, d) > reach_ij * reach_ij:
+                    continue
+                if n < capacity:
+                    # insertion into the sorted row
+                    k = n
+                    while k > 0:
+                        if rows[i, k - 1] < j:
+                            break
+                        rows[i, k] = rows[i, k - 1]
+                        k -= 1
+                    rows[i, k] = j
+                n += 1
+            count[i] = n
+    for i in range(s0, s1):
+        n = count[i]
+        if n > capacity:
+            wp.atomic_max(required, 0, n)
+            count[i] = capacity
+
+
 def pair_list_kernel(law: ContactLaw):
-    """The half-list build kernel for ``law``'s history type; history is carried over from the previous list, which
-    may be in the slot order before a sort (``previous_of``) and may hold a pair the other way round (then its
-    antisymmetric parts -- the tangential spring and the slot states -- change sign)."""
+    """The kernel that packs :func:`find_pairs`' rows into the compressed half list (``built.start`` already holds
+    each row's first entry: the running sum of the counts) and carries each pair's history over from the previous
+    list, which may be in the slot order before a sort (``previous_of``) and may hold a pair the other way round
+    (then its antisymmetric parts -- the tangential spring and the slot states -- change sign)."""
     if law in _pair_list_kernels:
         return _pair_list_kernels[law]
     hist_t = law.history_type
@@ -114,108 +207,49 @@ def pair_list_kernel(law: ContactLaw):
         return out
 
     @wp.kernel(module="unique")
-    def build_pair_list(
-        grid: wp.uint64,
-        max_reach: float,
-        skin: float,
+    def pack_pair_list(
         # Model
-        body_active: wp.array(dtype=int),
         body_sphere_start: wp.array(dtype=int),
         body_sphere_count: wp.array(dtype=int),
-        body_reach: wp.array(dtype=float),
-        sphere_radius: wp.array(dtype=float),
-        # State in
-        body_position_in: wp.array(dtype=wp.vec3),
-        sphere_position_in: wp.array(dtype=wp.vec3),
-        # Contacts in: the previous list (in the slots before the sort) and the map to it
+        # Contacts in: the found rows, the previous list (in the slots before the sort) and the map to it
+        rows: wp.array2d(dtype=int),
         previous_of: wp.array(dtype=int),
         previous: PairList,
         # Contacts out
         built: PairList,
-        position_at_build: wp.array(dtype=wp.vec3),
-        capacity: int,
-        required: wp.array(dtype=int),
     ):
-        """The rows of body b's spheres in the half list of sphere pairs (j > i, other body) closer than
-        r_i + r_j + skin, each row sorted by j. Found body by body (``grid``: the body centres): a body c > b whose
-        bounding sphere (``body_reach``) comes within ``skin`` of b's may hold such a pair, and only then are its
-        spheres tested (|x_i - x_j| <= r_i + r_j + skin implies |x_b - x_c| <= reach_b + reach_c + skin), so the
-        list is the one a sphere-by-sphere search gives, at a fifth of the candidates for five-sphere clumps. A
-        body's spheres are contiguous and their slots follow the body slots, so c > b is j > i. An entry whose
-        carried-over history is a contact under way is stored as -1 - j (:func:`neighbor_slot`), so the force
-        kernel reads no history for the others. The carry-over finds a pair in the previous rows by binary
-        search."""
+        """Body b's rows into ``built`` (its ``count`` and ``start`` set), each entry with the history of the same
+        pair in ``previous`` (found by binary search) or none. An entry whose carried-over history is a contact
+        under way is stored as -1 - j (:func:`neighbor_slot`), so the force kernel reads no history for the
+        others."""
         b = wp.tid()
         index = built.index
         s0 = body_sphere_start[b]
-        s1 = s0 + body_sphere_count[b]
-        for i in range(s0, s1):
-            position_at_build[i] = sphere_position_in[i]
-            built.count[i] = 0
-        if body_active[b] == 0:
-            return
-        xb = body_position_in[b]
-        reach_b = body_reach[b] + skin
-        query = wp.hash_grid_query(grid, xb, reach_b + max_reach)  # (max_reach: the largest body_reach)
-        c = int(0)
-        while wp.hash_grid_query_next(query, c):
-            if c <= b:
-                continue
-            if body_active[c] == 0:
-                continue
-            dc = body_position_in[c] - xb
-            reach = reach_b + body_reach[c]
-            if wp.dot(dc, dc) > reach * reach:
-                continue
-            t0 = body_sphere_start[c]
-            t1 = t0 + body_sphere_count[c]
-            for i in range(s0, s1):
-                x = sphere_position_in[i]
-                r = sphere_radius[i]
-                n = built.count[i]
-                for j in range(t0, t1):
-                    reach_ij = r + sphere_radius[j] + skin
-                    d = sphere_position_in[j] - x
-                    if wp.dot(d, d) > reach_ij * reach_ij:
-                        continue
-                    if n < capacity:
-                        # insertion into the sorted row
-                        k = n
-                        while k > 0:
-                            if index[i, k - 1] < j:
-                                break
-                            index[i, k] = index[i, k - 1]
-                            k -= 1
-                        index[i, k] = j
-                    n += 1
-                built.count[i] = n
-        for i in range(s0, s1):
-            n = built.count[i]
-            if n > capacity:
-                wp.atomic_max(required, 0, n)
-                n = capacity
-                built.count[i] = n
+        for i in range(s0, s0 + body_sphere_count[b]):
+            first = built.start[i]
             oi = previous_of[i]
-            for k in range(n):
-                j = index[i, k]
+            for k in range(built.count[i]):
+                j = rows[i, k]
+                e = first + k
+                index[e] = j
                 h = hist_t()
                 oj = previous_of[j]
                 if oi >= 0 and oj >= 0:
-                    m = find_in_row(previous.index, oi, previous.count[oi], oj)
+                    m = find_in_row(previous.index, previous.start[oi], previous.count[oi], oj)
                     if m >= 0:
-                        if previous.index[oi, m] < 0:
-                            h = previous.history[oi, m]
+                        if previous.index[m] < 0:
+                            h = previous.history[m]
                     else:
-                        m = find_in_row(previous.index, oj, previous.count[oj], oi)
+                        m = find_in_row(previous.index, previous.start[oj], previous.count[oj], oi)
                         if m >= 0:
-                            if previous.index[oj, m] < 0:
-                                h = swapped(previous.history[oj, m])
-                built.history[i, k] = h
+                            if previous.index[m] < 0:
+                                h = swapped(previous.history[m])
+                built.history[e] = h
                 if h[HISTORY_IMPACT_SPEED] != 0.0:
-                    index[i, k] = -1 - j
+                    index[e] = -1 - j
 
-    _pair_list_kernels[law] = build_pair_list
-    return build_pair_list
+    _pair_list_kernels[law] = pack_pair_list
+    return pack_pair_list
 
 
 @wp.func

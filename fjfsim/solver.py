@@ -113,7 +113,8 @@ class Solver:
             state_out.assign(state_in)
             return
         key = (id(state_in), id(state_out), id(control), id(contacts.pair_list), id(contacts.wall_slots),
-               id(contacts.wall_candidate), id(contacts.wall_gap), id(contacts.moved), m.multisphere, control.version, float(dt))
+               id(contacts.wall_candidate), id(contacts.wall_gap), id(contacts.moved), contacts.layout_version,
+               m.multisphere, control.version, float(dt))
         entry = self._launches.get(key)
         if entry is None:
             if len(self._launches) > 16:

@@ -182,3 +182,57 @@ def test_a_scene_that_names_no_phase_to_resume_refuses_every_checkpoint(straight
     with pytest.raises(UserError, match=r"^init.checkpoint: scene 'groove' cannot go on from a checkpoint"):
         run_scene("groove", {}, default_material(), tmp_path / "run", init_checkpoint=groove)
     assert not (tmp_path / "run").exists()
+
+
+def piled_clumps_on_a_moving_plate():
+    """Three stacks of jujube clumps (one laid across two) on a plate sliding at 10 mm/s: clumps resting on clumps."""
+    b = ModelBuilder(default_materials())
+    b.add_wall(Wall.from_trimesh("plate", plate(0.4, 0.3), "steel"))
+    shape = shapes.jujube(0.0287, 0.0219)
+    across = (0.0, 0.0, 0.7071068, 0.7071068)  # a quarter turn about z
+    for x in (-0.1, 0.0, 0.1):
+        b.add_clump(shape, "fjf", (x - 0.012, 0.0, 0.011), orientation=across)
+        b.add_clump(shape, "fjf", (x + 0.012, 0.0, 0.011), orientation=across)
+        b.add_clump(shape, "fjf", (x, 0.0, 0.034))
+    model = b.finalize("cpu", body_capacity=12, sphere_capacity=60)
+    sim = Simulation(model, time_step(model, 0.11, materials=["fjf"]))
+    sim.set_wall_motion("plate", velocity=(0.01, 0.0, 0.0))
+    return sim
+
+
+def test_a_version_1_checkpoint_with_its_pair_list_in_rows_goes_on_bitwise_as_the_engine_that_wrote_it():
+    """fjfsim 0.3.1 wrote its pair list in rows as wide as the fullest (checkpoint format 1); the compressed list of
+    format 2 is the same entries one row after the other. A format-1 checkpoint (tests/data, written by 0.3.1 with
+    tests/data/checkpoint_v1_moving_plate.py) read and put back steps as 0.3.1 did: its bodies 600 steps on equal
+    what 0.3.1 wrote down, bit for bit (the contact histories carried over, or the clumps resting on the moving
+    plate would slip differently)."""
+    from pathlib import Path
+
+    data = Path(__file__).parent / "data"
+    checkpoint = read_checkpoint(data / "checkpoint_v1_moving_plate.npz")
+    assert int(np.load(checkpoint.path)["format_version"]) == 1
+    assert (checkpoint.arrays["contacts.pair_index"] < 0).sum() >= 3  # clump-clump contacts under way, with history
+    sim = piled_clumps_on_a_moving_plate()
+    restore_checkpoint(sim, checkpoint)
+    sim.step(600)
+    with np.load(data / "checkpoint_v1_moving_plate_600_steps_on.npz") as then:
+        assert sim.steps == int(then["steps"]) and sim.time == float(then["time"])
+        for field in ("position", "orientation", "velocity", "angular_velocity"):
+            assert np.array_equal(sim.body(field), then[field]), field
+
+
+def test_a_checkpoint_whose_pair_rows_run_past_its_entries_is_refused_as_damaged(tmp_path):
+    """The compressed list's rows are start[i] .. start[i] + count[i]: a file whose rows point past its entries would
+    have the force kernel read outside the list; it is refused when read."""
+    sim = piled_clumps_on_a_moving_plate()
+    sim.step(3000)
+    write_checkpoint(sim, tmp_path / "c.npz", scene="test", phase="p", phase_state={}, scene_params={}, material={},
+                     seed=0)
+    with np.load(tmp_path / "c.npz") as f:
+        arrays = {k: f[k] for k in f.files}
+    assert int(arrays["format_version"]) == 2 and arrays["contacts.pair_count"].sum() > 0
+    arrays["contacts.pair_start"][np.flatnonzero(arrays["contacts.pair_count"])[0]] = len(arrays["contacts.pair_index"])
+    np.savez(tmp_path / "bad.npz", **arrays)
+    with pytest.raises(ValueError, match="damaged checkpoint.*pair list"):
+        read_checkpoint(tmp_path / "bad.npz")
+    read_checkpoint(tmp_path / "c.npz")  # the file as written is whole

@@ -156,7 +156,7 @@ def test_a_pair_whose_order_the_sort_flips_keeps_its_history_with_the_sign_of_it
     states change sign, the impact speed and the rest carry over unchanged."""
     import warp as wp
 
-    from fjfsim.kernels_neighbors import contact_records, new_record, pair_list_kernel
+    from fjfsim.kernels_neighbors import contact_records, find_pairs, new_record, pair_list_kernel
     from fjfsim.contact import ContactLaw
     from fjfsim.extensions import contact_law, extension_settings
 
@@ -164,26 +164,27 @@ def test_a_pair_whose_order_the_sort_flips_keeps_its_history_with_the_sign_of_it
     assert law.rolling.state_size == 3
     hist_t, H = law.history_type, law.history_size
     old = np.arange(1.0, H + 1.0)  # distinct values: tangential 1, 2, 3, impact speed 4, ..., rolling state last 3
-    prev_index = wp.array([[-1 - 1], [0]], dtype=int)  # slot 0's entry of slot 1, a contact under way (-1 - j)
-    prev_count = wp.array([1, 0], dtype=int)
-    prev_history = wp.array(np.stack([old, np.zeros(H)])[:, None, :], dtype=hist_t)
+    PairList = contact_records(hist_t)[0]
+    previous = new_record(PairList, 2, 1, "cpu", {  # slot 0's entry of slot 1, a contact under way (-1 - j)
+        "index": wp.array([-1 - 1], dtype=int), "history": wp.array(old[None, :], dtype=hist_t),
+        "start": wp.array([0, 1], dtype=int), "count": wp.array([1, 0], dtype=int)})
     positions = wp.array([[0.0, 0, 0], [0.015, 0, 0]], dtype=wp.vec3)
     grid = wp.HashGrid(8, 8, 8)
     grid.build(positions, 0.05)
-    index, count = wp.zeros((2, 4), dtype=int), wp.zeros(2, dtype=int)
-    history = wp.zeros((2, 4), dtype=hist_t)
-    PairList = contact_records(hist_t)[0]
-    previous = new_record(PairList, 2, 1, "cpu", {"index": prev_index, "count": prev_count, "history": prev_history})
-    built = new_record(PairList, 2, 4, "cpu", {"index": index, "count": count, "history": history})
+    built = new_record(PairList, 2, 4, "cpu")
     ones = wp.array([1, 1], dtype=int)  # two bodies of one sphere each: active, one sphere
-    wp.launch(pair_list_kernel(law), dim=2, inputs=[
-        grid.id, 0.01, 0.002, ones, wp.array([0, 1], dtype=int), ones, wp.array([0.01, 0.01], dtype=float),
-        wp.array([0.01, 0.01], dtype=float), positions, positions,
-        wp.array([1, 0], dtype=int),  # new sphere 0 was slot 1, new 1 was slot 0
-        previous, built, wp.zeros(2, dtype=wp.vec3), 4,
+    starts = wp.array([0, 1], dtype=int)
+    rows = wp.zeros((2, 4), dtype=int)
+    wp.launch(find_pairs, dim=2, inputs=[
+        grid.id, 0.01, 0.002, ones, starts, ones, wp.array([0.01, 0.01], dtype=float),
+        wp.array([0.01, 0.01], dtype=float), positions, positions, rows, built.count, wp.zeros(2, dtype=wp.vec3),
         wp.zeros(1, dtype=int)])
-    assert count.numpy().tolist() == [1, 0] and index.numpy()[0, 0] == -1 - 1  # still under way
-    new = history.numpy()[0, 0]
+    wp.utils.array_scan(built.count, built.start, inclusive=False)
+    wp.launch(pair_list_kernel(law), dim=2, inputs=[
+        starts, ones, rows, wp.array([1, 0], dtype=int),  # new sphere 0 was slot 1, new 1 was slot 0
+        previous, built])
+    assert built.count.numpy().tolist() == [1, 0] and built.index.numpy()[0] == -1 - 1  # still under way
+    new = built.history.numpy()[0]
     flipped = old.copy()
     flipped[:3] *= -1.0
     flipped[law.state_offsets()["rolling"]:] *= -1.0

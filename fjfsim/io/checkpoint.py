@@ -13,8 +13,9 @@ straight through (on the same device and fjfsim version):
   scene needs to go on where it stopped), the material and the seed.
 
 Format: a compressed ``.npz`` archive (:func:`numpy.savez_compressed`, read with ``allow_pickle=False`` by
-:func:`fjfsim.io.state_file.read_archive`), ``format = "fjfsim-checkpoint"``, ``format_version = 1``;
-arrays named ``model.<field>``, ``state.<field>``, ``contacts.<field>``, ``control.<field>``, ``walls.<field>``
+:func:`fjfsim.io.state_file.read_archive`), ``format = "fjfsim-checkpoint"``, ``format_version = 2``
+(version 1, fjfsim 0.3.1 and before, held the pair list in rows as wide as the fullest; it is read and packed into
+the compressed list of version 2); arrays named ``model.<field>``, ``state.<field>``, ``contacts.<field>``, ``control.<field>``, ``walls.<field>``
 (SI, float32 as the engine holds them, so nothing is rounded), and a JSON ``metadata`` entry with the rest.
 """
 
@@ -32,20 +33,41 @@ from .jsonable import json_ready
 from .state_file import read_archive
 
 FORMAT_NAME = "fjfsim-checkpoint"
-FORMAT_VERSION = 1
+FORMAT_VERSION = 2
 
 _CONTROL_FIELDS = ("wall_velocity_host", "wall_angular_velocity_host")
 _MODEL_HOST = ("slot_of_id", "_active_by_id")
 _WALL_FIELDS = ("vertices", "faces", "vertex_start", "face_start")
 
 
-def _names():
+def _names(version: int = FORMAT_VERSION):
     from ..contacts import Contacts
     from ..model import Model, State
 
+    records = [k for k in Contacts.record_names() if version >= 2 or k != "pair_start"]
     return (*(f"model.{k}" for k in (*Model.SLOT_FIELDS, *_MODEL_HOST)), *(f"state.{k}" for k in State.FIELDS),
-            *(f"contacts.{k}" for k in (*Contacts.SNAPSHOT_FIELDS, *Contacts.record_names())),
+            *(f"contacts.{k}" for k in (*Contacts.SNAPSHOT_FIELDS, *records)),
             *(f"control.{k}" for k in _CONTROL_FIELDS), *(f"walls.{k}" for k in _WALL_FIELDS))
+
+
+def _packed_pair_list(arrays: dict) -> dict:
+    """A version-1 checkpoint's pair list (rows (spheres, width) and their counts) as version 2's compressed one:
+    the rows' entries one after the other, ``pair_start`` their running sum."""
+    index, history, count = (arrays[f"contacts.pair_{k}"] for k in ("index", "history", "count"))
+    keep = np.arange(index.shape[1])[None, :] < count[:, None]  # row-major: each sphere's entries in row order
+    out = dict(arrays)
+    out["contacts.pair_index"] = index[keep]
+    out["contacts.pair_history"] = history[keep]
+    out["contacts.pair_start"] = (np.cumsum(count) - count).astype(count.dtype)
+    return out
+
+
+def _file_version(path: Path):
+    try:
+        with np.load(path, allow_pickle=False) as archive:
+            return int(archive["format_version"]) if "format_version" in archive.files else None
+    except Exception:  # not an archive: read_archive says what it is
+        return None
 
 
 @dataclass(frozen=True)
@@ -136,8 +158,15 @@ def read_checkpoint(path) -> Checkpoint:
     path = Path(path)
     if not path.is_file():
         raise ValueError(f"{path} does not exist or is not a file")
-    arrays, metadata = read_archive(path, FORMAT_NAME, FORMAT_VERSION, _names(), kind="checkpoint",
+    version = FORMAT_VERSION if _file_version(path) != 1 else 1
+    arrays, metadata = read_archive(path, FORMAT_NAME, version, _names(version), kind="checkpoint",
                                     what="a checkpoint of a run")
+    if version == 1:
+        arrays = _packed_pair_list(arrays)
+    start, count, entries = (arrays[f"contacts.pair_{k}"] for k in ("start", "count", "index"))
+    if (start.shape != count.shape or (count < 0).any() or (start < 0).any()
+            or (count.size and (start + count).max() > len(entries))):
+        raise ValueError(f"{path}: a damaged checkpoint (its pair list's rows run outside its {len(entries)} entries)")
     for key in ("fjfsim_version", "scene", "phase", "phase_state", "scene_params", "material", "seed", "walls",
                 "model", "contacts", "simulation"):
         if key not in metadata:
