@@ -128,6 +128,11 @@ def test_the_independent_check_runs_the_material_at_seeds_no_calibration_used(tm
     assert tool.independent_check(calibrated(False), [20, 21, 22, 23, 24], StandIn(29.85 + 0.7))["within_tolerance"]
     with pytest.raises(ValueError, match=r"seeds \[19\] were used in the calibration"):
         tool.independent_check(calibrated(True), [19, 20, 21, 22, 23], near)
+    only_paper = StandIn(29.85)
+    rows = tool.check_all({"bayes": dict(row), "paper": dict(row)}, SimpleNamespace(out=tmp_path, store=None, n_jobs=1),
+                          run_fn=only_paper, only=["paper"])
+    assert rows["paper"]["independent_check"]["seeds"] == [20, 21, 22, 23, 24] and len(only_paper.seeds) == 5
+    assert rows["bayes"].get("independent_check") is None  # not asked for
 
 
 def test_summary_names_the_observable_and_the_independent_check(tmp_path):

@@ -33,6 +33,7 @@ seeds' mean lands within the tolerance the calibration claims (its tolerance if 
 tolerance it showed, ``tolerance_allowed``), beside their interval at the target's confidence.
 
     nice -n 10 python tools/calibrate_full.py --check               # after the full run (5 full heaps per strategy)
+    python tools/calibrate_full.py --check --strategies paper     # one strategy's material only
 
 Strategies already in ``--out``'s summary.json are kept (run one strategy at a time: ``--strategies bayes``).
 Arguments after ``--`` are Hydra overrides for both strategies; ``--paper`` / ``--bayes`` take overrides for
@@ -195,8 +196,9 @@ def independent_check(result: dict, seeds: Sequence[int], run_fn=None, store=Non
             "interval_deg": check["interval"], "interval_confidence": check["interval_confidence"]}
 
 
-def check_all(rows: dict, args, run_fn=None) -> dict:
-    """``independent_check`` of every strategy in ``rows`` with a calibrated material in ``args.out``."""
+def check_all(rows: dict, args, run_fn=None, only=None) -> dict:
+    """``independent_check`` of every strategy in ``rows`` (or of those in ``only``) with a calibrated material in
+    ``args.out``, at seeds none of them used."""
     from fjfsim.runs.store import ResultStore
 
     results = {name: json.loads((args.out / name / "calibration.json").read_text()) for name in rows
@@ -205,6 +207,8 @@ def check_all(rows: dict, args, run_fn=None) -> dict:
     seeds = list(range(first, first + CHECK_SEEDS))
     store = None if args.store is None or run_fn is not None else ResultStore(args.store)
     for name, result in results.items():
+        if only is not None and name not in only:
+            continue
         print(f"+ independent check of {name}: seeds {seeds[0]}-{seeds[-1]}", file=sys.stderr, flush=True)
         rows[name]["independent_check"] = independent_check(result, seeds, run_fn, store, args.n_jobs)
         rows[name]["observable"] = result["observable"]["key"]  # a row summarised before it was recorded
@@ -342,6 +346,7 @@ def main(argv=None) -> int:
     argv = sys.argv[1:] if argv is None else list(argv)
     split = argv.index("--") if "--" in argv else len(argv)
     args = parser.parse_args(argv[:split])
+    args.strategies_given = any(a == "--strategies" or a.startswith("--strategies=") for a in argv[:split])
     args.overrides = argv[split + 1:]
     args.out.mkdir(parents=True, exist_ok=True)
     previous = args.out / "summary.json"  # strategies run earlier into the same --out stay in the summary
@@ -351,7 +356,8 @@ def main(argv=None) -> int:
             raise SystemExit(f"--check: {previous} holds no calibration to check")
         from fjfsim.calibration.synthetic import SyntheticSimulator
 
-        write_summary(check_all(rows, args, SyntheticSimulator() if args.simulator == "synthetic" else None), args)
+        only = args.strategies.split(",") if args.strategies_given else None
+        write_summary(check_all(rows, args, SyntheticSimulator() if args.simulator == "synthetic" else None, only), args)
     for strategy in [] if args.check else args.strategies.split(","):
         rows[strategy] = run_strategy(strategy, args, getattr(args, strategy))
         write_summary(rows, args)  # after each strategy: a later one that is cut short loses nothing
