@@ -181,3 +181,14 @@ def test_strategies_on_different_engines_or_scenes_give_no_ratio_and_say_why(tmp
         assert words in summary["goals"]["why_not_judged"]
         assert summary["goals"]["verified_with_at_most_a_third_of_the_papers_simulations"] is None
         assert "No ratio of simulations" in (tmp_path / "summary.md").read_text()
+
+
+def test_strategies_verified_to_different_tolerances_are_reported_each_with_its_own(tmp_path):
+    row = {"verified_mean_deg": 28.4, "verified_sd_deg": 0.3, "verification_seeds": 5, "met": True, "wall_s": 100.0,
+           "target_deg": 29.85, "tolerance_deg": 2.75, "confidence": 0.9, "measurement": "m", "simulations": 34,
+           "simulations_by_fidelity": {"full": 34}, "cost_full_heaps": 34, "stopped": None, "synthetic": False,
+           "p_within": 1.0, "tolerance_allowed_deg": 1.78, "interval_confidence": 0.9, "statement": "s", "command": "c"}
+    summary = tool.write_summary({"paper": row, "bayes": row | {"tolerance_deg": 1.22}}, SimpleNamespace(out=tmp_path))
+    assert summary["tolerance_deg"] == {"paper": 2.75, "bayes": 1.22}
+    assert "+/- 2.75 (paper) / 1.22 (bayes)" in (tmp_path / "summary.md").read_text()
+    assert tool.write_summary({"paper": row}, SimpleNamespace(out=tmp_path))["tolerance_deg"] == 2.75

@@ -217,7 +217,9 @@ def check_all(rows: dict, args, run_fn=None, only=None) -> dict:
 
 def write_summary(rows: dict, args) -> dict:
     target = next(iter(rows.values()))
-    summary = {"target_deg": target["target_deg"], "tolerance_deg": target["tolerance_deg"],
+    tolerances = {name: r["tolerance_deg"] for name, r in rows.items()}
+    same = len(set(tolerances.values())) == 1  # else each strategy's own (each its pre-flight's smallest, say)
+    summary = {"target_deg": target["target_deg"], "tolerance_deg": target["tolerance_deg"] if same else tolerances,
                "confidence": target["confidence"], "measurement": target["measurement"], "strategies": rows}
     finished = {name for name, r in rows.items() if r["verified_mean_deg"] is not None}
     if {"paper", "bayes"} <= set(rows) and "paper" not in finished:  # a stopped workflow is no yardstick
@@ -256,7 +258,9 @@ def markdown(summary: dict) -> str:
     lines = ["# Full-scale calibration: the paper's workflow and the Bayesian strategy", ""]
     if synthetic:
         lines += ["**SYNTHETIC simulator**: a test of the tooling, not a calibration of fruit.", ""]
-    lines += [f"Target {summary['target_deg']:g} deg +/- {summary['tolerance_deg']:g} at confidence "
+    tol = summary["tolerance_deg"]
+    tol = f"{tol:g}" if not isinstance(tol, dict) else " / ".join(f"{v:g} ({k})" for k, v in tol.items())
+    lines += [f"Target {summary['target_deg']:g} deg +/- {tol} at confidence "
               f"{summary['confidence']:g} ({summary['measurement']}).", "",
               "| strategy | simulations (by fidelity) | cost (full heaps) | wall | verified mean +/- SD (seeds) | "
               "P(within tolerance) | tolerance allowed | met |", "|---|---|---|---|---|---|---|---|"]
@@ -318,11 +322,12 @@ def plot(summary: dict, path: Path) -> None:
     ax.legend(fontsize=8)
     fit_title(ax, "Simulations by heap size")
     ax = fig.add_subplot(1, 2, 2)
-    target, tolerance = summary["target_deg"], summary["tolerance_deg"]
-    ax.axhspan(target - tolerance, target + tolerance, color="red", alpha=0.15)
+    target = summary["target_deg"]
     ax.axhline(target, color="red", linewidth=0.8)
     for i, n in enumerate(names):
         r = rows[n]
+        ax.fill_between([i - 0.4, i + 0.4], target - r["tolerance_deg"], target + r["tolerance_deg"], color="red",
+                        alpha=0.15, linewidth=0)
         if r["verified_mean_deg"] is not None:
             half = r["tolerance_allowed_deg"] - abs(r["verified_mean_deg"] - target)
             ax.errorbar([i], [r["verified_mean_deg"]], yerr=[[half], [half]], fmt="o", capsize=6)

@@ -6,3 +6,6 @@
 - calibration.n_jobs=2
 - calibration.material_dir=null
 - calibration.material_name=material
+- calibration.tolerance=2.75
+- scene.fill=place
+- calibration.factors.B.low=1.0e5
