@@ -287,8 +287,7 @@ class Contacts:
                 self._rows = wp.zeros((m.sphere_array_length, self.neighbor_capacity), dtype=int, device=d)
             self._required.zero_()
             wp.launch(N.find_pairs, dim=nb, device=d, inputs=[
-                grid.id, m.max_reach, skin, m.body_active, m.body_sphere_start, m.body_sphere_count, m.body_reach,
-                m.sphere_radius, state.body_position, state.sphere_position, self._rows, built.count,
+                grid.id, m.max_reach, skin, m.kernel_arrays(), state.kernel_arrays(), self._rows, built.count,
                 self.position_at_build, self._required])
             need = int(self._required.numpy()[0])
             if need == 0:
@@ -305,7 +304,7 @@ class Contacts:
                 "start": built.start, "count": built.count})
             self.layout_version += 1
         wp.launch(N.pair_list_kernel(m.contact_law), dim=nb, device=d, inputs=[
-            m.body_sphere_start, m.body_sphere_count, self._rows, self.previous_of, previous, built])
+            m.kernel_arrays(), self._rows, self.previous_of, previous, built])
         self._current = 1 - self._current
 
     def _build_wall_candidates(self, model: Model, state: State, n: int, skin: float) -> None:

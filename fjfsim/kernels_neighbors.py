@@ -7,6 +7,7 @@ import warp as wp
 wp.set_module_options({"enable_backward": False})
 
 from .contact import HISTORY_IMPACT_SPEED, ContactLaw  # noqa: E402
+from .model import ModelArrays, StateArrays  # noqa: E402
 
 
 _records: dict = {}
@@ -111,14 +112,9 @@ def find_pairs(
     max_reach: float,
     skin: float,
     # Model
-    body_active: wp.array(dtype=int),
-    body_sphere_start: wp.array(dtype=int),
-    body_sphere_count: wp.array(dtype=int),
-    body_reach: wp.array(dtype=float),
-    sphere_radius: wp.array(dtype=float),
+    model: ModelArrays,
     # State in
-    body_position_in: wp.array(dtype=wp.vec3),
-    sphere_position_in: wp.array(dtype=wp.vec3),
+    state_in: StateArrays,
     # Contacts out
     rows: wp.array2d(dtype=int),
     count: wp.array(dtype=int),
@@ -134,6 +130,13 @@ def find_pairs(
     are contiguous and their slots follow the body slots, so c > b is j > i. A row fuller than ``rows`` is wide
     sets ``required`` to its length (the build grows ``rows`` and runs again)."""
     b = wp.tid()
+    body_active = model.body_active
+    body_sphere_start = model.body_sphere_start
+    body_sphere_count = model.body_sphere_count
+    body_reach = model.body_reach
+    sphere_radius = model.sphere_radius
+    body_position_in = state_in.body_position
+    sphere_position_in = state_in.sphere_position
     capacity = rows.shape[1]
     s0 = body_sphere_start[b]
     s1 = s0 + body_sphere_count[b]
@@ -209,8 +212,7 @@ def pair_list_kernel(law: ContactLaw):
     @wp.kernel(module="unique")
     def pack_pair_list(
         # Model
-        body_sphere_start: wp.array(dtype=int),
-        body_sphere_count: wp.array(dtype=int),
+        model: ModelArrays,
         # Contacts in: the found rows, the previous list (in the slots before the sort) and the map to it
         rows: wp.array2d(dtype=int),
         previous_of: wp.array(dtype=int),
@@ -224,8 +226,8 @@ def pair_list_kernel(law: ContactLaw):
         others."""
         b = wp.tid()
         index = built.index
-        s0 = body_sphere_start[b]
-        for i in range(s0, s0 + body_sphere_count[b]):
+        s0 = model.body_sphere_start[b]
+        for i in range(s0, s0 + model.body_sphere_count[b]):
             first = built.start[i]
             oi = previous_of[i]
             for k in range(built.count[i]):

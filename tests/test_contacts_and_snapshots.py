@@ -157,6 +157,7 @@ def test_a_pair_whose_order_the_sort_flips_keeps_its_history_with_the_sign_of_it
     import warp as wp
 
     from fjfsim.kernels_neighbors import contact_records, find_pairs, new_record, pair_list_kernel
+    from fjfsim.model import ModelArrays, StateArrays
     from fjfsim.contact import ContactLaw
     from fjfsim.extensions import contact_law, extension_settings
 
@@ -172,16 +173,17 @@ def test_a_pair_whose_order_the_sort_flips_keeps_its_history_with_the_sign_of_it
     grid = wp.HashGrid(8, 8, 8)
     grid.build(positions, 0.05)
     built = new_record(PairList, 2, 4, "cpu")
-    ones = wp.array([1, 1], dtype=int)  # two bodies of one sphere each: active, one sphere
-    starts = wp.array([0, 1], dtype=int)
+    model, state = ModelArrays(), StateArrays()  # two bodies of one sphere each: active, one sphere
+    model.body_active = model.body_sphere_count = wp.array([1, 1], dtype=int)
+    model.body_sphere_start = wp.array([0, 1], dtype=int)
+    model.body_reach = model.sphere_radius = wp.array([0.01, 0.01], dtype=float)
+    state.body_position = state.sphere_position = positions
     rows = wp.zeros((2, 4), dtype=int)
     wp.launch(find_pairs, dim=2, inputs=[
-        grid.id, 0.01, 0.002, ones, starts, ones, wp.array([0.01, 0.01], dtype=float),
-        wp.array([0.01, 0.01], dtype=float), positions, positions, rows, built.count, wp.zeros(2, dtype=wp.vec3),
-        wp.zeros(1, dtype=int)])
+        grid.id, 0.01, 0.002, model, state, rows, built.count, wp.zeros(2, dtype=wp.vec3), wp.zeros(1, dtype=int)])
     wp.utils.array_scan(built.count, built.start, inclusive=False)
     wp.launch(pair_list_kernel(law), dim=2, inputs=[
-        starts, ones, rows, wp.array([1, 0], dtype=int),  # new sphere 0 was slot 1, new 1 was slot 0
+        model, rows, wp.array([1, 0], dtype=int),  # new sphere 0 was slot 1, new 1 was slot 0
         previous, built])
     assert built.count.numpy().tolist() == [1, 0] and built.index.numpy()[0] == -1 - 1  # still under way
     new = built.history.numpy()[0]
