@@ -16,7 +16,9 @@ At the largest approach speed v a Hertz contact of effective mass m* reaches
 delta_max = (15 m* v^2 / (16 E* sqrt(R*)))^(2/5), where it is stiffest: k_n = 2 E* sqrt(R* delta_max),
 k_t = 8 G* sqrt(R* delta_max). Leapfrog on a damped spring of rate omega = sqrt(k/m*) and damping ratio zeta is
 stable for dt < 2 (sqrt(1 + zeta^2) - zeta) / omega: the stable limit is the smallest of that over the normal
-and tangential springs of every contact class (particle-particle, particle-wall). The accuracy measure is the
+and tangential springs of every contact class (particle-particle, particle-wall): the lone contact's limit. In
+a bed (``bed``: scenes whose bodies pile up) a body bears several contacts at once, and their springs act on the
+same light modes (``BED_STEP_FACTOR``): the limit is half the lone contact's. The accuracy measure is the
 Hertz contact time t_c = 2.868 (m*^2 / (R* E*^2 v))^(1/5) in steps, t_c / dt.
 """
 
@@ -34,6 +36,12 @@ from .shapes import ClumpShape
 
 SURFACE_DIRECTIONS = 2000
 """Points per sphere (a Fibonacci lattice of normals) over which the smallest effective mass is taken."""
+
+BED_STEP_FACTOR = 0.5
+"""The stable limit of bodies in a bed, as a fraction of the lone contact's: the highest mode of a chain of bodies whose
+every contact is as stiff as the lone one, omega = 2 omega_lone. Measured (docs/physics.md, "The clumps' own
+limit"): the default heap's pour, whose lone-contact limit is 0.63 x Rayleigh, blows up at 0.44, 0.45 and 0.5 and
+completes at 0.40 and 0.42; a chain of the lone contacts' normal springs alone (Gershgorin) would allow 0.46."""
 
 MAX_OVERLAP_FRACTION = 0.5
 """A Hertz overlap at the largest approach speed beyond this fraction of the smaller radius is refused."""
@@ -111,13 +119,16 @@ class ContactClass:
 
 @dataclass(frozen=True)
 class StepCriterion:
-    """What the clumps need at ``approach_speed_m_s``: the stable limit [s] (the smallest over the contact
-    classes of every template), the shortest Hertz contact time [s] (the typical template's), and each class."""
+    """What the clumps need at ``approach_speed_m_s``: the stable limit [s] (``lone_contact_step_s``, the smallest
+    over the contact classes of every template, times :data:`BED_STEP_FACTOR` where the bodies form a ``bed``), the
+    shortest Hertz contact time [s] (the typical template's), and each class."""
 
     approach_speed_m_s: float
     stable_step_s: float
     contact_time_s: float
     classes: tuple
+    lone_contact_step_s: float = 0.0
+    bed: bool = False
 
     def steps_per_contact(self, dt: float) -> float:
         """t_c / dt: the shortest Hertz contact time in steps of ``dt``."""
@@ -132,17 +143,18 @@ class StepCriterion:
     def summary(self, dt: float) -> dict:
         """JSON-able figures at the step ``dt`` (results.json's ``time_step_criterion``)."""
         return {"approach_speed_m_s": self.approach_speed_m_s, "stable_step_s": self.stable_step_s,
+                "lone_contact_step_s": self.lone_contact_step_s, "bed": self.bed,
                 "contact_time_s": self.contact_time_s, "steps_per_contact": self.steps_per_contact(dt),
                 "fraction_of_stable_step": dt / self.stable_step_s,
                 "classes": [asdict(c) for c in self.classes]}
 
 
 def step_criterion(shapes, materials: MaterialTable, particle_material: str, partners, approach_speed: float,
-                   n_directions: int = SURFACE_DIRECTIONS) -> StepCriterion:
+                   n_directions: int = SURFACE_DIRECTIONS, bed: bool = False) -> StepCriterion:
     """The criterion for bodies of ``shapes`` (the typical template first, then the extreme ones a scene inserts)
-    made of
-    ``particle_material`` at ``approach_speed`` [m/s], touching ``partners``: ``particle_material`` itself
-    (two such bodies) and the materials of walls."""
+    made of ``particle_material`` at ``approach_speed`` [m/s], touching ``partners``: ``particle_material`` itself
+    (two such bodies) and the materials of walls; ``bed``: the bodies pile up (the limit :data:`BED_STEP_FACTOR` x
+    the lone contact's)."""
     v = float(approach_speed)
     if not (v > 0.0 and math.isfinite(v)):
         raise ParameterError(f"the largest approach speed {approach_speed!r} m/s must be positive")
@@ -165,5 +177,6 @@ def step_criterion(shapes, materials: MaterialTable, particle_material: str, par
             dt = min(stable_step(2.0 * e_eff * a, mn, zeta), stable_step(8.0 * g_eff * a, mt, zeta))
             classes.append(ContactClass(f"{particle_material}-{other}", k, r_min, r_eff, mn, mt, overlap,
                                         overlap / r_min, float(hertz_contact_duration(e_eff, r_eff, mn, v)), dt))
-    return StepCriterion(v, min(c.stable_step_s for c in classes),
-                         min(c.contact_time_s for c in classes if c.shape == 0), tuple(classes))
+    lone = min(c.stable_step_s for c in classes)
+    return StepCriterion(v, lone * (BED_STEP_FACTOR if bed else 1.0),
+                         min(c.contact_time_s for c in classes if c.shape == 0), tuple(classes), lone, bool(bed))

@@ -121,6 +121,29 @@ def test_step_above_the_stable_limit_is_refused_unless_allowed():
     assert result.simulation.time_step_report["fraction_of_stable_step"] == pytest.approx(1.05, rel=1e-6)
 
 
+def test_a_bed_of_bodies_gets_half_the_lone_contacts_stable_limit():
+    """The default heap's pour blew up at 0.44-0.5 x Rayleigh although its lone contacts are stable to 0.63
+    (docs/physics.md): a scene whose bodies pile up gets half the lone limit (a chain of such contacts,
+    omega = 2 omega_lone), so 0.45 is refused before simulating, naming both limits; 0.3 (the largest step with
+    heap evidence) passes; the impact scene's lone sphere keeps the lone limit."""
+    mats = default_materials()
+    ctx = RunContext(mats, rayleigh_fraction=DEFAULT_RAYLEIGH_FRACTION)
+    load_scene("repose")({}, ctx)
+    c = ctx.time_step_criterion
+    assert c.bed and c.stable_step_s == pytest.approx(0.5 * c.lone_contact_step_s, rel=1e-12)
+    t_r = rayleigh_step(mats, ["fjf"], min(k.radius_m for k in c.classes))
+    assert 0.60 < c.lone_contact_step_s / t_r < 0.66 and 0.30 < c.stable_step_s / t_r < 0.33
+    with pytest.raises(ParameterError, match=r"above the clumps' stable limit .* \(bodies in a bed: half the lone "
+                                             r"contact's .*at most 0\.31"):
+        load_scene("repose")({}, RunContext(mats, rayleigh_fraction=0.45))
+    load_scene("repose")({}, RunContext(mats, rayleigh_fraction=0.3))
+    ctx = RunContext(mats, rayleigh_fraction=DEFAULT_RAYLEIGH_FRACTION)
+    load_scene("impact")({"target": "wall", "impact_speed_m_s": 1.0, "radius_m": 0.01}, ctx)
+    assert not ctx.time_step_criterion.bed
+    assert ctx.time_step_criterion.stable_step_s == ctx.time_step_criterion.lone_contact_step_s
+    assert ctx.time_step_criterion.summary(1e-4)["bed"] is False
+
+
 def test_soft_fruit_at_the_impact_speed_is_refused_before_simulating(tmp_path):
     """Issue 23 item 4: G = 0.465 Pa (a unit slip) tunnels; refused in one line, exit 2, naming the speed, the
     overlap and the settings that move it, with no results.json."""

@@ -122,7 +122,8 @@ def heap_row(fraction: float, seed: int, fill: str | None, out, heap: dict, shea
     solver = {} if damping_rate_limit is None else {"damping_rate_limit": damping_rate_limit}
     res = run_scene("repose", params, material,
                     out / f"f{fraction}_s{seed}_{fill}_G{shear_modulus}_L{damping_rate_limit}", seed=seed,
-                    rayleigh_fraction=fraction, solver=solver, rerun=False, final_state=False)
+                    rayleigh_fraction=fraction, solver=solver, rerun=False, final_state=False,
+                    allow_unstable_step=True)  # a study of the step runs past the criterion's limit (recorded)
     keys = ("angle_of_repose_deg", "uncertainty_deg", "heap_height_m", "final_ke_per_fruit_j", "n_on_disc",
             "settled", "fill_settled", "fill_height_m", "lift_start_s", "sim_time_s", "steps")
     return {"rayleigh_fraction": fraction, "seed": seed, "fill": fill, "shear_modulus_pa": material["fjf"]["shear_modulus"],

@@ -201,6 +201,9 @@ class Scene(ABC):
     # The time step the scene's clumps need (fjfsim.step_criterion): a scene that declares its largest approach
     # speed and the extreme shapes it simulates has its step and its material checked before it simulates.
     particle_material = "fjf"
+    forms_beds = True
+    """Its bodies pile up (a heap, a bed, a stream on a plate): the step criterion's bed limit applies
+    (:data:`fjfsim.step_criterion.BED_STEP_FACTOR`); False for a scene of one or two bodies meeting alone."""
 
     def max_approach_speed(self) -> tuple[float, str] | None:
         """(the largest approach speed of two bodies or a body and a wall the scene expects [m/s], the settings
@@ -227,7 +230,8 @@ class Scene(ABC):
 
         ctx = self.context
         speed, setting = declared
-        criterion = step_criterion(shapes, ctx.materials, self.particle_material, self.contact_partners(), speed)
+        criterion = step_criterion(shapes, ctx.materials, self.particle_material, self.contact_partners(), speed,
+                                   bed=self.forms_beds)
         r_min = min(float(s.radii.min()) for s in shapes)
         dt = ctx.rayleigh_fraction * rayleigh_step(ctx.materials, [self.particle_material], r_min)
         check_time_step(criterion, dt, ctx.rayleigh_fraction, speed_setting=setting,

@@ -50,6 +50,7 @@ class ImpactScene(Scene):
     observables = {"restitution_measured": "-", "contact_duration_s": "s", "max_overlap_m": "m"}
     main_observable = "restitution_measured"
     conditions = {"impact_speed_m_s": (0.05, 5.0)}  # drop heights of 0.1 mm to 1.3 m
+    forms_beds = False  # one body meets a wall or one other body: the lone contact's step limit
 
     def validate(self):
         p = self.params
