@@ -25,7 +25,7 @@ from . import kernels_neighbors as N
 from .kernels_forces import CONTACT_MARGIN_FACTOR
 from .kernels_integration import MOVED_HIGH, MOVED_LOW, MOVED_MAX_SQ, MOVED_SPEED, N_MOVED
 from .checks import check_count, check_range
-from .model import Control, Model, State
+from .model import Control, Model, ModelArrays, State, StateArrays
 
 SKIN_FRACTION = 0.25
 """Default Verlet skin as a fraction of the largest sphere radius."""
@@ -331,7 +331,7 @@ class Contacts:
         m, d, nb = model, self.device, model.n_slots
         sc = self._sort_scratch
         if sc is None or sc["keys"].shape[0] < 2 * m.body_array_length:
-            sc = self._sort_scratch = self._allocate_sort_scratch(m)
+            sc = self._sort_scratch = self._allocate_sort_scratch(m, state)
         cell = 2.0 * max(m.max_radius, 1e-6)  # a 1024^3 grid of cells, centred on the origin
         wp.launch(N.body_sort_keys, dim=nb, device=d, inputs=[cell, wp.vec3(-512.0 * cell), m.body_active,
                                                                state.body_position, sc["keys"], sc["values"]])
@@ -340,14 +340,8 @@ class Contacts:
         wp.launch(N.sorted_sphere_counts, dim=nb, device=d, inputs=[order, m.body_sphere_count, sc["counts"]])
         wp.utils.array_scan(sc["counts"][:nb], sc["starts"][:nb], inclusive=False)
         wp.launch(N.permute_kernel(self.history_type), dim=nb, device=d, inputs=[
-            order, sc["starts"],
-            m.body_mass, m.body_inertia, m.body_material, m.body_sphere_start, m.body_sphere_count, m.body_active,
-            m.body_id, m.body_reach, m.sphere_offset, m.sphere_radius,
-            state.body_position, state.body_orientation, state.body_velocity, state.body_angular_velocity,
-            state.body_angular_momentum, state.body_velocity_change, state.body_angular_velocity_change,
-            state.sphere_position,
-            self.wall_slots, self.max_wall_contacts,
-            *[sc[k] for k in _SORTED_FIELDS], sc["wall_slots"], self._sort_map])
+            order, sc["starts"], m.kernel_arrays(), m.body_id, state.kernel_arrays(), self.wall_slots,
+            self.max_wall_contacts, sc["model"], sc["body_id"], sc["state"], sc["wall_slots"], self._sort_map])
         self.previous_of = self._sort_map
         for k in _SORTED_FIELDS:
             wp.copy(getattr(state if k in State.FIELDS else m, k), sc[k])
@@ -362,7 +356,7 @@ class Contacts:
         n_live_spheres = int(sum(m.shapes[i].n_spheres for i in np.flatnonzero(active)))
         m.slots_resorted(slot_of_id, n_live, n_live_spheres)
 
-    def _allocate_sort_scratch(self, m: Model) -> dict:
+    def _allocate_sort_scratch(self, m: Model, state: State) -> dict:
         d, nb, ns, mw = self.device, m.body_array_length, m.sphere_array_length, self.max_wall_contacts
         sc = {"keys": wp.zeros(2 * nb, dtype=int, device=d), "values": wp.zeros(2 * nb, dtype=int, device=d),
               "counts": wp.zeros(nb, dtype=int, device=d), "starts": wp.zeros(nb, dtype=int, device=d)}
@@ -376,6 +370,12 @@ class Contacts:
                 a = getattr(src, k)
                 dtype, shape = a.dtype, a.shape
             sc[k] = wp.zeros(shape, dtype=dtype, device=d)
+        # the permutation's out arguments: the scratch copies of the slot fields; the walls' and the diagnostics'
+        # are ``state``'s own (not written)
+        sc["model"], sc["state"] = ModelArrays(), StateArrays()
+        for struct, fields, owner in ((sc["model"], ModelArrays.vars, m), (sc["state"], StateArrays.vars, state)):
+            for name in fields:
+                setattr(struct, name, sc[name] if name in sc else getattr(owner, name))
         return sc
 
 

@@ -396,80 +396,49 @@ def permute_kernel(hist_t):
     def permute_slots(
         order: wp.array(dtype=int),
         new_start: wp.array(dtype=int),
-        # Model in
-        body_mass: wp.array(dtype=float),
-        body_inertia: wp.array(dtype=wp.vec3),
-        body_material: wp.array(dtype=int),
-        body_sphere_start: wp.array(dtype=int),
-        body_sphere_count: wp.array(dtype=int),
-        body_active: wp.array(dtype=int),
+        # Model and state in
+        model: ModelArrays,
         body_id: wp.array(dtype=int),
-        body_reach: wp.array(dtype=float),
-        sphere_offset: wp.array(dtype=wp.vec3),
-        sphere_radius: wp.array(dtype=float),
-        # State in
-        body_position: wp.array(dtype=wp.vec3),
-        body_orientation: wp.array(dtype=wp.quat),
-        body_velocity: wp.array(dtype=wp.vec3),
-        body_angular_velocity: wp.array(dtype=wp.vec3),
-        body_angular_momentum: wp.array(dtype=wp.vec3),
-        body_velocity_change: wp.array(dtype=wp.vec3),
-        body_angular_velocity_change: wp.array(dtype=wp.vec3),
-        sphere_position: wp.array(dtype=wp.vec3),
+        state: StateArrays,
         # Contacts in
         wall_slots: WallSlots,
         max_wall_contacts: int,
-        # Out (scratch copies in the new order, and the old slot of each new sphere)
-        o_body_mass: wp.array(dtype=float),
-        o_body_inertia: wp.array(dtype=wp.vec3),
-        o_body_material: wp.array(dtype=int),
-        o_body_sphere_start: wp.array(dtype=int),
-        o_body_sphere_count: wp.array(dtype=int),
-        o_body_active: wp.array(dtype=int),
+        # Out: scratch copies in the new order (the slot fields; the walls' are not written), the old slot of each
+        # new sphere
+        o_model: ModelArrays,
         o_body_id: wp.array(dtype=int),
-        o_body_reach: wp.array(dtype=float),
-        o_sphere_body: wp.array(dtype=int),
-        o_sphere_offset: wp.array(dtype=wp.vec3),
-        o_sphere_radius: wp.array(dtype=float),
-        o_body_position: wp.array(dtype=wp.vec3),
-        o_body_orientation: wp.array(dtype=wp.quat),
-        o_body_velocity: wp.array(dtype=wp.vec3),
-        o_body_angular_velocity: wp.array(dtype=wp.vec3),
-        o_body_angular_momentum: wp.array(dtype=wp.vec3),
-        o_body_velocity_change: wp.array(dtype=wp.vec3),
-        o_body_angular_velocity_change: wp.array(dtype=wp.vec3),
-        o_sphere_position: wp.array(dtype=wp.vec3),
+        o_state: StateArrays,
         o_wall_slots: WallSlots,
         previous_of: wp.array(dtype=int),
     ):
         b = wp.tid()
         ob = order[b]
-        o_body_mass[b] = body_mass[ob]
-        o_body_inertia[b] = body_inertia[ob]
-        o_body_material[b] = body_material[ob]
-        o_body_active[b] = body_active[ob]
+        o_model.body_mass[b] = model.body_mass[ob]
+        o_model.body_inertia[b] = model.body_inertia[ob]
+        o_model.body_material[b] = model.body_material[ob]
+        o_model.body_active[b] = model.body_active[ob]
         o_body_id[b] = body_id[ob]
-        o_body_reach[b] = body_reach[ob]
-        o_body_position[b] = body_position[ob]
-        o_body_orientation[b] = body_orientation[ob]
-        o_body_velocity[b] = body_velocity[ob]
-        o_body_angular_velocity[b] = body_angular_velocity[ob]
-        o_body_angular_momentum[b] = body_angular_momentum[ob]
-        o_body_velocity_change[b] = body_velocity_change[ob]
-        o_body_angular_velocity_change[b] = body_angular_velocity_change[ob]
-        count = body_sphere_count[ob]
+        o_model.body_reach[b] = model.body_reach[ob]
+        o_state.body_position[b] = state.body_position[ob]
+        o_state.body_orientation[b] = state.body_orientation[ob]
+        o_state.body_velocity[b] = state.body_velocity[ob]
+        o_state.body_angular_velocity[b] = state.body_angular_velocity[ob]
+        o_state.body_angular_momentum[b] = state.body_angular_momentum[ob]
+        o_state.body_velocity_change[b] = state.body_velocity_change[ob]
+        o_state.body_angular_velocity_change[b] = state.body_angular_velocity_change[ob]
+        count = model.body_sphere_count[ob]
         start = new_start[b]
-        o_body_sphere_start[b] = start
-        o_body_sphere_count[b] = count
-        old = body_sphere_start[ob]
+        o_model.body_sphere_start[b] = start
+        o_model.body_sphere_count[b] = count
+        old = model.body_sphere_start[ob]
         for c in range(count):
             s = start + c
             os = old + c
             previous_of[s] = os
-            o_sphere_body[s] = b
-            o_sphere_offset[s] = sphere_offset[os]
-            o_sphere_radius[s] = sphere_radius[os]
-            o_sphere_position[s] = sphere_position[os]
+            o_model.sphere_body[s] = b
+            o_model.sphere_offset[s] = model.sphere_offset[os]
+            o_model.sphere_radius[s] = model.sphere_radius[os]
+            o_state.sphere_position[s] = state.sphere_position[os]
             o_wall_slots.count[s] = wall_slots.count[os]
             for m in range(max_wall_contacts):
                 o_wall_slots.wall[s, m] = wall_slots.wall[os, m]
