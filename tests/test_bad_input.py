@@ -685,6 +685,22 @@ def test_a_calibration_never_replaces_a_material_file_and_shares_only_a_verified
     assert sorted(p.name for p in shared.iterdir()) == ["mine.yaml"] + ["mine_2.yaml"] * verified
 
 
+def test_a_calibration_re_summarised_from_its_store_keeps_its_identical_material_file(tmp_path):
+    """The same material and header again (a calibration re-run from a full store) keep the file; any difference
+    (here the verification) still goes to the next free name."""
+    from fjfsim.calibration.report import write_material
+
+    result = {"strategy": "paper", "verification": {"met": True, "statement": "met", "time_step_s": 1.6e-4},
+              "optimum": {"actual": {"fjf_fjf.static_friction": 0.9}}, "rayleigh_fraction": 0.22,
+              "target": {"observable": "angle_of_repose", "value": 29.85}, "simulations": {"used": 34},
+              "material": {"fjf_fjf": {"static_friction": 0.9}}}
+    first = write_material(result, tmp_path / "material.yaml")
+    assert write_material(result, tmp_path / "material.yaml") == first == tmp_path / "material.yaml"
+    changed = result | {"verification": result["verification"] | {"statement": "met again"}}
+    assert write_material(changed, tmp_path / "material.yaml") == tmp_path / "material_2.yaml"
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["material.yaml", "material_2.yaml"]
+
+
 TINY_HEAP = ("+scene=repose", "scene.n_particles=50", "scene.cylinder_inner_diameter_m=0.1",
              "scene.cylinder_height_m=0.3", "output.progress_interval_s=0")
 

@@ -192,3 +192,23 @@ def test_strategies_verified_to_different_tolerances_are_reported_each_with_its_
     assert summary["tolerance_deg"] == {"paper": 2.75, "bayes": 1.22}
     assert "+/- 2.75 (paper) / 1.22 (bayes)" in (tmp_path / "summary.md").read_text()
     assert tool.write_summary({"paper": row}, SimpleNamespace(out=tmp_path))["tolerance_deg"] == 2.75
+
+
+def test_a_calibration_resumed_from_its_store_counts_its_simulations_own_wall_time(tmp_path):
+    """Re-summarised from a full store the invocation takes seconds; the elapsed time is the heaps' recorded wall
+    time over the cores, and the 4 h goal and the wall ratio are judged on it."""
+    row = {"verified_mean_deg": 29.6, "verified_sd_deg": 1.0, "verification_seeds": 14, "met": True, "wall_s": 5.0,
+           "target_deg": 29.85, "tolerance_deg": 1.22, "confidence": 0.9, "measurement": "m", "simulations": 40,
+           "simulations_by_fidelity": {"full": 40}, "cost_full_heaps": 40, "stopped": None, "synthetic": False,
+           "p_within": 0.9, "tolerance_allowed_deg": 1.0, "interval_confidence": 0.9, "statement": "s", "command": "c",
+           "fjfsim_version": "0.3.1", "rayleigh_fraction": 0.22, "design_deviations": [], "simulations_from_store": 40,
+           "simulation_wall_s": 10.0 * 3600, "n_jobs": 2}
+    assert tool.elapsed_s(row) == 5.0 * 3600 and tool.elapsed_s(row | {"simulation_wall_s": None}) == 5.0
+    assert tool.elapsed_s(row | {"wall_s": 6.0 * 3600}) == 6.0 * 3600  # never less than the invocation's own
+    paper = row | {"simulation_wall_s": 20.0 * 3600, "met": True}
+    summary = tool.write_summary({"paper": paper, "bayes": row}, SimpleNamespace(out=tmp_path))
+    assert summary["goals"]["verified_within_4_h"] is False  # 5 h on 2 cores, though this invocation took 5 s
+    assert summary["bayes_over_paper"]["wall"] == pytest.approx(0.5)
+    assert tool.write_summary({"paper": paper, "bayes": row | {"simulation_wall_s": 7.0 * 3600}},
+                              SimpleNamespace(out=tmp_path))["goals"]["verified_within_4_h"] is True
+    assert "the simulations' own 7.00 h on 2 core(s)" in (tmp_path / "summary.md").read_text()

@@ -82,7 +82,7 @@ def run_strategy(strategy: str, args, extra: list[str]) -> dict:
     path = args.out / strategy / "calibration.json"
     if not path.exists():
         raise SystemExit(f"{strategy}: fjfsim task=calibrate wrote no calibration.json (exit {done.returncode})")
-    return summarise(json.loads(path.read_text()), wall, done.returncode, "fjfsim " + " ".join(cmd[3:]))
+    return summarise(json.loads(path.read_text()), wall, done.returncode, "fjfsim " + " ".join(cmd[3:]), args.n_jobs)
 
 
 def design_deviations(result: dict, cmd: str) -> list[str]:
@@ -104,8 +104,10 @@ def design_deviations(result: dict, cmd: str) -> list[str]:
     return out
 
 
-def summarise(result: dict, wall_s: float, returncode: int, cmd: str) -> dict:
-    """One strategy's line of summary.json (``design_deviations``: :func:`design_deviations`)."""
+def summarise(result: dict, wall_s: float, returncode: int, cmd: str, n_jobs: int = 1) -> dict:
+    """One strategy's line of summary.json (``design_deviations``: :func:`design_deviations`). ``wall_s`` is this
+    invocation's; ``elapsed_s`` the least the calibration took on its ``n_jobs`` cores, counting the simulations read
+    from the store by their own recorded wall time (:func:`elapsed_s`)."""
     v = result.get("verification") or {}
     sims = result["simulations"]
     by = sims.get("by_observable") or {result["observable"]["name"]: sims["used"]}
@@ -114,7 +116,7 @@ def summarise(result: dict, wall_s: float, returncode: int, cmd: str) -> dict:
         "simulations": sims["used"], "simulations_failed": len(result.get("failures") or []),
         "simulations_by_fidelity": by, "cost_full_heaps": result.get("cost", sims["used"]),
         "simulations_new": sims["new"], "simulations_from_store": sims["from_store"],  # wall_s covers the new ones
-        "wall_s": wall_s, "verified_mean_deg": v.get("mean"), "verified_sd_deg": v.get("sd"),
+        "wall_s": wall_s, "simulation_wall_s": sims.get("simulation_wall_s"), "n_jobs": int(n_jobs), "verified_mean_deg": v.get("mean"), "verified_sd_deg": v.get("sd"),
         "verification_seeds": v.get("completed"), "target_deg": target["value"], "tolerance_deg": target["tolerance"],
         "confidence": target["confidence"], "met": bool(v.get("met")),
         "met_paper_rule": None if not v else bool(abs(v["error"]) <= target["tolerance"]),
@@ -128,6 +130,15 @@ def summarise(result: dict, wall_s: float, returncode: int, cmd: str) -> dict:
         "measurement": f"{target['name']}: {target['value']:g} (SD {target['sd']:g}, n = {target['n']}"
                        + (f"; {target['notes']}" if target.get("notes") else "") + ")",
     }
+
+
+def elapsed_s(row: dict) -> float:
+    """Wall time [s] a strategy took at least: this invocation's, or, where its simulations' own recorded wall
+    times summed over the cores (``simulation_wall_s / n_jobs``) are more (a run resumed from its store), that."""
+    summed = row.get("simulation_wall_s")
+    if summed is None:
+        return float(row["wall_s"])
+    return max(float(row["wall_s"]), float(summed) / max(int(row.get("n_jobs") or 1), 1))
 
 
 def fjfsim_version() -> str:
@@ -226,26 +237,26 @@ def write_summary(rows: dict, args) -> dict:
         summary["bayes_over_paper"] = None
         summary["goals"] = {"bayes_verified": rows["bayes"]["met"],
                             "verified_with_at_most_a_third_of_the_papers_simulations": None,
-                            "verified_within_4_h": rows["bayes"]["met"] and rows["bayes"]["wall_s"] <= 4 * 3600,
+                            "verified_within_4_h": rows["bayes"]["met"] and elapsed_s(rows["bayes"]) <= 4 * 3600,
                             "why_not_judged": f"the paper's workflow stopped: {rows['paper']['stopped']}"}
     elif {"paper", "bayes"} <= set(rows) and not_comparable(rows["paper"], rows["bayes"]):
         summary["bayes_over_paper"] = None
         summary["goals"] = {"bayes_verified": rows["bayes"]["met"],
                             "verified_with_at_most_a_third_of_the_papers_simulations": None,
-                            "verified_within_4_h": rows["bayes"]["met"] and rows["bayes"]["wall_s"] <= 4 * 3600,
+                            "verified_within_4_h": rows["bayes"]["met"] and elapsed_s(rows["bayes"]) <= 4 * 3600,
                             "why_not_judged": not_comparable(rows["paper"], rows["bayes"])}
     elif {"paper", "bayes"} <= set(rows):
         summary["bayes_over_paper"] = {
             "simulations": rows["bayes"]["simulations"] / rows["paper"]["simulations"],
             "cost_full_heaps": rows["bayes"]["cost_full_heaps"] / rows["paper"]["cost_full_heaps"],
-            "wall": rows["bayes"]["wall_s"] / rows["paper"]["wall_s"] if rows["paper"]["wall_s"] else None,
+            "wall": elapsed_s(rows["bayes"]) / elapsed_s(rows["paper"]) if elapsed_s(rows["paper"]) else None,
         }
         verified = rows["bayes"]["met"]
         summary["goals"] = {  # the issue's: bayes verified at full scale, with <= 1/3 of the paper's, in <= 4 h
             "bayes_verified": verified,
             "verified_with_at_most_a_third_of_the_papers_simulations":
                 verified and rows["bayes"]["cost_full_heaps"] <= rows["paper"]["cost_full_heaps"] / 3,
-            "verified_within_4_h": verified and rows["bayes"]["wall_s"] <= 4 * 3600}
+            "verified_within_4_h": verified and elapsed_s(rows["bayes"]) <= 4 * 3600}
     (args.out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
     (args.out / "summary.md").write_text(markdown(summary))
     plot(summary, args.out / "summary.png")
@@ -271,9 +282,12 @@ def markdown(summary: dict) -> str:
         allowed = "-" if r["tolerance_allowed_deg"] is None else (
             f"{r['tolerance_allowed_deg']:.2f} ({100 * r['interval_confidence']:g} %)")
         lines.append(f"| {name} | {r['simulations']} ({', '.join(f'{k} {v}' for k, v in r['simulations_by_fidelity'].items())})"
-                     f" | {r['cost_full_heaps']:.1f} | {r['wall_s'] / 60:.1f} min"
-                     + (f" ({r['simulations_from_store']} of {r['simulations']} read from the store)"
-                        if r.get("simulations_from_store") else "") + f" | {mean} | {p} | {allowed} | "
+                     f" | {r['cost_full_heaps']:.1f} | {elapsed_s(r) / 60:.1f} min"
+                     + (f" (the simulations' own {r['simulation_wall_s'] / 3600:.2f} h on {r.get('n_jobs') or 1} "
+                        f"core(s); {r['simulations_from_store']} of {r['simulations']} read from the store)"
+                        if r.get("simulations_from_store") and r.get("simulation_wall_s") is not None else
+                        f" ({r['simulations_from_store']} of {r['simulations']} read from the store: their time "
+                        "not counted)" if r.get("simulations_from_store") else "") + f" | {mean} | {p} | {allowed} | "
                      f"{'yes' if r['met'] else 'no'} |")
     lines += [""]
     if summary.get("bayes_over_paper") is None and "goals" in summary:
@@ -337,6 +351,10 @@ def plot(summary: dict, path: Path) -> None:
     fig.savefig(path, dpi=110)
 
 
+CHECKED_RESULT = ("optimum", "verified_mean_deg", "verified_sd_deg", "verification_seeds", "tolerance_deg", "met")
+"""What a re-run must reproduce for a row to keep its independent check (a calibration re-summarised from its store)."""
+
+
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--out", type=Path, default=Path("docs/calibration_full"))
@@ -364,7 +382,11 @@ def main(argv=None) -> int:
         only = args.strategies.split(",") if args.strategies_given else None
         write_summary(check_all(rows, args, SyntheticSimulator() if args.simulator == "synthetic" else None, only), args)
     for strategy in [] if args.check else args.strategies.split(","):
-        rows[strategy] = run_strategy(strategy, args, getattr(args, strategy))
+        row = run_strategy(strategy, args, getattr(args, strategy))
+        before = rows.get(strategy) or {}
+        if before.get("independent_check") and all(before.get(k) == row.get(k) for k in CHECKED_RESULT):
+            row["independent_check"] = before["independent_check"]  # the same calibrated material: still checked
+        rows[strategy] = row
         write_summary(rows, args)  # after each strategy: a later one that is cut short loses nothing
     summary = json.loads((args.out / "summary.json").read_text())
     print(json.dumps({k: v for k, v in summary.items() if k != "strategies"}, indent=2))

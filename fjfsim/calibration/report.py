@@ -71,7 +71,8 @@ def write_material(result: dict, path: Path) -> Path:
     the config search path whose ``material/`` holds it: the user config folder (see
     :mod:`fjfsim.config_search`) or ``--config-dir <dir>``. Its header states the time step it was
     calibrated at (a different step changes the response: run it at the same). An existing file is never
-    replaced: the material goes to a new name (:func:`new_file`), which is returned."""
+    replaced: the material goes to a new name (:func:`new_file`), which is returned; a file that already holds exactly
+    this material and header (a calibration re-summarised from its store) is kept and returned."""
     path.parent.mkdir(parents=True, exist_ok=True)
     verification = result.get("verification") or {}
     if result["strategy"] == "multi":
@@ -94,10 +95,13 @@ def write_material(result: dict, path: Path) -> Path:
         f"# {'Met' if met else 'NOT met'}; {result['simulations']['used']} simulations. Details: calibration.json of "
         "the run.",
     ])
+    text = header + "\n" + yaml.safe_dump(result["material"], sort_keys=False)
+    if path.is_file() and path.read_text() == text:
+        return path
     path, file = new_file(path)
     try:
         with file:
-            file.write(header + "\n" + yaml.safe_dump(result["material"], sort_keys=False))
+            file.write(text)
     except BaseException:  # a full disk: no torn material left under a name material=<name> would select
         path.unlink(missing_ok=True)
         raise

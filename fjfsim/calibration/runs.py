@@ -70,7 +70,20 @@ class Tally:
         }
         if len(self.by_observable) > 1:
             out["by_observable"] = {name: len(keys) for name, keys in self.by_observable.items()}
+        wall = self.simulation_wall_s()
+        if wall is not None:
+            out["simulation_wall_s"] = wall
         return out
+
+    def simulation_wall_s(self) -> float | None:
+        """Summed wall time [s] of the simulations used, as each recorded it (``wall_time_s`` in the store: new ones
+        and those from earlier runs alike), or None without a store. A calibration resumed from its store took at
+        least this / n_jobs on its cores, whatever the last invocation's own wall time."""
+        store = getattr(self.simulator.batch, "store", None)
+        if store is None:
+            return None
+        rows = store.get_many(sorted(self.simulator.used_keys - self.keys0)).values()
+        return float(sum(float((r.results or {}).get("wall_time_s") or 0.0) for r in rows if r.ok))
 
     def failures(self) -> list[dict]:
         return [asdict(f) for f in self.simulator.failures[self.failed0:]]
