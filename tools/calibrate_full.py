@@ -11,8 +11,9 @@ store:
          estimated from the runs at both, the verification at full scale with as many seeds as the noise
          needs (``verification_seeds=auto``, at most 20).
 
-Writes into ``--out`` (default docs/calibration_full): ``summary.json`` (per strategy: simulations, wall_s,
-verified_mean_deg, verified_sd_deg, target_deg, tolerance_deg, met, and more), ``summary.md``, ``summary.png``,
+Writes into ``--out`` (default docs/calibration_full): ``summary.json`` (per strategy: simulations, wall_s (this
+invocation's), simulation_wall_s (the simulations' own recorded wall times summed, those read from the store
+included: what a calibration resumed across sessions took; ``elapsed_s`` divides it by the cores), verified_mean_deg, verified_sd_deg, target_deg, tolerance_deg, met, and more), ``summary.md``, ``summary.png``,
 and per strategy ``<strategy>/`` with the run's calibration.json, calibration.md, plots and ``material.yaml``.
 
     nice -n 10 python tools/calibrate_full.py --bayes calibration.tolerance=1.5 --paper calibration.tolerance=3.4
