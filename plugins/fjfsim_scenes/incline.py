@@ -11,33 +11,20 @@ from __future__ import annotations
 
 import numpy as np
 
-from fjfsim.checks import check_range
 from fjfsim.model import ModelBuilder, Wall
-from fjfsim.scenes import Scene, SceneResult
+from fjfsim.scenes import SceneResult
 
 from ._geometry import fit_acceleration, inclined_plate
+from ._plate import InclinedPlateScene
 from .impact import flat_triplet
 
 
-class InclineScene(Scene):
+class InclineScene(InclinedPlateScene):
     name = "incline"
     observables = {"acceleration_m_s2": "m/s^2", "drift_m": "m"}
     main_observable = "acceleration_m_s2"
     summary_keys = ("slid",)
     conditions = {"incline_deg": (5.0, 45.0)}
-
-    def validate(self):
-        p = self.params
-        check_range("scene.incline_deg", p["incline_deg"], 0.0, 60.0)
-        self.wall_material()
-        check_range("scene.radius_m", p["radius_m"], 0.0, 1.0, low_open=True)
-        check_range("scene.duration_s", p["duration_s"], 0.0, 100.0, low_open=True)
-
-    def sim_time_estimate(self):
-        return float(self.params["duration_s"])  # it runs for exactly this long
-
-    def max_sim_time_s(self) -> float:
-        return float(self.params["duration_s"])
 
     def run(self) -> SceneResult:
         p, ctx = self.params, self.context
