@@ -127,8 +127,8 @@ class StepCriterion:
     stable_step_s: float
     contact_time_s: float
     classes: tuple
-    lone_contact_step_s: float = 0.0
-    bed: bool = False
+    lone_contact_step_s: float
+    bed: bool
 
     def steps_per_contact(self, dt: float) -> float:
         """t_c / dt: the shortest Hertz contact time in steps of ``dt``."""
