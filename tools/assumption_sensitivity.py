@@ -57,16 +57,21 @@ def with_overrides(params: Mapping, overrides: Mapping) -> dict:
     return out
 
 
+OUTPUT_DIR = Path("outputs/assumption_sensitivity")
+
+
 def angles(scene_params: Mapping, seeds: Sequence[int], run_fn=None, store=None, n_jobs: int = 1,
-           output_dir: Path = Path("outputs/assumption_sensitivity")) -> np.ndarray:
-    """The heap angle [deg] at the paper's parameters for each seed (NaN: a failed run)."""
+           output_dir: Path = OUTPUT_DIR, batch=None) -> np.ndarray:
+    """The heap angle [deg] at the paper's parameters for each seed (NaN: a failed run); ``batch``: a
+    :class:`fjfsim.runs.batch.SimulationBatch` to run in (shared by the settings: its cores never wait for one
+    setting's last seed), else one of its own from ``run_fn``, ``store``, ``n_jobs``."""
     from fjfsim.runs.batch import Observable
     from fjfsim.calibration.simulator import Simulator
     from fjfsim.shipped import shipped_config
 
     material = shipped_config("material/paper_calibrated")
     with Simulator(material, Observable("repose", KEY, dict(scene_params), "heap"), run_fn=run_fn, store=store,
-                   n_jobs=n_jobs, base_seed=int(seeds[0]), output_dir=output_dir) as simulator:
+                   n_jobs=n_jobs, base_seed=int(seeds[0]), output_dir=output_dir, batch=batch) as simulator:
         return simulator(["fjf.poisson"], np.array([[material["fjf"]["poisson"]]]), len(seeds))[0]
 
 
@@ -94,13 +99,25 @@ def study(base_params: Mapping, seeds: Sequence[int], only: Sequence[str] | None
     unknown = sorted(set(only or ()) - set(ASSUMPTIONS))
     if unknown:
         raise ValueError(f"unknown assumption(s) {unknown}; known: {sorted(ASSUMPTIONS)}")
-    baseline = angles(base_params, seeds, run_fn, store, n_jobs)
-    ok = baseline[np.isfinite(baseline)]
-    gap = target_deg - float(ok.mean())
-    rows = []
-    for name in only or ASSUMPTIONS:
-        for label, overrides in ASSUMPTIONS[name]:
-            values = angles(with_overrides(base_params, overrides), seeds, run_fn, store, n_jobs)
+    from concurrent.futures import ThreadPoolExecutor
+
+    from fjfsim.runs.batch import SimulationBatch
+    from fjfsim.simulation import DEFAULT_RAYLEIGH_FRACTION
+
+    settings = [(name, label, overrides) for name in only or ASSUMPTIONS for label, overrides in ASSUMPTIONS[name]]
+    # every setting's seeds queued at once on one batch (in this order: the baseline first), so both cores stay busy
+    with SimulationBatch(store=store, run_fn=run_fn, n_jobs=n_jobs, output_dir=OUTPUT_DIR,
+                         rayleigh_fraction=DEFAULT_RAYLEIGH_FRACTION) as batch, \
+            ThreadPoolExecutor(len(settings) + 1) as pool:
+        queued = [pool.submit(angles, base_params, seeds, batch=batch)]
+        queued += [pool.submit(angles, with_overrides(base_params, overrides), seeds, batch=batch)
+                   for _, _, overrides in settings]
+        baseline = queued[0].result()
+        ok = baseline[np.isfinite(baseline)]
+        gap = target_deg - float(ok.mean())
+        rows = []
+        for (name, label, overrides), future in zip(settings, queued[1:]):
+            values = future.result()
             rows.append({"assumption": name, "setting": label, "overrides": overrides, "responses": values.tolist(),
                          **effect(values, baseline, gap)})
             print(f"{name} {label}: {rows[-1]['mean_deg']}", file=sys.stderr, flush=True)
