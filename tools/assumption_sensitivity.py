@@ -75,6 +75,11 @@ def angles(scene_params: Mapping, seeds: Sequence[int], run_fn=None, store=None,
         return simulator(["fjf.poisson"], np.array([[material["fjf"]["poisson"]]]), len(seeds))[0]
 
 
+def finite_or_none(values: np.ndarray) -> list:
+    """Per seed the angle, or None where the run failed (strict JSON: no NaN)."""
+    return [float(v) if np.isfinite(v) else None for v in values]
+
+
 def effect(values: np.ndarray, baseline: np.ndarray, gap: float, confidence: float = CONFIDENCE) -> dict:
     """Mean and seed SD of ``values``; their mean minus the baseline's with its Welch interval; the share of ``gap``
     it closes, and whether the interval reaches the gap."""
@@ -118,11 +123,11 @@ def study(base_params: Mapping, seeds: Sequence[int], only: Sequence[str] | None
         rows = []
         for (name, label, overrides), future in zip(settings, queued[1:]):
             values = future.result()
-            rows.append({"assumption": name, "setting": label, "overrides": overrides, "responses": values.tolist(),
+            rows.append({"assumption": name, "setting": label, "overrides": overrides, "responses": finite_or_none(values),
                          **effect(values, baseline, gap)})
             print(f"{name} {label}: {rows[-1]['mean_deg']}", file=sys.stderr, flush=True)
     return {"seeds": list(seeds), "target_deg": target_deg, "baseline_mean_deg": float(ok.mean()),
-            "baseline_sd_deg": float(ok.std(ddof=1)), "baseline_responses": baseline.tolist(), "gap_deg": gap,
+            "baseline_sd_deg": float(ok.std(ddof=1)), "baseline_responses": finite_or_none(baseline), "gap_deg": gap,
             "confidence": CONFIDENCE, "rows": rows}
 
 
@@ -164,7 +169,7 @@ def main(argv=None) -> int:
     label = "the default 2000-fruit heap" if not overrides else f"a SMALL heap ({overrides})"
     print(markdown(result, f"Paper's parameters on {label}"))
     if args.json is not None:
-        args.json.write_text(json.dumps(result | {"scene": params}, indent=2) + "\n")
+        args.json.write_text(json.dumps(result | {"scene": params}, indent=2, allow_nan=False) + "\n")
     return 0
 
 
