@@ -10,7 +10,7 @@ a 95 % Welch interval; and the share of the gap to the paper's angle that the mo
 the gap" when an effect's interval reaches the gap (then a larger move of it is the candidate to examine).
 
     nice -n 10 python tools/assumption_sensitivity.py --seeds 5 --json docs/calibration_full/assumptions.json
-                                          # full scale: 19 settings x 5 seeds x ~7 min -- hours, not run yet
+                                          # full scale: 15 settings x 5 seeds, 2-4 min a heap two at a time; three assumptions run (docs/calibration.md)
     python tools/assumption_sensitivity.py --seeds 5 --scene n_particles=300 cylinder_inner_diameter_m=0.16 \\
         cylinder_height_m=0.6 disc_diameter_m=0.3 --only cylinder_diameter       # a SMALL heap, one assumption
 """
