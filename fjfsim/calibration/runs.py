@@ -70,6 +70,11 @@ class Tally:
         }
         if len(self.by_observable) > 1:
             out["by_observable"] = {name: len(keys) for name, keys in self.by_observable.items()}
+        return out
+
+    def final_counts(self) -> dict:
+        """:meth:`counts` with ``simulation_wall_s`` where there is a store (a store query: once, at the end)."""
+        out = self.counts()
         wall = self.simulation_wall_s()
         if wall is not None:
             out["simulation_wall_s"] = wall
@@ -137,11 +142,11 @@ def finish(result: dict, simulator: Simulator, tally: Tally, paths, optimum: np.
     """The common tail of a result: calibrated material, time step, counts, failures; JSON-ready."""
     result["material"] = material_at(simulator.base_material, paths, optimum)
     result["rayleigh_fraction"] = simulator.rayleigh_fraction
-    result["simulations"] = tally.counts()
+    result["simulations"] = tally.final_counts()
     result["failures"] = tally.failures()
     return json_ready(result)
 
 
 def partial(result: dict, tally: Tally) -> dict:
     """What a stopped strategy hands back: the result so far with its counts."""
-    return json_ready(result | {"simulations": tally.counts(), "failures": tally.failures()})
+    return json_ready(result | {"simulations": tally.final_counts(), "failures": tally.failures()})
