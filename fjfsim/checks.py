@@ -33,6 +33,16 @@ def shown(value) -> str:
     return text if len(text) <= MAX_SHOWN_CHARS else f"{text[:MAX_SHOWN_CHARS - 20]}...{text[-10:]} ({len(text)} characters)"
 
 
+def round_down(value: float, digits: int = 4) -> float:
+    """``value`` > 0 cut (not rounded) to ``digits`` significant figures: a largest allowed value a refusal
+    suggests, shown with ``:g``, is itself allowed (0.31349 -> 0.3134, where ``.4g`` would show 0.3135)."""
+    if not (value > 0 and math.isfinite(value)):
+        return value
+    scale = 10.0 ** (digits - 1 - math.floor(math.log10(value)))
+    cut = math.floor(value * scale * (1 + 1e-12)) / scale  # 1e-12: 0.3 stays 0.3, not 0.2999
+    return cut if cut <= value else math.floor(value * scale) / scale
+
+
 class ParameterError(UserError):
     """A setting is outside what is allowed (the message names the setting and the allowed values)."""
 

@@ -23,7 +23,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .contacts import Contacts, collide
-from .checks import ParameterError, check_range
+from .checks import ParameterError, check_range, round_down
 from .errors import UserError
 from .materials import rayleigh_time_step
 from .model import Model
@@ -122,12 +122,13 @@ def check_time_step(criterion, dt: float, rayleigh_fraction: float, *, speed_set
             f"material.{material}.shear_modulus or lower that speed ({speed_setting})")
     if dt > criterion.stable_step_s and not allow_unstable:
         raise ParameterError(
-            f"timestep.rayleigh_fraction: the step {dt:.3g} s is above the clumps' stable limit "
-            f"{criterion.stable_step_s:.3g} s ("
-            + (f"bodies in a bed: half the lone contact's {criterion.lone_contact_step_s:.3g} s; " if criterion.bed else "")
+            f"timestep.rayleigh_fraction: the step {dt:.4g} s is above the clumps' stable limit "
+            f"{criterion.stable_step_s:.4g} s ("
+            + (f"bodies in a bed: half the lone contact's {criterion.lone_contact_step_s:.4g} s; " if criterion.bed else "")
             + f"smallest effective mass and Hertz stiffness at "
-            f"{criterion.approach_speed_m_s:.3g} m/s, {speed_setting}); lower timestep.rayleigh_fraction = "
-            f"{rayleigh_fraction:g} to at most {rayleigh_fraction * criterion.stable_step_s / dt:.3g}, or set timestep.allow_unstable=true to run anyway (recorded in results.json)")
+            f"{criterion.approach_speed_m_s:.4g} m/s, {speed_setting}); lower timestep.rayleigh_fraction = "
+            f"{rayleigh_fraction:g} to at most {round_down(rayleigh_fraction * criterion.stable_step_s / dt):g}, "
+            "or set timestep.allow_unstable=true to run anyway (recorded in results.json)")
 
 
 @dataclass

@@ -3,6 +3,7 @@ contact time in steps, the refusals of a step above the stable limit and of a ma
 scene's largest approach speed, and the gentle (in-place) fill of the repose scene."""
 
 import math
+import re
 
 import numpy as np
 import pytest
@@ -112,9 +113,11 @@ def test_step_above_the_stable_limit_is_refused_unless_allowed():
     fraction_limit = limit / rayleigh_step(mats, ["fjf"], 0.01)
     assert 0.3 < fraction_limit < 0.5
     with pytest.raises(ParameterError, match=r"timestep.rayleigh_fraction: the step .* above the clumps' stable limit "
-                                             rf"{limit:.3g} s.*at most {fraction_limit:.3g}.*allow_unstable"):
+                                             rf"{limit:.4g} s.*at most (\S+), or.*allow_unstable") as refusal:
         load_scene("impact")(params, RunContext(mats, rayleigh_fraction=fraction_limit * 1.05))
-    load_scene("impact")(params, RunContext(mats, rayleigh_fraction=fraction_limit * 0.95))  # below: accepted
+    suggested = float(re.search(r"at most (\S+),", str(refusal.value)).group(1))
+    assert fraction_limit * (1 - 1e-3) < suggested <= fraction_limit  # cut, not rounded, to 4 figures
+    load_scene("impact")(params, RunContext(mats, rayleigh_fraction=suggested))  # the fraction it names: accepted
     ctx = RunContext(mats, rayleigh_fraction=fraction_limit * 1.05, allow_unstable_step=True)
     result = load_scene("impact")(params, ctx).run()
     assert result.simulation.time_step_report["allow_unstable"] is True
@@ -134,8 +137,10 @@ def test_a_bed_of_bodies_gets_half_the_lone_contacts_stable_limit():
     t_r = rayleigh_step(mats, ["fjf"], min(k.radius_m for k in c.classes))
     assert 0.60 < c.lone_contact_step_s / t_r < 0.66 and 0.30 < c.stable_step_s / t_r < 0.33
     with pytest.raises(ParameterError, match=r"above the clumps' stable limit .* \(bodies in a bed: half the lone "
-                                             r"contact's .*at most 0\.31"):
+                                             r"contact's .*at most 0\.31\d*, or") as refusal:
         load_scene("repose")({}, RunContext(mats, rayleigh_fraction=0.45))
+    suggested = float(re.search(r"at most (\S+),", str(refusal.value)).group(1))
+    load_scene("repose")({}, RunContext(mats, rayleigh_fraction=suggested))  # the fraction it names passes
     load_scene("repose")({}, RunContext(mats, rayleigh_fraction=0.3))
     ctx = RunContext(mats, rayleigh_fraction=DEFAULT_RAYLEIGH_FRACTION)
     load_scene("impact")({"target": "wall", "impact_speed_m_s": 1.0, "radius_m": 0.01}, ctx)
