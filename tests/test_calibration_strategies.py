@@ -431,6 +431,42 @@ def test_a_point_the_surrogate_cannot_tell_from_a_part_done_verification_is_run_
     assert verification_twin(gp, np.array([0.2, 0.2]), [(3, np.zeros(2), 2000, 5)], 0.3) is None
 
 
+def test_a_verification_the_noise_no_longer_lets_pass_is_resized_and_p_zero_never_takes_seeds():
+    """The full-scale search (docs/calibration.md) began a 5-seed verification while its fitted noise was low; at
+    the heap's 1.8 deg a 5-seed verification cannot show +/- 1.22 at 90 % (its e = 1.22 - t 1.8 / sqrt 5 < 0: P = 0,
+    ceiling 0), yet "P >= 0.5 x ceiling" held (0 >= 0) and it took 3 more heaps. Here the surface is flat at 28.4 deg,
+    1.45 below the target: a new 20-seed verification is not worth its seeds either (P ~ 0.05), so the part-done
+    one was the only "eligible" option."""
+    from fjfsim.calibration.bayesian import _Decision, _SearchState, _Seeds
+
+    tgt = Target("angle_of_repose_deg", 29.85, 1.22, sd=1.0, n=3, confidence=0.9)
+    rng = np.random.default_rng(0)
+    x = 2 * rng.random((12, 2)) - 1
+    gp = GaussianProcess(noise_sd=1.8).fit(x, 28.4 + 0.05 * rng.standard_normal(12))
+    candidates = 2 * rng.random((64, 2)) - 1
+
+    def search(seeds: _Seeds):
+        state = _SearchState(None, None, [], None, [Fidelity("full")], tgt)
+        at = state.index_of(np.zeros(2))
+        state.runs[at][0].extend([28.3, 28.6])
+        state.verify_count[at] = 5
+        decision = _Decision(gp, state, BayesSettings(batch=2), tgt, seeds, 1.22, 1.8, candidates, rng)
+        assert decision.tolerance(5) < 0  # a 5-seed verification cannot pass
+        return state, decision
+
+    # verification_seeds=auto: re-sized to the m of one begun now, then weighed as that
+    state, decision = search(_Seeds(None, 5, 20))
+    assert decision.new_seeds == 20 and state.resize(decision.tolerance, decision.new_seeds) == {0: [5, 20]}
+    assert state.verify_count[0] == 20 and state.resize(decision.tolerance, 20) == {}  # once
+    plan = decision.plan()
+    assert plan.kind == "explore" or plan.p_pass > 0
+    # verification_seeds=5 fixed: nothing to re-size to; a P of 0 is never eligible
+    state, decision = search(_Seeds(5, 5, 5))
+    assert state.resize(decision.tolerance, decision.new_seeds) == {}
+    plan = decision.plan()
+    assert plan.kind == "explore" and plan.p_pass == 0.0
+
+
 def test_pooled_verification_runs_a_twin_as_the_part_done_point_it_cannot_be_told_from():
     # the 90 %-confidence search of docs/calibration_synthetic, which without pooling started a second verification
     # at a point 0.02 coded away from one with 18 of its 20 seeds done, and ended without a verification met

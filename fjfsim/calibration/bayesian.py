@@ -41,7 +41,11 @@ between near-identical points leaves each verification part done). ``pool_verifi
 ``verification_seeds`` may be "auto": a point's m is set by its first run at the top fidelity, the
 fewest seeds with which a point on target passes with probability 0.8 at the surrogate's noise then
 (:func:`fjfsim.calibration.target.seeds_needed`), between ``min_verification_seeds`` and
-``max_verification_seeds``.
+``max_verification_seeds``. A verification not yet judged whose m the noise fitted since no longer lets pass (its
+effective tolerance e <= 0: it would fail whatever its runs read) is re-sized to the m of one begun now (a sample size
+re-estimated from the noise, not from its runs; the step's ``resized`` records it), and an option whose P is 0 never
+takes seeds (the full-scale search of docs/calibration.md spent 3 of its 23 heaps on a 5-seed verification begun at
+a low early noise, whose P and ceiling had both become 0).
 
 *Noise-limited.* When the fitted noise is such that even ``max_verification_seeds`` seeds (or the fixed
 ``verification_seeds``) at a point exactly on target would pass with probability below 0.8 (the power with
@@ -299,6 +303,19 @@ class _SearchState:
                                     predicted=predicted)  # its m runs are done: read back, nothing simulated
         return self.judged[at]
 
+    def resize(self, tolerance_of, new_seeds: int) -> dict[int, list[int]]:
+        """Re-size every verification not yet judged whose m can no longer show the tolerance worked to at the
+        surrogate's present noise (``tolerance_of(m)``, its e, <= 0: it cannot pass whatever its runs read) to
+        ``new_seeds``, the m of one begun now, where that is larger: {point: [old m, new m]}. A sample size
+        re-estimated from the noise alone, never from the point's own runs, so the verification's rule is kept
+        (module docstring: seeds)."""
+        resized = {}
+        for q, m in self.verify_count.items():
+            if q not in self.judged and new_seeds > m and tolerance_of(m) <= 0:
+                self.verify_count[q] = new_seeds
+                resized[q] = [m, new_seeds]
+        return resized
+
     def part_done(self, other_than: int | None) -> list[tuple[int, np.ndarray, int, int]]:
         """The verifications begun, not all run, none failed, but that of point ``other_than``: (index, coded point,
         seeds m, seeds run)."""
@@ -390,7 +407,7 @@ class _Decision:
         """``batch`` more seeds for the eligible option (P >= ``verify_ratio`` x its ceiling) with the largest P / r;
         without one, explore (:func:`_explore`), a new top-fidelity point run as its twin's where it has one."""
         options, fresh_twin = self.options()
-        eligible = [o for o in options if o[0] >= self.s.verify_ratio * self.ceiling(o[4], o[1])]
+        eligible = [o for o in options if o[0] > 0 and o[0] >= self.s.verify_ratio * self.ceiling(o[4], o[1])]
         if eligible:
             p_pass, remaining, at, proposal, m = max(eligible, key=lambda o: o[0] / o[1])
             return _Plan("verify", [(proposal, self.top, min(self.s.batch, remaining))], p_pass,
@@ -472,6 +489,7 @@ def bayes(simulator: Simulator, factors: Sequence[FactorSpec], target: Target, *
         if len(obs_y) >= 2 * k + 2:
             _check_reachable(gp, candidates, goal, working, result, tally)
         decision = _Decision(gp, state, s, target, seeds, working, noise, candidates, rng)
+        resized = state.resize(decision.tolerance, decision.new_seeds)
         plan = decision.plan()
         if state.spent() + state.cost_of(plan.requests) > s.max_simulations + 1e-9:
             break
@@ -480,7 +498,8 @@ def bayes(simulator: Simulator, factors: Sequence[FactorSpec], target: Target, *
         step = {"simulations_before": tally.counts()["used"], "cost_before": state.spent(),
                 "working_tolerance": working, "coded": dict(zip(labels, proposal)), "gp_mean": float(mu[0]),
                 "gp_sd": float(sd[0]), "noise_sd": noise, "p_pass": plan.p_pass, "p_pass_ceiling": plan.p_ceiling,
-                "kind": plan.kind, "fidelity": names[plan.requests[0][1]], "pooled_into": plan.pooled}
+                "kind": plan.kind, "fidelity": names[plan.requests[0][1]], "pooled_into": plan.pooled,
+                "resized": resized}
         state.begin_verifications(plan.requests, decision.new_seeds)
         done = state.simulate(plan.requests)
         at, _, values = done[0]
