@@ -25,7 +25,7 @@ from . import kernels_neighbors as N
 from .kernels_forces import CONTACT_MARGIN_FACTOR
 from .kernels_integration import MOVED_HIGH, MOVED_LOW, MOVED_MAX_SQ, MOVED_SPEED, N_MOVED
 from .checks import check_count, check_range
-from .model import Control, Model, ModelArrays, State, StateArrays
+from .model import Control, Model, State
 
 SKIN_FRACTION = 0.25
 """Default Verlet skin as a fraction of the largest sphere radius."""
@@ -340,9 +340,14 @@ class Contacts:
         wp.launch(N.sorted_sphere_counts, dim=nb, device=d, inputs=[order, m.body_sphere_count, sc["counts"]])
         wp.utils.array_scan(sc["counts"][:nb], sc["starts"][:nb], inclusive=False)
         wp.launch(N.permute_kernel(self.history_type), dim=nb, device=d, inputs=[
-            order, sc["starts"], m.kernel_arrays(), m.body_id, state.kernel_arrays(), self.wall_slots,
-            self.max_wall_contacts, sc["model"], sc["body_id"], sc["state"], sc["wall_slots"], self._sort_map])
+            order, sc["starts"], m.body_sphere_start, m.body_sphere_count, self.wall_slots, self.max_wall_contacts,
+            sc["body_sphere_start"], sc["body_sphere_count"], sc["sphere_body"], sc["wall_slots"], self._sort_map])
         self.previous_of = self._sort_map
+        for fields, source_slot, n in ((N.BODY_SLOT_FIELDS, order, nb),
+                                       (N.SPHERE_SLOT_FIELDS, self._sort_map, m.n_sphere_slots)):
+            for k in fields:
+                wp.launch(N.gather_slots, dim=n, device=d,
+                          inputs=[getattr(state if k in State.FIELDS else m, k), source_slot, sc[k]])
         for k in _SORTED_FIELDS:
             wp.copy(getattr(state if k in State.FIELDS else m, k), sc[k])
         state.body_damping_rate.zero_()  # slots moved: the next step's dashpots are not limited (one step)
@@ -370,19 +375,11 @@ class Contacts:
                 a = getattr(src, k)
                 dtype, shape = a.dtype, a.shape
             sc[k] = wp.zeros(shape, dtype=dtype, device=d)
-        # the permutation's out arguments: the scratch copies of the slot fields; the walls' and the diagnostics'
-        # are ``state``'s own (not written)
-        sc["model"], sc["state"] = ModelArrays(), StateArrays()
-        for struct, fields, owner in ((sc["model"], ModelArrays.vars, m), (sc["state"], StateArrays.vars, state)):
-            for name in fields:
-                setattr(struct, name, sc[name] if name in sc else getattr(owner, name))
         return sc
 
 
-_SORTED_FIELDS = ("body_mass", "body_inertia", "body_material", "body_sphere_start", "body_sphere_count",
-                  "body_active", "body_id", "body_reach", "sphere_body", "sphere_offset", "sphere_radius",
-                  "body_position", "body_orientation", "body_velocity", "body_angular_velocity",
-                  "body_angular_momentum", "body_velocity_change", "body_angular_velocity_change", "sphere_position")
+_SORTED_FIELDS = (*N.BODY_SLOT_FIELDS, *N.SPHERE_SLOT_FIELDS, "body_sphere_start", "body_sphere_count", "sphere_body")
+"""Every slot field the spatial sort rewrites (scratch copies, copied back)."""
 
 
 def collide(model: Model, state: State, contacts: Contacts, control: Control, dt: float) -> bool:

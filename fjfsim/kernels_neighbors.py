@@ -2,6 +2,8 @@
 (:func:`pair_list_kernel`, found body by body through a hash grid of the body centres), the spheres' wall-triangle candidates, and the Z-order sort of the body slots.
 """
 
+from typing import Any
+
 import warp as wp
 
 wp.set_module_options({"enable_backward": False})
@@ -386,8 +388,27 @@ def sorted_sphere_counts(order: wp.array(dtype=int), body_sphere_count: wp.array
 _permute_kernels: dict = {}
 
 
+BODY_SLOT_FIELDS = ("body_mass", "body_inertia", "body_material", "body_active", "body_id", "body_reach",
+                    "body_position", "body_orientation", "body_velocity", "body_angular_velocity",
+                    "body_angular_momentum", "body_velocity_change", "body_angular_velocity_change")
+"""Per-body fields of the model and the state that the spatial sort carries to each body's new slot as they are
+(:func:`gather_slots`); the sphere ranges (``body_sphere_start``, ``sphere_body``) are re-laid by
+:func:`permute_kernel`."""
+
+SPHERE_SLOT_FIELDS = ("sphere_offset", "sphere_radius", "sphere_position")
+"""Per-sphere fields carried as they are to each sphere's new slot."""
+
+
+@wp.kernel
+def gather_slots(source: wp.array(dtype=Any), source_slot: wp.array(dtype=int), out: wp.array(dtype=Any)):
+    """out[i] = source[source_slot[i]]: one slot field in the new slot order."""
+    i = wp.tid()
+    out[i] = source[source_slot[i]]
+
+
 def permute_kernel(hist_t):
-    """Gather body and sphere slots into the sorted order (into scratch copies); per history type."""
+    """The new sphere ranges of the sorted body slots and the wall slots carried along (into scratch copies), with
+    the old slot of each new sphere; per history type. The plain slot fields follow with :func:`gather_slots`."""
     if hist_t in _permute_kernels:
         return _permute_kernels[hist_t]
     WallSlots = contact_records(hist_t)[1]
@@ -396,49 +417,31 @@ def permute_kernel(hist_t):
     def permute_slots(
         order: wp.array(dtype=int),
         new_start: wp.array(dtype=int),
-        # Model and state in
-        model: ModelArrays,
-        body_id: wp.array(dtype=int),
-        state: StateArrays,
+        # Model in
+        body_sphere_start: wp.array(dtype=int),
+        body_sphere_count: wp.array(dtype=int),
         # Contacts in
         wall_slots: WallSlots,
         max_wall_contacts: int,
-        # Out: scratch copies in the new order (the slot fields; the walls' are not written), the old slot of each
-        # new sphere
-        o_model: ModelArrays,
-        o_body_id: wp.array(dtype=int),
-        o_state: StateArrays,
+        # Out: scratch copies in the new order, the old slot of each new sphere
+        o_body_sphere_start: wp.array(dtype=int),
+        o_body_sphere_count: wp.array(dtype=int),
+        o_sphere_body: wp.array(dtype=int),
         o_wall_slots: WallSlots,
         previous_of: wp.array(dtype=int),
     ):
         b = wp.tid()
         ob = order[b]
-        o_model.body_mass[b] = model.body_mass[ob]
-        o_model.body_inertia[b] = model.body_inertia[ob]
-        o_model.body_material[b] = model.body_material[ob]
-        o_model.body_active[b] = model.body_active[ob]
-        o_body_id[b] = body_id[ob]
-        o_model.body_reach[b] = model.body_reach[ob]
-        o_state.body_position[b] = state.body_position[ob]
-        o_state.body_orientation[b] = state.body_orientation[ob]
-        o_state.body_velocity[b] = state.body_velocity[ob]
-        o_state.body_angular_velocity[b] = state.body_angular_velocity[ob]
-        o_state.body_angular_momentum[b] = state.body_angular_momentum[ob]
-        o_state.body_velocity_change[b] = state.body_velocity_change[ob]
-        o_state.body_angular_velocity_change[b] = state.body_angular_velocity_change[ob]
-        count = model.body_sphere_count[ob]
+        count = body_sphere_count[ob]
         start = new_start[b]
-        o_model.body_sphere_start[b] = start
-        o_model.body_sphere_count[b] = count
-        old = model.body_sphere_start[ob]
+        o_body_sphere_start[b] = start
+        o_body_sphere_count[b] = count
+        old = body_sphere_start[ob]
         for c in range(count):
             s = start + c
             os = old + c
             previous_of[s] = os
-            o_model.sphere_body[s] = b
-            o_model.sphere_offset[s] = model.sphere_offset[os]
-            o_model.sphere_radius[s] = model.sphere_radius[os]
-            o_state.sphere_position[s] = state.sphere_position[os]
+            o_sphere_body[s] = b
             o_wall_slots.count[s] = wall_slots.count[os]
             for m in range(max_wall_contacts):
                 o_wall_slots.wall[s, m] = wall_slots.wall[os, m]
