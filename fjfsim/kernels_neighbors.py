@@ -406,6 +406,10 @@ def gather_slots(source: wp.array(dtype=Any), source_slot: wp.array(dtype=int), 
     out[i] = source[source_slot[i]]
 
 
+for _dtype in (int, float, wp.vec3, wp.quat):  # declared at import: the module is compiled once, not again mid-run
+    wp.overload(gather_slots, {"source": wp.array(dtype=_dtype), "out": wp.array(dtype=_dtype)})
+
+
 def permute_kernel(hist_t):
     """The new sphere ranges of the sorted body slots and the wall slots carried along (into scratch copies), with
     the old slot of each new sphere; per history type. The plain slot fields follow with :func:`gather_slots`."""
