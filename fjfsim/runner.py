@@ -429,6 +429,7 @@ def _run(instance, ctx, scene, output_dir, *, rerun, final_state, resolved_confi
         "sphere_steps_per_s": (sim.sphere_steps / wall) if sim is not None and wall > 0 else 0.0,
         "time_step_criterion": getattr(sim, "time_step_report", None) if sim is not None else None,
         "dashpot_rate_dt_max": float(sim.max_damping_rate_dt) if sim is not None else None,
+        "overlap_fraction_max": float(sim.max_overlap_fraction_seen) if sim is not None else None,
         **({"restart": ctx.restart} if ctx.restart is not None else {}),
         **(result.measurement if result.complete else result.report),
     }

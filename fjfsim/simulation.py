@@ -181,6 +181,9 @@ class Simulation:
         # the largest dt x (summed tangential dashpot rate of a body's contacts) seen at the checks [-]: above the
         # solver's damping_rate_limit the dashpots were scaled down (fjfsim.kernels_forces.damping_scale)
         self.max_damping_rate_dt = 0.0
+        # the largest overlap / smaller radius of a contact seen at the checks [-] (overlaps below
+        # fjfsim.kernels_forces.OVERLAP_REPORTED, 0.05, are not recorded: 0.0 then); a run stops past max_overlap_fraction
+        self.max_overlap_fraction_seen = 0.0
         self.output_writers: list = []  # writer(sim) after every step(n) call (fjfsim.io.export.VtkSeries)
         self.time_step_report = None  # the clumps' step criterion at dt (StepCriterion.summary), set by a scene
         self._last_good = self.snapshot()
@@ -284,6 +287,7 @@ class Simulation:
         last valid one (if ``snapshot``) and remove bodies outside the domain."""
         diag = self.solver.read_diagnostics(reset=True)
         self.max_damping_rate_dt = max(self.max_damping_rate_dt, float(diag["max_damping_rate_dt"]))
+        self.max_overlap_fraction_seen = max(self.max_overlap_fraction_seen, float(diag["max_overlap_fraction"]))
         problem = None
         if diag["nonfinite"]:
             problem = "a non-finite state (NaN or infinity)"

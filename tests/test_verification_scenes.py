@@ -10,7 +10,7 @@ import pytest
 from fjfsim.materials import ContactPair
 from fjfsim.scenes import RunContext, load_scene
 from fjfsim.simulation import DEFAULT_RAYLEIGH_FRACTION
-from shipped import default_materials
+from shipped import default_material, default_materials
 
 G = 9.81
 
@@ -40,6 +40,26 @@ def test_elastic_impact_matches_hertz_duration_and_overlap(target):
     assert m["contact_duration_s"] == pytest.approx(m["hertz_contact_duration_s"], rel=0.03)
     assert m["max_overlap_m"] == pytest.approx(m["hertz_max_overlap_m"], rel=0.03)
     assert m["restitution_measured"] == pytest.approx(1.0, abs=0.01)
+
+
+@pytest.mark.parametrize("target", ["wall", "sphere"])
+def test_the_deepest_overlap_a_run_reports_is_the_hertz_impacts(target, tmp_path):
+    """results.json's ``overlap_fraction_max``, the deepest overlap / smaller radius the run saw: for an elastic impact
+    at 3 m/s delta_max / R, as the scene's own per-step measurement and Hertz's closed form give it."""
+    import json
+
+    from fjfsim.runner import run_scene
+
+    params = {"target": target, "impact_speed_m_s": 3.0, "radius_m": 0.01}
+    mats = with_pairs(restitution=1.0, static_friction=0.0)
+    result = load_scene("impact")(params, RunContext(mats, rayleigh_fraction=DEFAULT_RAYLEIGH_FRACTION)).run()
+    seen = result.simulation.max_overlap_fraction_seen
+    assert seen == pytest.approx(result.measurement["max_overlap_m"] / 0.01, rel=1e-5)
+    assert seen == pytest.approx(result.measurement["hertz_max_overlap_m"] / 0.01, rel=0.03)
+    assert seen > 0.1
+    run_scene("impact", params, default_material(), tmp_path, rerun=False, final_state=False)
+    results = json.loads((tmp_path / "results.json").read_text())
+    assert results["overlap_fraction_max"] == pytest.approx(results["max_overlap_m"] / 0.01, rel=1e-5)
 
 
 @pytest.mark.parametrize("target", ["wall", "sphere"])
