@@ -89,7 +89,8 @@ class JujubeSizes:
 
     def template_shapes(self) -> list[shapes.ClumpShape]:
         """The mean fruit, then the four at the corners of the truncated (length, width) distribution: the
-        lightest, the heaviest, the most and the least elongated (the time step's criterion,
+        shortest and thinnest (lightest), shortest and widest, longest and thinnest (most elongated), longest and
+        widest (heaviest) (the time step's criterion,
         :func:`fjfsim.step_criterion.step_criterion`, takes the typical first and the worst of all)."""
         t = self.truncate_sd
         Ls = [self.length_mean_m + s * t * self.length_sd_m for s in (-1, 1)]

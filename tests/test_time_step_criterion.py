@@ -149,6 +149,34 @@ def test_a_bed_of_bodies_gets_half_the_lone_contacts_stable_limit():
     assert ctx.time_step_criterion.summary(1e-4)["bed"] is False
 
 
+def test_a_blow_up_by_overlap_names_softness_where_the_criterion_put_a_body_near_the_overlap_limit(tmp_path):
+    """The doubled size spread poured in the default heap blew up on every seed (docs/calibration.md, assumptions):
+    the typical fruit's Hertz overlap at 4.08 m/s is 0.455 radii (passes), the longest and thinnest corner's 0.76.
+    The blow-up says the fruit are too soft for that speed, naming that body, instead of "reduce the step"; a run
+    whose bodies the criterion puts far below the limit keeps the step advice."""
+    import json
+
+    from fjfsim.runner import run_scene
+    from fjfsim.simulation import soft_fruit_advice
+    from shipped import default_material
+
+    mats = default_materials()
+    ctx = RunContext(mats, rayleigh_fraction=DEFAULT_RAYLEIGH_FRACTION)
+    load_scene("repose")({"sizes": {"length_sd_m": 0.004, "width_sd_m": 0.003}}, ctx)
+    advice = soft_fruit_advice(ctx.time_step_criterion.summary(1e-4), 0.5)
+    assert re.search(r"body template 3 .*fjf-fjf contact at 0\.7\d of its smallest sphere radius .*4\.08 m/s: the "
+                     r"bodies are too soft", advice), advice
+    ctx = RunContext(mats, rayleigh_fraction=DEFAULT_RAYLEIGH_FRACTION)
+    load_scene("impact")({"target": "wall", "impact_speed_m_s": 1.0, "radius_m": 0.01}, ctx)
+    assert soft_fruit_advice(ctx.time_step_criterion.summary(1e-4), 0.5) is None  # 0.07 radii
+    # an impact stopped at an overlap limit of 0.1 radii (it reaches 0.16 at 3 m/s, the criterion says 0.16 too)
+    results = run_scene("impact", {"target": "wall", "impact_speed_m_s": 3.0, "radius_m": 0.01}, default_material(),
+                        tmp_path, rerun=False, final_state=False, solver={"max_overlap_fraction": 0.1})
+    assert results["complete"] is False
+    error = json.loads((tmp_path / "results.json").read_text())["error"]
+    assert "an overlap of" in error and "the bodies are too soft" in error and "Reduce timestep" not in error
+
+
 def test_soft_fruit_at_the_impact_speed_is_refused_before_simulating(tmp_path):
     """Issue 23 item 4: G = 0.465 Pa (a unit slip) tunnels; refused in one line, exit 2, naming the speed, the
     overlap and the settings that move it, with no results.json."""
