@@ -27,6 +27,7 @@ from .checks import ParameterError, check_range, round_down
 from .errors import UserError
 from .materials import rayleigh_time_step
 from .model import Model
+from .step_criterion import soft_body_advice
 from .rotations import rotate, rotate_inverse
 from .solver import DAMPING_RATE_LIMIT, Solver
 
@@ -84,32 +85,6 @@ def check_step_budget(sim_time_s: float | None, dt: float, max_steps: int, n_sph
         raise RunTooLong(f"run.max_steps = {max_steps}: this run would take ~{steps:.3g} steps ({sim_time_s:.3g} s "
                          f"simulated at dt = {dt:.3g} s, ~{hours:.3g} h for {n_spheres} spheres on one core); raise "
                          "run.max_steps, or check timestep.rayleigh_fraction and the material's moduli and density")
-
-
-SOFT_FRUIT_ADVICE_FRACTION = 0.8
-"""A blow-up by overlap is put down to softness where the step criterion's Hertz overlap of some body of the scene
-at its largest approach speed reaches this fraction of ``solver.max_overlap_fraction``."""
-
-
-def soft_fruit_advice(time_step_report: dict | None, max_overlap_fraction: float) -> str | None:
-    """For a run stopped by an overlap deeper than ``max_overlap_fraction``: where the step criterion's figures
-    (``time_step_report``, :meth:`fjfsim.step_criterion.StepCriterion.summary`) put the deepest Hertz overlap of a
-    contact class at the scene's largest approach speed near that limit, say that the bodies are too soft for that
-    speed (a smaller step does not help) and what moves it; else None. Which body: the class's template (0 the
-    typical body; for fruit 1-4 the size distribution's corners as :meth:`fjfsim.factory.JujubeSizes.template_shapes`
-    lists them)."""
-    classes = (time_step_report or {}).get("classes") or []
-    if not classes:
-        return None
-    worst = max(classes, key=lambda c: c["overlap_fraction"])
-    if worst["overlap_fraction"] < SOFT_FRUIT_ADVICE_FRACTION * max_overlap_fraction:
-        return None
-    body = "the typical body" if worst["shape"] == 0 else f"body template {worst['shape']} (a corner of the sizes)"
-    return (f"The step criterion's Hertz estimate puts {body}'s {worst['name']} contact at "
-            f"{worst['overlap_fraction']:.2f} of its smallest sphere radius ({1e3 * worst['radius_m']:.3g} mm) at the "
-            f"scene's largest approach speed {time_step_report['approach_speed_m_s']:.3g} m/s: the bodies are too soft "
-            "for that speed, and a smaller step will not help. Raise the shear modulus, lower the speed (e.g. "
-            "scene.fill=place for a heap), or narrow the size distribution (scene.sizes)")
 
 
 def time_step(model: Model, rayleigh_fraction: float, materials=None, min_radius: float | None = None) -> float:
@@ -323,7 +298,7 @@ class Simulation:
             problem = (f"an overlap of {diag['max_overlap_fraction']:.3g} sphere radii > solver.max_overlap_fraction = "
                        f"{self.max_overlap_fraction:g} (a particle passing through a wall or another particle: is a "
                        f"modulus or a density in the wrong unit?)")
-            advice = soft_fruit_advice(self.time_step_report, self.max_overlap_fraction) or advice
+            advice = soft_body_advice(self.time_step_report, self.max_overlap_fraction) or advice
         elif (travel := self.travel_per_step(diag["max_speed_m_s"])) > self.max_overlap_fraction:
             problem = (f"a travel of {travel:.3g} sphere radii in one step (speed {diag['max_speed_m_s']:.3g} m/s x dt "
                        f"{self.dt:.3g} s) > solver.max_overlap_fraction = {self.max_overlap_fraction:g}: a particle can "

@@ -47,6 +47,32 @@ MAX_OVERLAP_FRACTION = 0.5
 """A Hertz overlap at the largest approach speed beyond this fraction of the smaller radius is refused."""
 
 
+SOFT_FRUIT_ADVICE_FRACTION = 0.8
+"""A blow-up by overlap is put down to softness where the step criterion's Hertz overlap of some body of the scene
+at its largest approach speed reaches this fraction of ``solver.max_overlap_fraction``."""
+
+
+def soft_body_advice(time_step_report: dict | None, max_overlap_fraction: float) -> str | None:
+    """For a run stopped by an overlap deeper than ``max_overlap_fraction``: where the step criterion's figures
+    (``time_step_report``, :meth:`fjfsim.step_criterion.StepCriterion.summary`) put the deepest Hertz overlap of a
+    contact class at the scene's largest approach speed near that limit, say that the bodies are too soft for that
+    speed (a smaller step does not help) and what moves it; else None. Which body: the class's template (0 the
+    typical body; for fruit 1-4 the size distribution's corners as :meth:`fjfsim.factory.JujubeSizes.template_shapes`
+    lists them)."""
+    classes = (time_step_report or {}).get("classes") or []
+    if not classes:
+        return None
+    worst = max(classes, key=lambda c: c["overlap_fraction"])
+    if worst["overlap_fraction"] < SOFT_FRUIT_ADVICE_FRACTION * max_overlap_fraction:
+        return None
+    body = "the typical body" if worst["shape"] == 0 else f"body template {worst['shape']} (a corner of the sizes)"
+    return (f"The step criterion's Hertz estimate puts {body}'s {worst['name']} contact at "
+            f"{worst['overlap_fraction']:.2f} of its smallest sphere radius ({1e3 * worst['radius_m']:.3g} mm) at the "
+            f"scene's largest approach speed {time_step_report['approach_speed_m_s']:.3g} m/s: the bodies are too soft "
+            "for that speed, and a smaller step will not help. Raise the shear modulus, lower the speed (e.g. "
+            "scene.fill=place for a heap), or narrow the size distribution (scene.sizes)")
+
+
 def inverse_effective_mass(mass: float, inertia, arm, direction) -> np.ndarray:
     """1/m* = 1/m + (p x u) . I^-1 (p x u) [1/kg] of a force along ``direction`` u at ``arm`` p [m]
     (body frame, principal moments ``inertia`` [kg m^2]); arm and direction (3,) or (n, 3)."""

@@ -157,18 +157,18 @@ def test_a_blow_up_by_overlap_names_softness_where_the_criterion_put_a_body_near
     import json
 
     from fjfsim.runner import run_scene
-    from fjfsim.simulation import soft_fruit_advice
+    from fjfsim.step_criterion import soft_body_advice
     from shipped import default_material
 
     mats = default_materials()
     ctx = RunContext(mats, rayleigh_fraction=DEFAULT_RAYLEIGH_FRACTION)
     load_scene("repose")({"sizes": {"length_sd_m": 0.004, "width_sd_m": 0.003}}, ctx)
-    advice = soft_fruit_advice(ctx.time_step_criterion.summary(1e-4), 0.5)
+    advice = soft_body_advice(ctx.time_step_criterion.summary(1e-4), 0.5)
     assert re.search(r"body template 3 .*fjf-fjf contact at 0\.7\d of its smallest sphere radius .*4\.08 m/s: the "
                      r"bodies are too soft", advice), advice
     ctx = RunContext(mats, rayleigh_fraction=DEFAULT_RAYLEIGH_FRACTION)
     load_scene("impact")({"target": "wall", "impact_speed_m_s": 1.0, "radius_m": 0.01}, ctx)
-    assert soft_fruit_advice(ctx.time_step_criterion.summary(1e-4), 0.5) is None  # 0.07 radii
+    assert soft_body_advice(ctx.time_step_criterion.summary(1e-4), 0.5) is None  # 0.07 radii
     # an impact stopped at an overlap limit of 0.1 radii (it reaches 0.16 at 3 m/s, the criterion says 0.16 too)
     results = run_scene("impact", {"target": "wall", "impact_speed_m_s": 3.0, "radius_m": 0.01}, default_material(),
                         tmp_path, rerun=False, final_state=False, solver={"max_overlap_fraction": 0.1})
