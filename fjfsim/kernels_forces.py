@@ -301,6 +301,7 @@ def force_kernel(law: ContactLaw, parallel: bool, deterministic: bool = False):
         max_point_speed_out = state_out.max_point_speed
         body_damping_rate_out = state_out.body_damping_rate
         b = wp.tid()
+        gb = wp.min(b, groups.other.shape[0] - 1)  # the group table's row: one per body, or one shared by a CPU's sequential threads
         pair_index = pair_list.index
         pair_count = pair_list.count
         pair_start = pair_list.start
@@ -381,19 +382,19 @@ def force_kernel(law: ContactLaw, parallel: bool, deterministic: bool = False):
                         continue
                     kn = 2.0 * pairs.young_eff[row + body_material[bj]] * wp.sqrt(radius_eff * deepest)
                     if n_group < wp.static(GROUP_CAPACITY):
-                        groups.sphere[b, n_group] = s
-                        groups.slot[b, n_group] = e
-                        groups.radius_eff[b, n_group] = radius_eff
-                        groups.overlap[b, n_group] = overlap
-                        groups.arm_i[b, n_group] = arm_i
-                        groups.arm_j[b, n_group] = arm_j
-                        groups.velocity[b, n_group] = w_half
-                        groups.velocity_change[b, n_group] = w_change
-                        n_group = record(groups, diagnostics, b, n_group, bj, kn, n)
+                        groups.sphere[gb, n_group] = s
+                        groups.slot[gb, n_group] = e
+                        groups.radius_eff[gb, n_group] = radius_eff
+                        groups.overlap[gb, n_group] = overlap
+                        groups.arm_i[gb, n_group] = arm_i
+                        groups.arm_j[gb, n_group] = arm_j
+                        groups.velocity[gb, n_group] = w_half
+                        groups.velocity_change[gb, n_group] = w_change
+                        n_group = record(groups, diagnostics, gb, n_group, bj, kn, n)
                         continue
                     # past the table's capacity: evaluated now, with the share of the (full) table
-                    n_group = record(groups, diagnostics, b, n_group, bj, kn, n)
-                    share = group_share(groups, b, n_group, bj, kn, n)
+                    n_group = record(groups, diagnostics, gb, n_group, bj, kn, n)
+                    share = group_share(groups, gb, n_group, bj, kn, n)
                 f, tq, res, active, rate = pair_contact(
                     params, pairs, body_mass, body_inertia, body_material, body_orientation_in,
                     body_angular_velocity_in, body_angular_velocity_change_in, pair_index, pair_history, body_force,
@@ -492,7 +493,7 @@ def force_kernel(law: ContactLaw, parallel: bool, deterministic: bool = False):
                     deepest = deepest_overlap(overlap, wp.dot(vi - v_wall, n), wp.dot(dvi, n), dt)
                     if deepest > 0.0:
                         young = pairs.young_eff[row + wall_material[w]]
-                        n_group = record(groups, diagnostics, b, n_group, -1 - w, 2.0 * young * wp.sqrt(r * deepest),
+                        n_group = record(groups, diagnostics, gb, n_group, -1 - w, 2.0 * young * wp.sqrt(r * deepest),
                                          hit_normal[s, m])
             if n_hits != hit_count[s]:
                 hit_count[s] = n_hits
@@ -500,19 +501,19 @@ def force_kernel(law: ContactLaw, parallel: bool, deterministic: bool = False):
         # pass 2: the recorded sphere pairs, each with the share of its group
         if wp.static(parallel):
             for g in range(wp.min(n_group, wp.static(GROUP_CAPACITY))):
-                bj = groups.other[b, g]
+                bj = groups.other[gb, g]
                 if bj < 0:
                     continue  # a wall contact (below)
-                n = groups.normal[b, g]
-                share = group_share(groups, b, n_group, bj, groups.stiffness[b, g], n)
-                overlap = groups.overlap[b, g]
-                s = groups.sphere[b, g]
+                n = groups.normal[gb, g]
+                share = group_share(groups, gb, n_group, bj, groups.stiffness[gb, g], n)
+                overlap = groups.overlap[gb, g]
+                s = groups.sphere[gb, g]
                 f, tq, res, active, rate = pair_contact(
                     params, pairs, body_mass, body_inertia, body_material, body_orientation_in,
                     body_angular_velocity_in, body_angular_velocity_change_in, pair_index, pair_history, body_force,
-                    body_torque, body_resistance, body_damping_rate_in, body_damping_rate_out, groups.slot[b, g],
-                    bj, row, mb, ib, qb, spin_b, rate_b, groups.radius_eff[b, g], share, overlap, n,
-                    groups.arm_i[b, g], groups.arm_j[b, g], groups.velocity[b, g], groups.velocity_change[b, g])
+                    body_torque, body_resistance, body_damping_rate_in, body_damping_rate_out, groups.slot[gb, g],
+                    bj, row, mb, ib, qb, spin_b, rate_b, groups.radius_eff[gb, g], share, overlap, n,
+                    groups.arm_i[gb, g], groups.arm_j[gb, g], groups.velocity[gb, g], groups.velocity_change[gb, g])
                 if active != 0:
                     damping_b += rate
                     f_b += f
@@ -520,7 +521,7 @@ def force_kernel(law: ContactLaw, parallel: bool, deterministic: bool = False):
                     resist_b += res
                     n_active += 1
                     r = sphere_radius[s]
-                    rj = sphere_radius[neighbor_slot(pair_index[groups.slot[b, g]])]
+                    rj = sphere_radius[neighbor_slot(pair_index[groups.slot[gb, g]])]
                     if overlap > OVERLAP_REPORTED * wp.min(r, rj):
                         largest = wp.max(largest, overlap / wp.min(r, rj))
 
@@ -543,7 +544,7 @@ def force_kernel(law: ContactLaw, parallel: bool, deterministic: bool = False):
                     deepest = deepest_overlap(overlap, approach, approach_change, dt)
                     if deepest > 0.0:
                         kn = 2.0 * pairs.young_eff[row + wall_material[w]] * wp.sqrt(r * deepest)
-                        share = group_share(groups, b, n_group, -1 - w, kn, -n)
+                        share = group_share(groups, gb, n_group, -1 - w, kn, -n)
                 mass_eff = mb
                 if wp.static(parallel):
                     if share >= 1.0:

@@ -58,9 +58,14 @@ class Solver:
         self.hit_overlap = wp.zeros((ns, mw), dtype=float, device=d)
         self.hit_history = wp.zeros((ns, mw), dtype=hist_t, device=d)
         self.hit_count = wp.zeros(ns, dtype=int, device=d)
-        self.groups = F.contact_groups(nb, F.GROUP_CAPACITY if model.multisphere else 1, d)
+        self.groups = F.contact_groups(self._group_rows(), F.GROUP_CAPACITY if model.multisphere else 1, d)
         self.diagnostics = wp.zeros(I.N_DIAGNOSTICS, dtype=float, device=d)
         self._launches: dict = {}
+
+    def _group_rows(self) -> int:
+        """Rows of the parallel-contact group table: one per body slot on a GPU (threads at once); on the CPU, where
+        Warp runs a launch's threads one after the other, one row that every body reuses (it stays in cache)."""
+        return 1 if wp.get_device(self.device).is_cpu else self.model.body_array_length
 
     def contacts(self, **options) -> Contacts:
         """Contacts for this solver's model (``options``: see :class:`Contacts`)."""
@@ -85,7 +90,7 @@ class Solver:
         m, d = self.model, self.device
         multisphere = m.multisphere and self.parallel_contact_damping
         if multisphere and self.groups.other.shape[1] < F.GROUP_CAPACITY:
-            self.groups = F.contact_groups(m.body_array_length, F.GROUP_CAPACITY, d)
+            self.groups = F.contact_groups(self._group_rows(), F.GROUP_CAPACITY, d)
         p = self._params(dt, control.wall_speed())
         si, so, c = state_in, state_out, contacts
         dims = self._dims()
