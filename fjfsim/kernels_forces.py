@@ -334,6 +334,9 @@ def force_kernel(law: ContactLaw, parallel: bool, deterministic: bool = False):
         row = body_material[b] * pairs.n_materials
         s0 = body_sphere_start[b]
         s1 = s0 + body_sphere_count[b]
+        hit_base = int(0)  # the wall-hit scratch's row of sphere s is s - hit_base: one row per sphere slot, or on the
+        if hit_count.shape[0] < sphere_radius.shape[0]:  # CPU one block of rows every body's thread reuses in turn
+            hit_base = s0
         max_walls = params.max_wall_contacts
 
         f_b = wp.vec3(0.0)
@@ -444,11 +447,11 @@ def force_kernel(law: ContactLaw, parallel: bool, deterministic: bool = False):
                     hi = max_walls
                 merged = int(0)
                 for m in range(lo, hi):
-                    if hit_wall[s, m] == w and wp.dot(hit_normal[s, m], normal) > COLINEAR_WALL_NORMALS:
+                    if hit_wall[s - hit_base, m] == w and wp.dot(hit_normal[s - hit_base, m], normal) > COLINEAR_WALL_NORMALS:
                         merged = 1  # the same surface seen through another triangle
-                        if overlap > hit_overlap[s, m]:
-                            hit_overlap[s, m] = overlap
-                            hit_normal[s, m] = normal
+                        if overlap > hit_overlap[s - hit_base, m]:
+                            hit_overlap[s - hit_base, m] = overlap
+                            hit_normal[s - hit_base, m] = normal
                 if merged == 0 and n_faces + n_edges < max_walls:
                     slot = n_faces
                     if on_face == 1:
@@ -456,37 +459,37 @@ def force_kernel(law: ContactLaw, parallel: bool, deterministic: bool = False):
                     else:
                         n_edges += 1
                         slot = max_walls - n_edges
-                    hit_wall[s, slot] = w
-                    hit_normal[s, slot] = normal
-                    hit_overlap[s, slot] = overlap
+                    hit_wall[s - hit_base, slot] = w
+                    hit_normal[s - hit_base, slot] = normal
+                    hit_overlap[s - hit_base, slot] = overlap
             # an edge or vertex contact counts only if no face of the same wall is touched
             n_hits = n_faces
             for e in range(max_walls - n_edges, max_walls):
-                w = hit_wall[s, e]
+                w = hit_wall[s - hit_base, e]
                 covered = int(0)
                 for m in range(n_faces):
-                    if hit_wall[s, m] == w:
+                    if hit_wall[s - hit_base, m] == w:
                         covered = 1
                 if covered == 0:
-                    hit_wall[s, n_hits] = w
-                    hit_normal[s, n_hits] = hit_normal[s, e]
-                    hit_overlap[s, n_hits] = hit_overlap[s, e]
+                    hit_wall[s - hit_base, n_hits] = w
+                    hit_normal[s - hit_base, n_hits] = hit_normal[s - hit_base, e]
+                    hit_overlap[s - hit_base, n_hits] = hit_overlap[s - hit_base, e]
                     n_hits += 1
             # history from the stored slot of the same wall whose normal is closest
             for m in range(n_hits):
-                w = hit_wall[s, m]
+                w = hit_wall[s - hit_base, m]
                 h = hist_t()
                 best = float(WALL_HISTORY_MATCH)
                 for k in range(wall_slot_count[s]):
                     if wall_slot_wall[s, k] == w:
-                        align = wp.dot(wall_slot_normal[s, k], hit_normal[s, m])
+                        align = wp.dot(wall_slot_normal[s, k], hit_normal[s - hit_base, m])
                         if align > best:
                             best = align
                             h = wall_slot_history[s, k]
-                hit_history[s, m] = h
+                hit_history[s - hit_base, m] = h
                 if wp.static(parallel):
-                    overlap = hit_overlap[s, m]
-                    n = -hit_normal[s, m]
+                    overlap = hit_overlap[s - hit_base, m]
+                    n = -hit_normal[s - hit_base, m]
                     arm = x + n * (r - 0.5 * overlap) - xb
                     vi, dvi = point_velocity(vb, wb, dvb, dwb, arm)
                     v_wall = wall_velocity[w] + wp.cross(wall_angular_velocity[w], xb + arm - wall_position_in[w])
@@ -494,9 +497,9 @@ def force_kernel(law: ContactLaw, parallel: bool, deterministic: bool = False):
                     if deepest > 0.0:
                         young = pairs.young_eff[row + wall_material[w]]
                         n_group = record(groups, diagnostics, gb, n_group, -1 - w, 2.0 * young * wp.sqrt(r * deepest),
-                                         hit_normal[s, m])
-            if n_hits != hit_count[s]:
-                hit_count[s] = n_hits
+                                         hit_normal[s - hit_base, m])
+            if n_hits != hit_count[s - hit_base]:
+                hit_count[s - hit_base] = n_hits
 
         # pass 2: the recorded sphere pairs, each with the share of its group
         if wp.static(parallel):
@@ -529,11 +532,11 @@ def force_kernel(law: ContactLaw, parallel: bool, deterministic: bool = False):
         for s in range(s0, s1):
             x = sphere_position_in[s]
             r = sphere_radius[s]
-            n_hits = hit_count[s]
+            n_hits = hit_count[s - hit_base]
             for m in range(n_hits):
-                w = hit_wall[s, m]
-                n = -hit_normal[s, m]  # from the sphere towards the wall
-                overlap = hit_overlap[s, m]
+                w = hit_wall[s - hit_base, m]
+                n = -hit_normal[s - hit_base, m]  # from the sphere towards the wall
+                overlap = hit_overlap[s - hit_base, m]
                 arm = x + n * (r - 0.5 * overlap) - xb
                 vi, dvi = point_velocity(vb, wb, dvb, dwb, arm)
                 w_half = vi - (wall_velocity[w] + wp.cross(wall_angular_velocity[w], xb + arm - wall_position_in[w]))
@@ -554,7 +557,7 @@ def force_kernel(law: ContactLaw, parallel: bool, deterministic: bool = False):
                     pairs, row + wall_material[w], r, mass_eff, share,
                     damping_scale(params.damping_rate_limit, dt, rate_b, 0.0), overlap, n, w_half + 0.5 * dvi,
                     approach, approach_change, spin_b - wall_angular_velocity[w], arm, wp.vec3(0.0),
-                    hit_history[s, m], dt)
+                    hit_history[s - hit_base, m], dt)
                 wall_slot_wall[s, m] = w
                 wall_slot_normal[s, m] = -n
                 wall_slot_history[s, m] = h

@@ -239,6 +239,7 @@ class Model:
         self._active_by_id = np.zeros(0, dtype=bool)
         self.max_radius = 0.0
         self.max_reach = 0.0  # largest body_reach of a body added [m]
+        self.max_body_spheres = 0  # most spheres of a body added
         self.min_radius = np.inf
         self.multisphere = False
         self._initial: State | None = None
@@ -422,6 +423,7 @@ class Model:
         self.body_material_names.extend([material] * n)
         self.max_radius = max(self.max_radius, float(radii.max()))
         self.max_reach = max(self.max_reach, max(s.bounding_radius for s in shapes))
+        self.max_body_spheres = max(self.max_body_spheres, int(counts.max()))
         self.min_radius = min(self.min_radius, float(radii.min()))
         self.multisphere |= bool((counts > 1).any())
         self.slot_of_id = np.concatenate([self.slot_of_id, np.arange(b0, b0 + n)])

@@ -46,21 +46,31 @@ class Solver:
         self.damping_rate_limit = float(damping_rate_limit)
         if not self.damping_rate_limit > 0.0:
             raise ValueError(f"damping_rate_limit must be positive (inf: no limit), got {damping_rate_limit!r}")
-        d, nb, ns = self.device, model.body_array_length, model.sphere_array_length
-        mw = self.max_wall_contacts
-        hist_t = model.contact_law.history_type
+        d, nb = self.device, model.body_array_length
         self.loads = I.BodyLoads()  # what the force launch accumulates per body (kernels_integration.BodyLoads)
         self.loads.force = wp.zeros(nb, dtype=wp.vec3, device=d)
         self.loads.torque = wp.zeros(nb, dtype=wp.vec3, device=d)
         self.loads.resistance = wp.zeros(nb, dtype=float, device=d)
-        self.hit_wall = wp.zeros((ns, mw), dtype=int, device=d)
-        self.hit_normal = wp.zeros((ns, mw), dtype=wp.vec3, device=d)
-        self.hit_overlap = wp.zeros((ns, mw), dtype=float, device=d)
-        self.hit_history = wp.zeros((ns, mw), dtype=hist_t, device=d)
-        self.hit_count = wp.zeros(ns, dtype=int, device=d)
+        self._allocate_hits()
         self.groups = F.contact_groups(self._group_rows(), F.GROUP_CAPACITY if model.multisphere else 1, d)
         self.diagnostics = wp.zeros(I.N_DIAGNOSTICS, dtype=float, device=d)
         self._launches: dict = {}
+
+    def _hit_rows(self) -> int:
+        """Rows of the per-step wall-hit scratch: one per sphere slot on a GPU; on the CPU one per sphere of the
+        largest body (at least 8), reused by every body's thread in turn (:func:`fjfsim.kernels_forces.force_kernel`)."""
+        if wp.get_device(self.device).is_cpu:
+            return min(max(8, self.model.max_body_spheres), self.model.sphere_array_length)
+        return self.model.sphere_array_length
+
+    def _allocate_hits(self) -> None:
+        d, rows, mw = self.device, self._hit_rows(), self.max_wall_contacts
+        hist_t = self.model.contact_law.history_type
+        self.hit_wall = wp.zeros((rows, mw), dtype=int, device=d)
+        self.hit_normal = wp.zeros((rows, mw), dtype=wp.vec3, device=d)
+        self.hit_overlap = wp.zeros((rows, mw), dtype=float, device=d)
+        self.hit_history = wp.zeros((rows, mw), dtype=hist_t, device=d)
+        self.hit_count = wp.zeros(rows, dtype=int, device=d)
 
     def _group_rows(self) -> int:
         """Rows of the parallel-contact group table: one per body slot on a GPU (threads at once); on the CPU, where
@@ -117,6 +127,9 @@ class Solver:
         if m.n_live == 0:
             state_out.assign(state_in)
             return
+        if m.max_body_spheres > self.hit_count.shape[0]:  # a body larger than the CPU's hit rows was added
+            self._allocate_hits()
+            self._launches.clear()
         key = (id(state_in), id(state_out), id(control), id(contacts.pair_list), id(contacts.wall_slots),
                id(contacts.wall_candidate), id(contacts.wall_gap), id(contacts.moved), contacts.layout_version,
                m.multisphere, control.version, float(dt))

@@ -229,3 +229,35 @@ def test_a_dumbbell_rolling_on_its_side_slows_with_the_lever_arm_from_its_centre
     assert slope == pytest.approx(-5.0 / 7.0 * mu_r * g * math.hypot(d, r) / r, rel=0.03)
     w = sim.body("angular_velocity")[0]
     assert float(w[0]) * r == pytest.approx(-v[-1], rel=0.01)  # still rolling, not sliding
+
+
+def raft(radius: float, nx: int, ny: int) -> shapes.ClumpShape:
+    """A flat clump of nx x ny separate spheres of ``radius`` on a square grid of pitch 2.2 radius (body z up)."""
+    grid = [[2.2 * radius * (i - (nx - 1) / 2), 2.2 * radius * (k - (ny - 1) / 2), 0.0] for i in range(nx) for k in range(ny)]
+    return shapes.from_spheres(grid, [radius] * len(grid), name=f"raft{nx}x{ny}")
+
+
+def test_a_raft_of_twelve_spheres_rests_on_every_sphere_at_the_hertz_overlap_of_its_share_of_the_weight():
+    """A flat 3 x 4 clump lying on a steel floor carries its weight m g on 12 equal Hertz contacts:
+    m g / 12 = 4/3 E* sqrt(r) delta^(3/2), so its centre rests at z = r - delta. One raft is there from the start,
+    a second is added after the first steps (the CPU's per-body scratch of wall hits must grow for bodies with
+    more spheres than any before: each sphere's wall contact counts)."""
+    r = 0.01
+    mats = materials(restitution=0.3, static_friction=0.5)
+    b = ModelBuilder(mats)
+    b.add_wall(floor())
+    b.add_clump(shapes.sphere(r), "fjf", (-0.15, 0.0, r))
+    b.add_clump(raft(r, 3, 4), "fjf", (0.0, 0.0, r + 2e-4))
+    model = b.finalize("cpu", body_capacity=3, sphere_capacity=40)
+    sim = Simulation(model, time_step(model, 0.2))
+    sim.step(50)
+    second = raft(r, 4, 4)
+    sim.add_bodies([second], "fjf", [(0.15, 0.0, r + 2e-4)])
+    sim.run(0.4)
+    young = effective_young(mats.materials[mats.index("fjf")], mats.materials[mats.index("steel")])
+    for body, shape in ((1, raft(r, 3, 4)), (2, second)):
+        weight = shape.mass(FJF["density"]) * 9.81
+        delta = (weight / shape.n_spheres / (4.0 / 3.0 * young * math.sqrt(r))) ** (2.0 / 3.0)
+        z = float(sim.body("position")[body][2])
+        assert r - z == pytest.approx(delta, rel=0.02), (body, shape.n_spheres)
+        assert np.abs(sim.body("velocity")[body]).max() < 1e-3

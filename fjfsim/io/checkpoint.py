@@ -196,6 +196,7 @@ def restore_checkpoint(sim, checkpoint: Checkpoint) -> None:
         setattr(m, k, mm[k])
     m.min_radius = np.inf if mm["min_radius"] is None else mm["min_radius"]
     m.max_reach = float(a["model.body_reach"][: m.n_slots].max()) if m.n_slots else 0.0
+    m.max_body_spheres = int(a["model.body_sphere_count"][: m.n_slots].max()) if m.n_slots else 0
     m.slot_of_id = a["model.slot_of_id"].astype(np.int64)
     m._active_by_id = a["model._active_by_id"].astype(bool)
     m.body_material_names[:] = mm["body_material_names"]
