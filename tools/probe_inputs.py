@@ -49,8 +49,9 @@ LONG = SHORT + [
     ("duplicate key in data", 2, ("task=diagnose", "data={dir}/twice.yaml", "diagnosis.store=null")),
     ("pair under both names", 2, (*IMPACT, "+material.steel_fjf.restitution=0.5",
                                   "+material.steel_fjf.static_friction=0.3", "+material.steel_fjf.rolling_friction=0")),
-    ("tunnelling, G = 0.465 Pa", 3, (*IMPACT, "material.fjf.shear_modulus=0.465")),
-    ("tunnelling, G = 10 Pa at 5 m/s", 3, (*IMPACT, "material.fjf.shear_modulus=10", "scene.impact_speed_m_s=5")),
+    # refused before simulating since the soft-material check (issue 19): the Hertz overlap at the scene's speed
+    ("tunnelling, G = 0.465 Pa", 2, (*IMPACT, "material.fjf.shear_modulus=0.465")),
+    ("tunnelling, G = 10 Pa at 5 m/s", 2, (*IMPACT, "material.fjf.shear_modulus=10", "scene.impact_speed_m_s=5")),
 ]
 """Every row: the short ones, numbers no simulation can hold, sizes beyond memory, runs that simulate."""
 
