@@ -156,6 +156,30 @@ def test_sphere_in_concave_corner_touches_both_faces():
     assert np.linalg.norm(sim.body("velocity")[0]) < 1e-3
 
 
+@pytest.mark.quick
+@pytest.mark.parametrize("shape", [shapes.sphere(0.01), shapes.jujube(0.03, 0.02)], ids=["sphere", "clump"])
+def test_a_body_that_leaves_the_wall_forgets_its_wall_contact(shape):
+    """A body sliding off a plate upwards: its wall contact is stored while it touches (the tangential spring
+    loaded by the slip) and cleared once it has left (slot -1, count 0), so a later touch starts unloaded."""
+    b = ModelBuilder(paper_calibrated_materials())
+    floor = trimesh.creation.box(extents=(0.3, 0.3, 0.02))
+    floor.apply_translation((0, 0, -0.01))
+    b.add_wall(Wall.from_trimesh("floor", floor, "steel"))
+    lowest = float((np.asarray(shape.offsets)[:, 2] - np.asarray(shape.radii)).min())
+    b.add_clump(shape, "fjf", (0.0, 0.0, -lowest - 2e-6), velocity=(0.3, 0.0, 0.4))
+    model = b.finalize("cpu")
+    sim = Simulation(model, time_step(model, 0.11))
+    n = len(shape.radii)
+    sim.step(1)
+    touching = sim.contacts.wall_slot_wall.numpy()[:n, 0] == 0
+    assert touching.any()
+    assert np.abs(sim.contacts.wall_slot_history.numpy()[:n, 0, :3][touching]).max() > 0.0
+    sim.step(20)
+    assert sim.body("position")[0, 2] > -lowest + 1e-4  # well clear of the plate
+    assert (sim.contacts.wall_slot_wall.numpy()[:n] == -1).all()
+    assert (sim.contacts.wall_slots.count.numpy()[:n] == 0).all()
+
+
 def test_lifting_plate_carries_a_resting_sphere():
     """A kinematic wall moving up at v drives the sphere on it to the same velocity."""
     mats = paper_calibrated_materials()
