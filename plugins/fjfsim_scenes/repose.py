@@ -103,8 +103,9 @@ FILLS = {"pour": "generated in the top of the cylinder, they fall in (a dynamic 
 
 GRAVITY = 9.81  # [m/s^2], the scene's gravity (the run's default)
 ROLLING_FREE_STEP = 0.11
-"""Rayleigh fraction up to which heaps without fruit-fruit rolling friction are known to read as LIGGGHTS' do (above it
-they read ~1.9 deg lower: tools/liggghts/README.md, "Where the angle gap comes from")."""
+"""Rayleigh fraction up to which heaps without fruit-fruit rolling friction are known to read as LIGGGHTS' and the 0.05
+reference do (at 0.22 they read ~1.9 deg below 0.11 and 1.6 deg below 0.05: tools/liggghts/README.md, "Where the angle
+gap comes from")."""
 
 
 def rolling_free_step_warning(rolling_friction: float, rayleigh_fraction: float) -> str | None:
@@ -112,8 +113,8 @@ def rolling_free_step_warning(rolling_friction: float, rayleigh_fraction: float)
     if rolling_friction > 0.0 or rayleigh_fraction <= ROLLING_FREE_STEP + 1e-12:
         return None
     return (f"no fruit-fruit rolling friction at timestep.rayleigh_fraction = {rayleigh_fraction:g}: such heaps read "
-            f"~1.9 deg lower than at {ROLLING_FREE_STEP:g} (seeds 0-4, tools/liggghts/README.md); run them at "
-            f"timestep.rayleigh_fraction={ROLLING_FREE_STEP:g}")
+            f"~1.9 deg lower than at {ROLLING_FREE_STEP:g} and ~1.6 deg below the 0.05 reference "
+            f"(tools/liggghts/README.md); run them at timestep.rayleigh_fraction={ROLLING_FREE_STEP:g}")
 
 
 class ReposeScene(Scene):
