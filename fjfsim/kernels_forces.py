@@ -162,11 +162,14 @@ def force_kernel(law: ContactLaw, parallel: bool, deterministic: bool = False):
     PairList, WallSlots = contact_records(hist_t)
 
     @wp.func
-    def group_share(groups: ContactGroups, b: int, n_group: int, other: int, kn: float, normal: wp.vec3):
-        """k_i / K_i with K_i = sum_j k_j (n_i . n_j)^2 over the recorded contacts of body b with ``other``."""
-        total = float(0.0)
+    def group_share(groups: ContactGroups, b: int, n_group: int, other: int, kn: float, normal: wp.vec3, own: int):
+        """k_i / K_i with K_i = k_i + sum_(j != i) k_j (n_i . n_j)^2 over the recorded contacts of body b with
+        ``other``; ``own`` is contact i's row of the table (-1: past its capacity, not in it). The contact's own
+        term is k_i exactly: (n_i . n_i)^2 rounds above 1 for about a quarter of float32 unit normals, which would
+        make a lone contact look shared (1 - 1e-7) and lose its rotational effective mass."""
+        total = kn
         for g in range(wp.min(n_group, wp.static(GROUP_CAPACITY))):
-            if groups.other[b, g] == other:
+            if groups.other[b, g] == other and g != own:
                 c = wp.dot(normal, groups.normal[b, g])
                 total += groups.stiffness[b, g] * c * c
         if total > kn:
@@ -397,7 +400,7 @@ def force_kernel(law: ContactLaw, parallel: bool, deterministic: bool = False):
                         continue
                     # past the table's capacity: evaluated now, with the share of the (full) table
                     n_group = record(groups, diagnostics, gb, n_group, bj, kn, n)
-                    share = group_share(groups, gb, n_group, bj, kn, n)
+                    share = group_share(groups, gb, n_group, bj, kn, n, -1)
                 f, tq, res, active, rate = pair_contact(
                     params, pairs, body_mass, body_inertia, body_material, body_orientation_in,
                     body_angular_velocity_in, body_angular_velocity_change_in, pair_index, pair_history, body_force,
@@ -508,7 +511,7 @@ def force_kernel(law: ContactLaw, parallel: bool, deterministic: bool = False):
                 if bj < 0:
                     continue  # a wall contact (below)
                 n = groups.normal[gb, g]
-                share = group_share(groups, gb, n_group, bj, groups.stiffness[gb, g], n)
+                share = group_share(groups, gb, n_group, bj, groups.stiffness[gb, g], n, g)
                 overlap = groups.overlap[gb, g]
                 s = groups.sphere[gb, g]
                 f, tq, res, active, rate = pair_contact(
@@ -529,6 +532,8 @@ def force_kernel(law: ContactLaw, parallel: bool, deterministic: bool = False):
                         largest = wp.max(largest, overlap / wp.min(r, rj))
 
         # the wall contacts
+        n_rows = wp.min(n_group, wp.static(GROUP_CAPACITY))
+        wall_row = int(0)
         for s in range(s0, s1):
             x = sphere_position_in[s]
             r = sphere_radius[s]
@@ -547,7 +552,14 @@ def force_kernel(law: ContactLaw, parallel: bool, deterministic: bool = False):
                     deepest = deepest_overlap(overlap, approach, approach_change, dt)
                     if deepest > 0.0:
                         kn = 2.0 * pairs.young_eff[row + wall_material[w]] * wp.sqrt(r * deepest)
-                        share = group_share(groups, gb, n_group, -1 - w, kn, -n)
+                        # its row: pass 1 recorded the wall contacts with deepest > 0 in this order
+                        while wall_row < n_rows and groups.other[gb, wall_row] >= 0:
+                            wall_row += 1
+                        own = int(-1)
+                        if wall_row < n_rows:
+                            own = wall_row
+                            wall_row += 1
+                        share = group_share(groups, gb, n_group, -1 - w, kn, -n, own)
                 mass_eff = mb
                 if wp.static(parallel):
                     if share >= 1.0:

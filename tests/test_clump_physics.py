@@ -163,6 +163,64 @@ def test_an_end_sphere_impact_spins_the_clump_as_its_rotational_effective_mass_s
     assert abs(w[0]) + abs(w[2]) < 1e-3 * abs(w[1]) and abs(v[0]) + abs(v[1]) < 1e-4  # frictionless: no slip
 
 
+def generic_frame(seed: int):
+    """A rotation of the whole set-up (3x3 matrix and its quaternion x, y, z, w), drawn so that no contact normal is
+    along an axis: its float32 unit normals then have |n|^2 rounding to either side of 1."""
+    from scipy.spatial.transform import Rotation
+
+    frame = Rotation.random(random_state=seed)
+    return frame.as_matrix(), frame.as_quat()
+
+
+def quat_product(a, b):
+    """The quaternion (x, y, z, w) of rotation a after rotation b."""
+    (ax, ay, az, aw), (bx, by, bz, bw) = a, b
+    return (aw * bx + ax * bw + ay * bz - az * by, aw * by - ax * bz + ay * bw + az * bx,
+            aw * bz + ax * by - ay * bx + az * bw, aw * bw - ax * bx - ay * by - az * bz)
+
+
+@pytest.mark.parametrize("target", ["floor", "ball"])
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_a_lone_end_sphere_impact_has_the_rotational_effective_mass_in_every_orientation(target, seed):
+    """The end-sphere impact above, turned as a whole into a generic frame, on the floor or on a free ball (mass M,
+    at rest: 1/m* = 1/m + (d cos(theta))^2 / I_perp + 1/M). A lone contact is not a parallel group whatever the
+    rounding of its normal: the rebound spin is (1 + e) m* u d cos(theta) / I_perp within 0.5 % in each frame
+    (the unturned set-up gives 0.02 %; a lone contact taken for a group of one, share 1 - 1e-7, with the
+    translational mass on some steps, reads 1-2 % low)."""
+    r, d, theta, u, e = 0.01, 0.015, math.radians(30.0), 0.5, 0.5
+    rot, q_frame = generic_frame(seed)
+    shape = dumbbell(r, d)
+    stiff = {**FJF, "shear_modulus": 4.65e7}
+    b = ModelBuilder(materials(restitution=e, fjf=stiff))
+    gap = 1e-4
+    lower = np.array([d * math.cos(theta), 0.0, -d * math.sin(theta)])  # the lower sphere's centre from the COM
+    inverse_mass_target = 0.0
+    if target == "floor":
+        mesh = trimesh.creation.box(extents=(1.0, 1.0, 0.01))
+        mesh.apply_translation((0.0, 0.0, -0.005))
+        turn = np.eye(4)
+        turn[:3, :3] = rot
+        mesh.apply_transform(turn)
+        b.add_wall(Wall.from_trimesh("floor", mesh, "steel"))
+        com = np.array([0.0, 0.0, d * math.sin(theta) + r + gap])
+    else:
+        big = 0.05
+        ball = shapes.sphere(big)
+        b.add_clump(ball, "fjf", (0.0, 0.0, 0.0))
+        inverse_mass_target = 1.0 / ball.mass(stiff["density"])
+        com = np.array([0.0, 0.0, big + r + gap]) - lower
+    q = quat_product(q_frame, about_axis((0.0, 1.0, 0.0), theta))
+    clump = b.add_clump(shape, "fjf", tuple(rot @ com), orientation=q, velocity=tuple(rot @ [0.0, 0.0, -u]))
+    model = b.finalize("cpu")
+    sim = Simulation(model, time_step(model, 0.05), gravity=(0, 0, 0))
+    m = shape.mass(stiff["density"])
+    i_perp = m * (0.4 * r * r + d * d)
+    mass_eff = 1.0 / (1.0 / m + (d * math.cos(theta)) ** 2 / i_perp + inverse_mass_target)
+    sim.step(int(round((gap / u + 5e-3) / sim.dt)))
+    spin = rot.T @ sim.body("angular_velocity")[clump].astype(float)
+    assert spin[1] == pytest.approx(-(1 + e) * mass_eff * u * d * math.cos(theta) / i_perp, rel=5e-3)
+
+
 def rebound_ratio(sim: Simulation, speed: float, steps: int) -> float:
     """Vertical speed after the landing over the speed before (body 0)."""
     sim.step(steps)
