@@ -17,7 +17,7 @@ from fjfsim import shapes
 from fjfsim.contact import damping_ratio
 from fjfsim.materials import effective_young, materials_from_config
 from fjfsim.model import ModelBuilder, Wall
-from fjfsim.rotations import about_axis, rotate_inverse
+from fjfsim.rotations import about_axis, multiply, random_quaternions, rotate, rotate_inverse
 from fjfsim.simulation import Simulation, time_step
 
 FJF = {"density": 807.87, "poisson": 0.248, "shear_modulus": 4.65e5}  # the paper's fruit (SI)
@@ -164,19 +164,10 @@ def test_an_end_sphere_impact_spins_the_clump_as_its_rotational_effective_mass_s
 
 
 def generic_frame(seed: int):
-    """A rotation of the whole set-up (3x3 matrix and its quaternion x, y, z, w), drawn so that no contact normal is
-    along an axis: its float32 unit normals then have |n|^2 rounding to either side of 1."""
-    from scipy.spatial.transform import Rotation
-
-    frame = Rotation.random(random_state=seed)
-    return frame.as_matrix(), frame.as_quat()
-
-
-def quat_product(a, b):
-    """The quaternion (x, y, z, w) of rotation a after rotation b."""
-    (ax, ay, az, aw), (bx, by, bz, bw) = a, b
-    return (aw * bx + ax * bw + ay * bz - az * by, aw * by - ax * bz + ay * bw + az * bx,
-            aw * bz + ax * by - ay * bx + az * bw, aw * bw - ax * bx - ay * by - az * bz)
+    """A rotation of the whole set-up, drawn so that no contact normal lies along an axis (its float32 unit normals
+    then have |n|^2 rounding to either side of 1): its quaternion (x, y, z, w) and matrix."""
+    q = random_quaternions(np.random.default_rng(seed), 1)[0]
+    return q, np.column_stack([rotate(q, axis) for axis in np.eye(3)])
 
 
 @pytest.mark.parametrize("target", ["floor", "ball"])
@@ -188,7 +179,7 @@ def test_a_lone_end_sphere_impact_has_the_rotational_effective_mass_in_every_ori
     (the unturned set-up gives 0.02 %; a lone contact taken for a group of one, share 1 - 1e-7, with the
     translational mass on some steps, reads 1-2 % low)."""
     r, d, theta, u, e = 0.01, 0.015, math.radians(30.0), 0.5, 0.5
-    rot, q_frame = generic_frame(seed)
+    q_frame, rot = generic_frame(seed)
     shape = dumbbell(r, d)
     stiff = {**FJF, "shear_modulus": 4.65e7}
     b = ModelBuilder(materials(restitution=e, fjf=stiff))
@@ -209,8 +200,8 @@ def test_a_lone_end_sphere_impact_has_the_rotational_effective_mass_in_every_ori
         b.add_clump(ball, "fjf", (0.0, 0.0, 0.0))
         inverse_mass_target = 1.0 / ball.mass(stiff["density"])
         com = np.array([0.0, 0.0, big + r + gap]) - lower
-    q = quat_product(q_frame, about_axis((0.0, 1.0, 0.0), theta))
-    clump = b.add_clump(shape, "fjf", tuple(rot @ com), orientation=q, velocity=tuple(rot @ [0.0, 0.0, -u]))
+    q = multiply(q_frame, about_axis((0.0, 1.0, 0.0), theta))
+    clump = b.add_clump(shape, "fjf", tuple(rot @ com), orientation=tuple(q), velocity=tuple(rot @ [0.0, 0.0, -u]))
     model = b.finalize("cpu")
     sim = Simulation(model, time_step(model, 0.05), gravity=(0, 0, 0))
     m = shape.mass(stiff["density"])
