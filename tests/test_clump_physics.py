@@ -251,6 +251,43 @@ def test_a_dumbbell_landing_in_a_vee_shares_its_mass_by_the_squared_cosine_of_it
     assert measured_vee == pytest.approx(measured_flat, rel=0.01)
 
 
+@pytest.mark.parametrize("seed", [0, 1])
+@pytest.mark.parametrize("incline_deg", [10.0, 25.0])
+def test_a_dumbbell_on_an_incline_in_any_frame_sticks_below_the_friction_angle_and_slides_at_its_coulomb_rate(
+        seed, incline_deg):
+    """A dumbbell lies on a plane with its axis down the slope (it cannot roll), the whole set-up turned into a
+    generic frame and gravity tilted by theta in the plane's frame. With mu = 0.3 (friction angle 16.7 deg) its two
+    parallel contacts hold it at 10 deg and let it slide at 25 deg with a = g (sin theta - mu cos theta): measured
+    between 0.1 and 0.3 s, within 1e-3 of g."""
+    r, d, g, mu = 0.01, 0.015, 9.81, 0.3
+    theta = math.radians(incline_deg)
+    q_frame, rot = generic_frame(seed)
+    shape = dumbbell(r, d)
+    mats = materials(restitution=0.5, static_friction=mu)
+    b = ModelBuilder(mats)
+    mesh = trimesh.creation.box(extents=(2.0, 1.0, 0.01))
+    mesh.apply_translation((0.0, 0.0, -0.005))
+    turn = np.eye(4)
+    turn[:3, :3] = rot
+    mesh.apply_transform(turn)
+    b.add_wall(Wall.from_trimesh("plane", mesh, "steel"))
+    m = shape.mass(FJF["density"])
+    young = effective_young(mats.materials[mats.index("fjf")], mats.materials[mats.index("steel")])
+    sink = (0.5 * m * g * math.cos(theta) / (4.0 / 3.0 * young * math.sqrt(r))) ** (2.0 / 3.0)  # Hertz, each sphere
+    b.add_clump(shape, "fjf", tuple(rot @ [0.0, 0.0, r - sink]), orientation=tuple(q_frame))  # its axis: x, the slope
+    model = b.finalize("cpu")
+    gravity = rot @ [g * math.sin(theta), 0.0, -g * math.cos(theta)]
+    sim = Simulation(model, time_step(model, 0.2), gravity=tuple(gravity))
+    sim.run(0.1)
+    v0, t0 = (rot.T @ sim.body("velocity")[0].astype(float))[0], sim.time
+    sim.run(0.2)
+    v1, t1 = (rot.T @ sim.body("velocity")[0].astype(float))[0], sim.time
+    expected = max(0.0, g * (math.sin(theta) - mu * math.cos(theta)))
+    assert (v1 - v0) / (t1 - t0) == pytest.approx(expected, abs=1e-3 * g)
+    if expected == 0.0:
+        assert abs(v1) < 1e-4  # stuck, not creeping
+
+
 def test_a_dumbbell_rolling_on_its_side_slows_with_the_lever_arm_from_its_centre():
     """EDEM type A: each contact resists the spin with mu_r F_n |r|, r from the clump's centre of mass to the
     contact point (here sqrt(d^2 + R^2), not the sphere's R). Rolling without slip on both spheres,
