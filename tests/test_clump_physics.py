@@ -41,10 +41,14 @@ def sphere_inertia_tensor(offsets, radii):
     return tensor
 
 
-def floor(size: float = 1.0) -> Wall:
-    """A steel plate whose top face is the plane z = 0."""
+def floor(size: float = 1.0, rotation=None) -> Wall:
+    """A steel plate whose top face is the plane z = 0, or that plate turned by the 3x3 matrix ``rotation``."""
     mesh = trimesh.creation.box(extents=(size, size, 0.01))
     mesh.apply_translation((0.0, 0.0, -0.005))
+    if rotation is not None:
+        turn = np.eye(4)
+        turn[:3, :3] = rotation
+        mesh.apply_transform(turn)
     return Wall.from_trimesh("floor", mesh, "steel")
 
 
@@ -187,12 +191,7 @@ def test_a_lone_end_sphere_impact_has_the_rotational_effective_mass_in_every_ori
     lower = np.array([d * math.cos(theta), 0.0, -d * math.sin(theta)])  # the lower sphere's centre from the COM
     inverse_mass_target = 0.0
     if target == "floor":
-        mesh = trimesh.creation.box(extents=(1.0, 1.0, 0.01))
-        mesh.apply_translation((0.0, 0.0, -0.005))
-        turn = np.eye(4)
-        turn[:3, :3] = rot
-        mesh.apply_transform(turn)
-        b.add_wall(Wall.from_trimesh("floor", mesh, "steel"))
+        b.add_wall(floor(rotation=rot))
         com = np.array([0.0, 0.0, d * math.sin(theta) + r + gap])
     else:
         big = 0.05
@@ -265,12 +264,7 @@ def test_a_dumbbell_on_an_incline_in_any_frame_sticks_below_the_friction_angle_a
     shape = dumbbell(r, d)
     mats = materials(restitution=0.5, static_friction=mu)
     b = ModelBuilder(mats)
-    mesh = trimesh.creation.box(extents=(2.0, 1.0, 0.01))
-    mesh.apply_translation((0.0, 0.0, -0.005))
-    turn = np.eye(4)
-    turn[:3, :3] = rot
-    mesh.apply_transform(turn)
-    b.add_wall(Wall.from_trimesh("plane", mesh, "steel"))
+    b.add_wall(floor(2.0, rotation=rot))
     m = shape.mass(FJF["density"])
     young = effective_young(mats.materials[mats.index("fjf")], mats.materials[mats.index("steel")])
     sink = (0.5 * m * g * math.cos(theta) / (4.0 / 3.0 * young * math.sqrt(r))) ** (2.0 / 3.0)  # Hertz, each sphere
