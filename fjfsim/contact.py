@@ -274,15 +274,20 @@ def rotate_history(history: wp.vec3, normal: wp.vec3):
 
 
 @wp.func
-def mindlin_tangential(history: wp.vec3, slip_velocity: wp.vec3, k_t: float, c_t: float, coulomb_limit: float, dt: float):
-    """Tangential force on body i and the updated spring displacement.
+def mindlin_tangential(history: wp.vec3, increment: wp.vec3, slip_velocity: wp.vec3, k_t: float, c_t: float,
+                       coulomb_limit: float):
+    """Tangential force on body i at t_n and the spring displacement there.
 
-    delta_t += v_t dt;  F_t = -k_t delta_t - c_t v_t;  if |F_t| > mu F_n the force is scaled to the
-    Coulomb limit and the spring is reset to hold it, delta_t = -(F_t + c_t v_t) / k_t (sliding).
-    ``slip_velocity`` is the velocity of i relative to the other body at the contact point, in the
-    tangent plane [m/s].
+    delta_t(t_n) = delta_t(t_n-1) + v_t(t_n - dt/2) dt (``increment``: the tangential displacement of the
+    contact point over the last step, the leapfrog's own, so the spring is where the bodies are);
+    F_t = -k_t delta_t - c_t v_t(t_n) (``slip_velocity``: i relative to the other body at the contact point at
+    t_n, in the tangent plane [m/s]); if |F_t| > mu F_n the force is scaled to the Coulomb limit and the spring
+    reset to hold it, delta_t = -(F_t + c_t v_t) / k_t (sliding). An undamped sticking contact of constant
+    k_t is then a Stormer-Verlet oscillator and keeps its energy; the spring advanced by v_t(t_n) dt instead
+    reads half a step ahead, F_t + k_t v_t dt / 2: a dashpot of k_t dt / 2 the step adds (docs/physics.md,
+    "The tangential spring's half step").
     """
-    h = history + slip_velocity * dt
+    h = history + increment
     f = -k_t * h - c_t * slip_velocity
     mag2 = wp.dot(f, f)
     if mag2 > coulomb_limit * coulomb_limit:
@@ -427,13 +432,14 @@ def _state_reader(size: int, offset: int, hist_t):
 def assemble_contact_law(law: ContactLaw = ContactLaw()):
     """The contact function of ``law`` (a ``@wp.func``, cached per sub-model choice).
 
-    ``contact(pairs, pair, radius_eff, mass_eff, share, damping_scale, overlap, normal, velocity, approach,
-    approach_change, spin, arm_i, arm_j, history, dt) -> (force on i, torque on i, resistance on i,
+    ``contact(pairs, pair, radius_eff, mass_eff, share, damping_scale, overlap, normal, velocity_half,
+    velocity_change, spin, arm_i, arm_j, history, dt) -> (force on i, torque on i, resistance on i,
     resistance on the other, history, active, c_t)``:
 
-    * ``normal`` points from body i to the other body; ``velocity`` is that of i relative to the other
-      at the contact point at t_n [m/s] (for the tangential and rolling parts); ``approach`` the closing
-      speed along ``normal`` at t_n - dt/2 and ``approach_change`` its change over the last step;
+    * ``normal`` points from body i to the other body; ``velocity_half`` is the velocity of i relative to the
+      other at the contact point at t_n - dt/2 [m/s] and ``velocity_change`` its change over the last step: the
+      closing speed u (normal law) and the tangential spring's displacement over the last step come from the
+      first, the velocity at t_n (half of the change added: tangential dashpot, slip) from both;
       ``spin`` the relative angular velocity omega_i - omega_other [rad/s];
     * ``mass_eff`` m* of the two bodies: for a lone contact the mass they show at the contact point along the
       normal, rotation included, 1/m* = sum over the bodies of 1/m + (r x n) . I_w^-1 (r x n) (a clump touched
@@ -473,9 +479,8 @@ def assemble_contact_law(law: ContactLaw = ContactLaw()):
         damping_scale: float,
         overlap: float,
         normal: wp.vec3,
-        velocity: wp.vec3,
-        approach: float,
-        approach_change: float,
+        velocity_half: wp.vec3,
+        velocity_change: wp.vec3,
         spin: wp.vec3,
         arm_i: wp.vec3,
         arm_j: wp.vec3,
@@ -483,6 +488,8 @@ def assemble_contact_law(law: ContactLaw = ContactLaw()):
         dt: float,
     ):
         h = history
+        approach = wp.dot(velocity_half, normal)
+        approach_change = wp.dot(velocity_change, normal)
         if h[HISTORY_IMPACT_SPEED] == 0.0:  # first touch: keep the impact speed, step resolution and coefficients
             young = pairs.young_eff[pair]
             v_in = wp.max(approach, MIN_IMPACT_SPEED)
@@ -534,7 +541,14 @@ def assemble_contact_law(law: ContactLaw = ContactLaw()):
         if overlap > 0.0:
             attraction = cohesion(pairs.cohesion_parameters, pair, radius_eff, overlap, a)
             force = force + attraction * normal
+            velocity = velocity_half + 0.5 * velocity_change  # at t_n
             slip = velocity - wp.dot(velocity, normal) * normal
+            # the displacement over the part of the last step the bodies overlapped: delta / u of it when they met
+            # inside it (u dt > delta), else all of it
+            overlapped = dt
+            if approach * dt > overlap:
+                overlapped = overlap / approach
+            increment = (velocity_half - approach * normal) * overlapped
             slip_speed = float(0.0)  # the base friction slot does not read it: no square root for it
             if wp.static(friction_reads_slip):
                 slip_speed = wp.length(slip)
@@ -542,7 +556,7 @@ def assemble_contact_law(law: ContactLaw = ContactLaw()):
             kt = mindlin_stiffness(pairs.shear_eff[pair], a)
             ct = damping_coefficient(zeta_eff, kt, m_i)
             ht = rotate_history(wp.vec3(h[0], h[1], h[2]), normal)
-            ft, ht = mindlin_tangential(ht, slip, kt, ct * damping_scale, mu * wp.max(fn, 0.0), dt)
+            ft, ht = mindlin_tangential(ht, increment, slip, kt, ct * damping_scale, mu * wp.max(fn, 0.0))
             h[0] = ht[0]
             h[1] = ht[1]
             h[2] = ht[2]
@@ -643,12 +657,14 @@ def impact_restitution_reference(damping_ratio, steps_per_contact, phase=0.0, co
 
 
 def hertz_mindlin_reference(young_eff, shear_eff, damping_ratio, static_friction, radius_eff, mass_eff, overlap,
-                            normal, velocity, approach, approach_change, history, impulse_last, dt):
+                            normal, velocity_half, velocity_change, history, impulse_last, dt):
     """Float64 version of the base contact function for one contact that is under way (history and impact
     speed given, no step correction of the damping: ``damping_ratio`` is the one used): force on i and the new
     tangential displacement."""
     n = np.asarray(normal, float)
-    v = np.asarray(velocity, float)
+    v_half, dv = np.asarray(velocity_half, float), np.asarray(velocity_change, float)
+    approach, approach_change = v_half @ n, dv @ n
+    v = v_half + 0.5 * dv  # at t_n
     impulse, _ = normal_impulse_reference(young_eff, radius_eff, mass_eff, damping_ratio, overlap, approach,
                                           approach_change, impulse_last, dt)
     fn = impulse / dt
@@ -660,7 +676,8 @@ def hertz_mindlin_reference(young_eff, shear_eff, damping_ratio, static_friction
     if h @ h > 0:
         h_t = h - (h @ n) * n
         h = h_t * (np.linalg.norm(h) / np.linalg.norm(h_t))
-    h = h + slip * dt
+    overlapped = overlap / approach if approach * dt > overlap else dt  # the part of the last step in contact
+    h = h + (v_half - approach * n) * overlapped  # the leapfrog's displacement over it
     ft = -kt * h - ct * slip
     limit = static_friction * max(fn, 0.0)  # (the engine compares squared lengths)
     if np.linalg.norm(ft) > limit:

@@ -220,8 +220,8 @@ def force_kernel(law: ContactLaw, parallel: bool, deterministic: bool = False):
         spin_j = body_angular_velocity_in[bj] + 0.5 * body_angular_velocity_change_in[bj]
         scale = damping_scale(params.damping_rate_limit, params.dt, rate_b, body_damping_rate_in[bj])
         f, tq, res_i, res_j, h, active, ct = contact(
-            pairs, row + body_material[bj], radius_eff, mass_eff, share, scale, overlap, n, w_half + 0.5 * w_change,
-            wp.dot(w_half, n), wp.dot(w_change, n), spin_b - spin_j, arm_i, arm_j, h, params.dt)
+            pairs, row + body_material[bj], radius_eff, mass_eff, share, scale, overlap, n, w_half, w_change,
+            spin_b - spin_j, arm_i, arm_j, h, params.dt)
         if active == 0:
             if touching:  # the contact ended: its history is reset (the law returned zero)
                 pair_history[e] = h
@@ -567,8 +567,8 @@ def force_kernel(law: ContactLaw, parallel: bool, deterministic: bool = False):
                 w_i = tangential_inverse_mass_bound(mb, ib, arm)
                 f, tq, res_i, res_j, h, active, ct = contact(
                     pairs, row + wall_material[w], r, mass_eff, share,
-                    damping_scale(params.damping_rate_limit, dt, rate_b, 0.0), overlap, n, w_half + 0.5 * dvi,
-                    approach, approach_change, spin_b - wall_angular_velocity[w], arm, wp.vec3(0.0),
+                    damping_scale(params.damping_rate_limit, dt, rate_b, 0.0), overlap, n, w_half, dvi,
+                    spin_b - wall_angular_velocity[w], arm, wp.vec3(0.0),
                     hit_history[s - hit_base, m], dt)
                 wall_slot_wall[s, m] = w
                 wall_slot_normal[s, m] = -n

@@ -200,27 +200,44 @@ def piled_clumps_on_a_moving_plate():
     return sim
 
 
-def test_a_version_1_checkpoint_with_its_pair_list_in_rows_goes_on_as_the_engine_that_wrote_it():
+def test_a_version_1_checkpoint_with_its_pair_list_in_rows_goes_on_with_every_contact_and_its_history():
     """fjfsim 0.3.1 wrote its pair list in rows as wide as the fullest (checkpoint format 1); the compressed list of
     format 2 is the same entries one row after the other. A format-1 checkpoint (tests/data, written by 0.3.1 with
-    tests/data/checkpoint_v1_moving_plate.py) read and put back steps as 0.3.1 did: its bodies 600 steps on match
-    what 0.3.1 wrote down. Bit for bit until 6af27af, whose lone-contact m* no longer depends on the normal's
-    rounding: since, within 1.4e-10 m, 1.2e-7 m/s and 1.7e-6 rad/s; with the contact histories dropped the clumps
-    resting on the moving plate slip otherwise, 1.3e-5 m, 1.6e-4 m/s and 0.021 rad/s off."""
+    tests/data/checkpoint_v1_moving_plate.py), read and put back, steps bit for bit as the same state with its rows
+    packed here by hand, sphere by sphere; with the histories dropped the clumps resting on the moving plate go
+    elsewhere. (Until the tangential spring's half step was fixed the run also matched what 0.3.1 wrote down 600
+    steps on; since, the law differs: 1.8e-6 m, 3.6e-5 m/s, 1.2e-3 rad/s off it.)"""
+    import dataclasses
     from pathlib import Path
 
     data = Path(__file__).parent / "data"
     checkpoint = read_checkpoint(data / "checkpoint_v1_moving_plate.npz")
-    assert int(np.load(checkpoint.path)["format_version"]) == 1
+    with np.load(checkpoint.path) as raw:
+        assert int(raw["format_version"]) == 1
+        rows, histories, counts = raw["contacts.pair_index"], raw["contacts.pair_history"], raw["contacts.pair_count"]
     assert (checkpoint.arrays["contacts.pair_index"] < 0).sum() >= 3  # clump-clump contacts under way, with history
-    sim = piled_clumps_on_a_moving_plate()
-    restore_checkpoint(sim, checkpoint)
-    sim.step(600)
-    with np.load(data / "checkpoint_v1_moving_plate_600_steps_on.npz") as then:
-        assert sim.steps == int(then["steps"]) and sim.time == float(then["time"])
-        assert np.array_equal(sim.body("orientation").shape, then["orientation"].shape)
-        for field, tolerance in (("position", 1e-8), ("velocity", 1e-5), ("angular_velocity", 1e-4)):
-            assert np.abs(sim.body(field).astype(float) - then[field]).max() < tolerance, field
+    entries = [(rows[s, k], histories[s, k]) for s in range(len(counts)) for k in range(counts[s])]
+    by_hand = dict(checkpoint.arrays)
+    by_hand["contacts.pair_index"] = np.array([e for e, _ in entries], dtype=rows.dtype)
+    by_hand["contacts.pair_history"] = np.array([h for _, h in entries], dtype=histories.dtype)
+    by_hand["contacts.pair_start"] = np.concatenate([[0], np.cumsum(counts)[:-1]]).astype(counts.dtype)
+    forgetful = dict(by_hand)
+    forgetful["contacts.pair_index"] = np.where(by_hand["contacts.pair_index"] < 0, -1 - by_hand["contacts.pair_index"],
+                                                by_hand["contacts.pair_index"])
+    forgetful["contacts.pair_history"] = np.zeros_like(by_hand["contacts.pair_history"])
+
+    def six_hundred_steps_from(arrays):
+        sim = piled_clumps_on_a_moving_plate()
+        restore_checkpoint(sim, dataclasses.replace(checkpoint, arrays=arrays))
+        sim.step(600)
+        return {field: sim.body(field).astype(float) for field in ("position", "velocity", "angular_velocity")}
+
+    read, packed, dropped = (six_hundred_steps_from(a) for a in (checkpoint.arrays, by_hand, forgetful))
+    for field in read:
+        assert np.array_equal(read[field], packed[field]), field
+    assert np.abs(dropped["position"] - read["position"]).max() > 1e-6
+    with np.load(data / "checkpoint_v1_moving_plate_600_steps_on.npz") as then:  # and near what 0.3.1 computed
+        assert np.abs(read["position"] - then["position"]).max() < 1e-5
 
 
 def test_a_checkpoint_whose_pair_rows_run_past_its_entries_is_refused_as_damaged(tmp_path):

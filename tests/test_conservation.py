@@ -1,11 +1,15 @@
-"""Conservation laws: energy of an elastic frictionless gas, angular momentum of a free clump."""
+"""Conservation laws: energy of an elastic frictionless gas, angular momentum of a free clump, and the energy an
+undamped Mindlin spring keeps (a sphere rocking on it, a sticking oblique impact)."""
+
+import math
 
 import numpy as np
+import pytest
 import trimesh
 
 from fjfsim import shapes
 from fjfsim.contact import hertz_energy_reference
-from fjfsim.materials import ContactPair, effective_young, paper_calibrated_materials
+from fjfsim.materials import ContactPair, effective_shear, effective_young, paper_calibrated_materials
 from fjfsim.model import ModelBuilder, Wall
 from fjfsim.simulation import Simulation, time_step
 
@@ -82,3 +86,74 @@ def test_free_asymmetric_clump_keeps_angular_momentum():
     # the body really tumbled: omega itself changed direction
     w = sim.body("angular_velocity")[0]
     assert np.degrees(np.arccos(w @ w0 / np.linalg.norm(w) / np.linalg.norm(w0))) > 5.0
+
+
+def undamped_sticking_materials():
+    """The paper's fruit on steel with e = 1 (no dashpot) and mu_s = 10 (the Mindlin spring never slides)."""
+    mats = paper_calibrated_materials()
+    for other in ("fjf", "steel"):
+        mats.set_pair("fjf", other, ContactPair(f"fjf_{other}", restitution=1.0, static_friction=10.0,
+                                                rolling_friction=0.0))
+    return mats
+
+
+def floor_wall(half: float = 0.2) -> Wall:
+    return Wall("floor", np.array([[-half, -half, 0.0], [half, -half, 0.0], [half, half, 0.0], [-half, half, 0.0]]),
+                np.array([[0, 1, 2], [0, 2, 3]]), "steel")
+
+
+def test_a_sphere_resting_on_a_floor_rocks_on_its_undamped_tangential_spring_at_the_mindlin_rate_without_decay():
+    """A sphere (radius r, mass m) rests on steel at its Hertz overlap delta = (3 m g / (4 E* sqrt(r)))^(2/3) and
+    is pushed sideways at 1 mm/s. It rocks on the Mindlin spring k_t = 8 G* sqrt(r delta) with the mass m_t = 2/7 m
+    (translation and rolling), omega = sqrt(k_t / m_t). Without a dashpot the spring keeps its energy: at 0.22 x
+    Rayleigh (omega dt = 0.36) the slip amplitude of the 20th period is within 1 % of the first's and the period
+    within 1 % of 2 pi / omega. A spring advanced by the slip at t_n instead of t_n - dt/2 reads half a step ahead,
+    a dashpot of k_t dt / 2: it keeps 0.2 % of the amplitude."""
+    r = 0.011
+    sphere = shapes.sphere(r)
+    mats = undamped_sticking_materials()
+    fjf, steel = mats.materials[mats.index("fjf")], mats.materials[mats.index("steel")]
+    m = sphere.mass(fjf.density)
+    delta = (3 * m * 9.81 / (4 * effective_young(fjf, steel) * math.sqrt(r))) ** (2 / 3)
+    omega = math.sqrt(8 * effective_shear(fjf, steel) * math.sqrt(r * delta) / (2 / 7 * m))
+    b = ModelBuilder(mats)
+    b.add_wall(floor_wall())
+    b.add_clump(sphere, "fjf", (0.0, 0.0, r - delta), velocity=(1e-3, 0.0, 0.0))
+    model = b.finalize("cpu")
+    sim = Simulation(model, time_step(model, 0.22))
+    assert 0.3 < omega * sim.dt < 0.4
+    period = 2 * math.pi / omega
+    slip = []
+    for _ in range(int(round(20 * period / sim.dt))):
+        sim.step(1)
+        slip.append(float(sim.body("velocity")[0][0]) - float(sim.body("angular_velocity")[0][1]) * r)
+    slip = np.array(slip)
+    per_period = int(period / sim.dt)
+    assert np.abs(slip[-per_period:]).max() == pytest.approx(np.abs(slip[:per_period]).max(), rel=0.01)
+    crossings = np.nonzero(np.diff(np.sign(slip)))[0]
+    assert 2 * (crossings[-1] - crossings[0]) * sim.dt / (len(crossings) - 1) == pytest.approx(period, rel=0.01)
+
+
+def sticking_impact_energy(rayleigh_fraction: float, incidence_deg: float = 30.0) -> float:
+    """Kinetic energy after / before of a sphere hitting steel at 1 m/s, ``incidence_deg`` from the normal, with
+    no dashpot and a spring that never slides."""
+    r = 0.011
+    sphere = shapes.sphere(r)
+    b = ModelBuilder(undamped_sticking_materials())
+    b.add_wall(floor_wall())
+    a = math.radians(incidence_deg)
+    b.add_clump(sphere, "fjf", (0.0, 0.0, r + 5e-4), velocity=(math.sin(a), 0.0, -math.cos(a)))
+    model = b.finalize("cpu")
+    sim = Simulation(model, time_step(model, rayleigh_fraction), gravity=(0, 0, 0))
+    e0 = sim.kinetic_energy()
+    sim.step(int(round(0.01 / sim.dt)))
+    return sim.kinetic_energy() / e0
+
+
+def test_an_undamped_sticking_oblique_impact_converges_at_second_order_in_the_step():
+    """The energy an oblique impact leaves in translation and spin depends on where the tangential spring stands
+    when the contact ends, so it is no closed form (a total-form Mindlin spring whose k_t follows the overlap does
+    not keep energy exactly); but it must converge with the step at second order, as leapfrog does. At 0.22 x
+    Rayleigh it is within 2 % of its value at 0.02 (1.2 % measured). A spring half a step ahead loses 4.4 % more;
+    one that starts with the whole last step's displacement, though the bodies met inside it, gains 4.2 %."""
+    assert sticking_impact_energy(0.22) == pytest.approx(sticking_impact_energy(0.02), abs=0.02)

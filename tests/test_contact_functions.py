@@ -41,11 +41,12 @@ def evaluate_damping(args: wp.array2d(dtype=float), out: wp.array2d(dtype=float)
 
 
 @wp.kernel
-def evaluate_tangential(history: wp.array(dtype=wp.vec3), slip: wp.array(dtype=wp.vec3), coefficients: wp.array2d(dtype=float),
+def evaluate_tangential(history: wp.array(dtype=wp.vec3), slip_half: wp.array(dtype=wp.vec3),
+                        slip: wp.array(dtype=wp.vec3), coefficients: wp.array2d(dtype=float),
                         force_out: wp.array(dtype=wp.vec3), history_out: wp.array(dtype=wp.vec3)):
     i = wp.tid()
-    f, h = mindlin_tangential(history[i], slip[i], coefficients[i, 0], coefficients[i, 1], coefficients[i, 2],
-                              coefficients[i, 3])
+    f, h = mindlin_tangential(history[i], slip_half[i] * coefficients[i, 3], slip[i], coefficients[i, 0],
+                              coefficients[i, 1], coefficients[i, 2])
     force_out[i] = f
     history_out[i] = h
 
@@ -98,21 +99,23 @@ def test_damping_coefficient_of_the_kernel_functions_is_the_papers_closed_form()
 
 def test_mindlin_spring_sticks_below_the_coulomb_cap_and_slides_at_it():
     dt, kt, ct = 1e-5, 2.0e4, 3.0
-    slip = np.array([[0.02, 0.0, 0.0], [0.02, 0.0, 0.0], [0.0, -0.5, 0.0]])
+    slip = np.array([[0.02, 0.0, 0.0], [0.02, 0.0, 0.0], [0.0, -0.5, 0.0]])  # at t_n (the dashpot's)
+    slip_half = np.array([[0.015, 0.004, 0.0], [0.03, 0.0, 0.0], [0.0, -0.4, 0.0]])  # at t_n - dt/2 (the spring's)
     history = np.array([[1e-5, 0.0, 0.0], [1e-5, 0.0, 0.0], [0.0, -2e-4, 0.0]])
     limits = np.array([10.0, 0.1, 0.5])  # mu F_n [N]: far above, below the spring's force, below
     coeff = np.column_stack([np.full(3, kt), np.full(3, ct), limits, np.full(3, dt)])
     f_out, h_out = wp.zeros(3, dtype=wp.vec3), wp.zeros(3, dtype=wp.vec3)
-    wp.launch(evaluate_tangential, 3, inputs=[wp.array(history, dtype=wp.vec3), wp.array(slip, dtype=wp.vec3),
-                                               wp.array(coeff, dtype=float)], outputs=[f_out, h_out])
+    wp.launch(evaluate_tangential, 3, inputs=[wp.array(history, dtype=wp.vec3), wp.array(slip_half, dtype=wp.vec3),
+                                               wp.array(slip, dtype=wp.vec3), wp.array(coeff, dtype=float)],
+              outputs=[f_out, h_out])
     f, h = f_out.numpy().astype(float), h_out.numpy().astype(float)
-    # sticking: delta_t += v_t dt, F_t = -k_t delta_t - c_t v_t
-    h0 = history[0] + slip[0] * dt
+    # sticking: delta_t(t_n) = delta_t(t_n-1) + v_t(t_n - dt/2) dt, F_t = -k_t delta_t - c_t v_t(t_n)
+    h0 = history[0] + slip_half[0] * dt
     np.testing.assert_allclose(h[0], h0, rtol=1e-6)
     np.testing.assert_allclose(f[0], -kt * h0 - ct * slip[0], rtol=1e-5)
     # sliding: |F_t| = mu F_n along the trial force, the spring holding it: delta_t = -(F_t + c_t v_t) / k_t
     for i in (1, 2):
-        trial = -kt * (history[i] + slip[i] * dt) - ct * slip[i]
+        trial = -kt * (history[i] + slip_half[i] * dt) - ct * slip[i]
         np.testing.assert_allclose(np.linalg.norm(f[i]), limits[i], rtol=1e-5)
         np.testing.assert_allclose(f[i], limits[i] * trial / np.linalg.norm(trial), rtol=1e-5, atol=1e-9)
         np.testing.assert_allclose(h[i], -(f[i] + ct * slip[i]) / kt, rtol=1e-5, atol=1e-12)

@@ -77,7 +77,8 @@ def evaluate_contact(pairs: PairParameters, args: wp.array2d(dtype=float), vec: 
                      history: wp.array(dtype=HIST), force_out: wp.array(dtype=wp.vec3), history_out: wp.array(dtype=HIST)):
     i = wp.tid()
     f, tq, r_i, r_j, h, active, ct = contact(pairs, 0, args[i, 0], args[i, 1], 1.0, 1.0, args[i, 2], vec[i, 0],
-                                             vec[i, 1], args[i, 3], args[i, 4], wp.vec3(0.0), wp.vec3(0.01, 0.0, 0.0), wp.vec3(0.01, 0.0, 0.0), history[i], args[i, 5])
+                                             vec[i, 1], vec[i, 2], wp.vec3(0.0), wp.vec3(0.01, 0.0, 0.0),
+                                             wp.vec3(0.01, 0.0, 0.0), history[i], args[i, 3])
     force_out[i] = f
     history_out[i] = h
 
@@ -106,8 +107,8 @@ def test_warp_law_matches_numpy_reference_sticking_and_sliding():
     normal = rng.normal(size=(n, 3))
     normal /= np.linalg.norm(normal, axis=1, keepdims=True)
     radius, mass = rng.uniform(0.004, 0.012, n), rng.uniform(0.002, 0.01, n)
-    overlap, velocity = rng.uniform(1e-6, 5e-4, n), rng.normal(0, 0.05, (n, 3))
-    approach, change = velocity @ np.ones(3) * 0.0 + rng.normal(0, 0.05, n), rng.normal(0, 0.002, n)
+    overlap, velocity = rng.uniform(1e-6, 5e-4, n), rng.normal(0, 0.05, (n, 3))  # at t - dt/2
+    change = rng.normal(0, 0.002, (n, 3))  # over the last step
     tangential = rng.normal(0, 3e-5, (n, 3)) * (rng.random((n, 1)) < 0.7)
     impulse = rng.uniform(0, 2e-5, n)
     hist = np.zeros((n, LAW.history_size))
@@ -117,22 +118,22 @@ def test_warp_law_matches_numpy_reference_sticking_and_sliding():
     hist[:, HISTORY_IMPULSE] = impulse
     hist[:, HISTORY_SPRING] = 4.0 / 3.0 * E * np.sqrt(radius)  # kept from the first touch
     hist[:, HISTORY_DAMPER] = DAMPING_FACTOR * np.sqrt(2.0 * E * np.sqrt(radius))  # per sqrt(m*)
-    args = np.column_stack([radius, mass, overlap, approach, change, np.full(n, dt)])
+    args = np.column_stack([radius, mass, overlap, np.full(n, dt)])
     force, hist_out = wp.zeros(n, dtype=wp.vec3), wp.zeros(n, dtype=HIST)
     wp.launch(evaluate_contact, n, inputs=[single_pair(E, G, e, mu), wp.array(args, dtype=float),
-                                          wp.array(np.stack([normal, velocity], axis=1), dtype=wp.vec3),
+                                          wp.array(np.stack([normal, velocity, change], axis=1), dtype=wp.vec3),
                                           wp.array(hist, dtype=HIST)], outputs=[force, hist_out])
     force, hist_out = force.numpy(), hist_out.numpy()
     sliding = 0
     for i in range(n):
         f_ref, h_ref, fn_ref = hertz_mindlin_reference(E, G, damping_ratio(e), mu, radius[i], mass[i], overlap[i],
-                                                       normal[i], velocity[i], approach[i], change[i], tangential[i],
+                                                       normal[i], velocity[i], change[i], tangential[i],
                                                        impulse[i], dt)
         scale = np.abs(f_ref).max() + 1e-6
-        np.testing.assert_allclose(force[i], f_ref, atol=3e-4 * scale + 1e-7)  # float32 against float64
+        np.testing.assert_allclose(force[i], f_ref, atol=5e-4 * scale + 1e-7)  # float32 against float64
         # (float32; the sliding reset -(F + c v) / k cancels two terms of the same size)
         np.testing.assert_allclose(hist_out[i, :3], h_ref, atol=2e-4 * np.abs(h_ref).max() + 1e-10)
-        assert hist_out[i, HISTORY_IMPULSE] == pytest.approx(fn_ref * dt, rel=2e-4, abs=1e-12)
+        assert hist_out[i, HISTORY_IMPULSE] == pytest.approx(fn_ref * dt, rel=5e-4, abs=1e-12)  # u = v . n in float32
         ft = f_ref + fn_ref * normal[i]
         sliding += np.isclose(np.linalg.norm(ft), mu * max(fn_ref, 0), rtol=1e-9)
     assert 50 < sliding < n - 50  # both regimes were exercised

@@ -1,0 +1,100 @@
+"""How the Mindlin spring's update depends on the step: a sphere's oblique impact and its rocking on steel.
+
+``impact``: a sphere (radius 11 mm, the paper's fruit) hits a steel floor at ``--speed`` m/s, ``--angle`` deg from
+the normal, no gravity; prints, per Rayleigh fraction, the kinetic energy after / before, the rebound velocity and
+spin. With ``--restitution 1 --friction 10`` (no dashpot, a spring that never slides) the energy must converge with
+the step at second order, as leapfrog does (docs/physics.md, "The tangential spring's half step").
+``rock``: the sphere at rest on the floor at its Hertz overlap, pushed sideways at 1 mm/s, rocks on the Mindlin
+spring at omega = sqrt(k_t / (2/7 m)); prints, per fraction, omega dt, the amplitude of the slip in the 20th period
+over the first's (1 without a dashpot) and the period over 2 pi / omega.
+
+    python tools/tangential_step.py impact --restitution 1 --friction 10 --angle 60
+    python tools/tangential_step.py impact --restitution 0.3 --friction 0.4 --angle 30
+    python tools/tangential_step.py rock
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+
+import numpy as np
+
+FJF = {"density": 807.87, "poisson": 0.248, "shear_modulus": 4.65e5}
+STEEL = {"density": 7850.0, "poisson": 0.3, "shear_modulus": 7.94e10}
+RADIUS = 0.011
+FRACTIONS = (0.005, 0.02, 0.05, 0.11, 0.22, 0.3)
+
+
+def build(restitution: float, friction: float, position, velocity):
+    from fjfsim import shapes
+    from fjfsim.materials import materials_from_config
+    from fjfsim.model import ModelBuilder, Wall
+
+    pair = {"restitution": restitution, "static_friction": friction, "rolling_friction": 0.0}
+    mats = materials_from_config({"fjf": FJF, "steel": STEEL, "fjf_fjf": dict(pair), "fjf_steel": dict(pair)})
+    b = ModelBuilder(mats)
+    h = 0.2
+    b.add_wall(Wall("floor", np.array([[-h, -h, 0.0], [h, -h, 0.0], [h, h, 0.0], [-h, h, 0.0]]),
+                    np.array([[0, 1, 2], [0, 2, 3]]), "steel"))
+    b.add_clump(shapes.sphere(RADIUS), "fjf", position, velocity=velocity)
+    return b.finalize("cpu"), mats
+
+
+def impact(fraction: float, args) -> dict:
+    from fjfsim.simulation import Simulation, time_step
+
+    a = math.radians(args.angle)
+    model, _ = build(args.restitution, args.friction, (0.0, 0.0, RADIUS + 5e-4),
+                     (args.speed * math.sin(a), 0.0, -args.speed * math.cos(a)))
+    sim = Simulation(model, time_step(model, fraction), gravity=(0, 0, 0))
+    e0 = sim.kinetic_energy()
+    sim.step(int(round(0.01 / sim.dt)))
+    v, w = sim.body("velocity")[0].astype(float), sim.body("angular_velocity")[0].astype(float)
+    return {"fraction": fraction, "energy_ratio": sim.kinetic_energy() / e0, "velocity": v.round(6).tolist(),
+            "spin_y": round(float(w[1]), 4)}
+
+
+def rock(fraction: float, args) -> dict:
+    from fjfsim.materials import effective_shear, effective_young
+    from fjfsim.simulation import Simulation, time_step
+
+    model, mats = build(1.0, 10.0, (0.0, 0.0, 0.0), (0.0, 0.0, 0.0))
+    fjf, steel = mats.materials[mats.index("fjf")], mats.materials[mats.index("steel")]
+    m = 4.0 / 3.0 * math.pi * RADIUS**3 * FJF["density"]
+    delta = (3 * m * 9.81 / (4 * effective_young(fjf, steel) * math.sqrt(RADIUS))) ** (2 / 3)
+    omega = math.sqrt(8 * effective_shear(fjf, steel) * math.sqrt(RADIUS * delta) / (2 / 7 * m))
+    model, _ = build(1.0, 10.0, (0.0, 0.0, RADIUS - delta), (1e-3, 0.0, 0.0))
+    sim = Simulation(model, time_step(model, fraction))
+    period = 2 * math.pi / omega
+    slip = []
+    for _ in range(int(round(20 * period / sim.dt))):
+        sim.step(1)
+        slip.append(float(sim.body("velocity")[0][0]) - float(sim.body("angular_velocity")[0][1]) * RADIUS)
+    slip = np.array(slip)
+    k = int(period / sim.dt)
+    crossings = np.nonzero(np.diff(np.sign(slip)))[0]
+    measured = 2 * (crossings[-1] - crossings[0]) * sim.dt / (len(crossings) - 1)
+    return {"fraction": fraction, "omega_dt": round(omega * sim.dt, 4),
+            "amplitude_ratio": float(np.abs(slip[-k:]).max() / np.abs(slip[:k]).max()),
+            "period_ratio": measured / period}
+
+
+def main(argv=None) -> int:
+    p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    p.add_argument("case", choices=("impact", "rock"))
+    p.add_argument("--fractions", type=float, nargs="+", default=list(FRACTIONS))
+    p.add_argument("--restitution", type=float, default=1.0)
+    p.add_argument("--friction", type=float, default=10.0)
+    p.add_argument("--angle", type=float, default=60.0, help="impact direction from the floor's normal [deg]")
+    p.add_argument("--speed", type=float, default=1.0, help="impact speed [m/s]")
+    args = p.parse_args(argv)
+    run = impact if args.case == "impact" else rock
+    for f in args.fractions:
+        print(json.dumps(run(f, args)), flush=True)
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
