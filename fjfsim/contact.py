@@ -274,26 +274,34 @@ def rotate_history(history: wp.vec3, normal: wp.vec3):
 
 
 @wp.func
-def mindlin_tangential(history: wp.vec3, increment: wp.vec3, slip_velocity: wp.vec3, k_t: float, c_t: float,
-                       coulomb_limit: float):
-    """Tangential force on body i at t_n and the spring displacement there.
+def mindlin_tangential(history: wp.vec3, increment: wp.vec3, slip: wp.vec3, force_last: wp.vec3, k_t: float,
+                       c_t: float, coulomb_limit: float, inverse_mass: float, dt: float):
+    """Tangential force on body i over the kick t_n -+ dt/2 and the spring displacement at t_n.
 
-    delta_t(t_n) = delta_t(t_n-1) + v_t(t_n - dt/2) dt (``increment``: the tangential displacement of the
-    contact point over the last step, the leapfrog's own, so the spring is where the bodies are);
-    F_t = -k_t delta_t - c_t v_t(t_n) (``slip_velocity``: i relative to the other body at the contact point at
-    t_n, in the tangent plane [m/s]); if |F_t| > mu F_n the force is scaled to the Coulomb limit and the spring
-    reset to hold it, delta_t = -(F_t + c_t v_t) / k_t (sliding). An undamped sticking contact of constant
-    k_t is then a Stormer-Verlet oscillator and keeps its energy; the spring advanced by v_t(t_n) dt instead
-    reads half a step ahead, F_t + k_t v_t dt / 2: a dashpot of k_t dt / 2 the step adds (docs/physics.md,
-    "The tangential spring's half step").
+    delta_t(t_n) = delta_t(t_n-1) + ``increment`` (the leapfrog's own tangential displacement of the contact point
+    over the last step, v_t(t_n - dt/2) dt: the spring is where the bodies are), spring force S = -k_t delta_t. The
+    dashpot acts at the kick's mean slip velocity v_mid = v_t,n + w (J_t - J_last) / 2: ``slip`` v_t,n is i's slip
+    relative to the other body at t_n predicted from the last step (v_t(t_n - dt/2) plus half its change, which
+    holds the last kick of every force, this contact's included), w = ``inverse_mass`` [1/kg] of the contact point
+    along the tangent, J_t = F_t dt this contact's impulse and J_last = ``force_last`` dt its last one. With
+    F_t = S + P, P = -c_t v_mid is implicit in its own change (one Newton step, as the normal impulse's):
+
+        P = -c_t (v_t,n + w dt (S - F_last) / 2) / (1 + c_t w dt / 2)
+
+    stable for any c_t up to leapfrog's omega_t dt < 2 (the explicit dashpot at v_t,n: 0.72 at damping ratio 0.61)
+    and exact at rest (S = F_last, v_t,n = 0: P = 0, F_t = -k_t delta_t). If |F_t| > mu F_n the force is scaled to
+    the Coulomb limit and the spring reset to hold it, delta_t = -(F_t + c_t v_mid) (sliding). docs/physics.md,
+    "The tangential spring's half step".
     """
     h = history + increment
-    f = -k_t * h - c_t * slip_velocity
+    spring = -k_t * h
+    half_kick = 0.5 * dt * inverse_mass
+    f = spring - c_t * (slip + half_kick * (spring - force_last)) / (1.0 + c_t * half_kick)
     mag2 = wp.dot(f, f)
     if mag2 > coulomb_limit * coulomb_limit:
         if mag2 > 0.0:
             f = f * (coulomb_limit / wp.sqrt(mag2))
-        h = -(f + c_t * slip_velocity) / k_t
+        h = -(f + c_t * (slip + half_kick * (f - force_last))) / k_t
     return f, h
 
 
@@ -366,7 +374,8 @@ HISTORY_RESOLUTION = wp.constant(4)  # y = (dt / t_c)^2 at the impact speed and 
 HISTORY_IMPULSE = wp.constant(5)  # normal impulse of the last step [N s]
 HISTORY_SPRING = wp.constant(6)  # C = 4/3 E* sqrt(R*) of the pair [N/m^(3/2)]
 HISTORY_DAMPER = wp.constant(7)  # D / (-beta sqrt(m*)) of the pair [N s/m^(5/4) kg^-1/2]
-BASE_HISTORY_SIZE = wp.constant(8)
+HISTORY_TANGENTIAL_FORCE = wp.constant(8)  # 3 values: the tangential force on i of the last step [N]
+BASE_HISTORY_SIZE = wp.constant(11)
 RESTITUTION_HISTORY_SIZE = wp.constant(3)  # with a replaced restitution sub-model: its -beta, B1, B2 at first touch
 
 
@@ -433,13 +442,16 @@ def assemble_contact_law(law: ContactLaw = ContactLaw()):
     """The contact function of ``law`` (a ``@wp.func``, cached per sub-model choice).
 
     ``contact(pairs, pair, radius_eff, mass_eff, share, damping_scale, overlap, normal, velocity_half,
-    velocity_change, spin, arm_i, arm_j, history, dt) -> (force on i, torque on i, resistance on i,
-    resistance on the other, history, active, c_t)``:
+    velocity_change, tangential_inverse_mass, spin, arm_i, arm_j, history, dt) -> (force on i, torque on i,
+    resistance on i, resistance on the other, history, active, c_t)``:
 
     * ``normal`` points from body i to the other body; ``velocity_half`` is the velocity of i relative to the
       other at the contact point at t_n - dt/2 [m/s] and ``velocity_change`` its change over the last step: the
-      closing speed u (normal law) and the tangential spring's displacement over the last step come from the
-      first, the velocity at t_n (half of the change added: tangential dashpot, slip) from both;
+      closing speed u and the tangential spring's displacement come from the first, the predicted slip at t_n
+      (dashpot, a friction sub-model's slip speed) and the normal law's predictor from both;
+      ``tangential_inverse_mass`` w [1/kg] bounds how much a tangential force at the contact point accelerates it
+      relative to the other body, sum over the bodies of 1/m + |r|^2 / I_min (the tangential dashpot's own change
+      is implicit in it, :func:`mindlin_tangential`);
       ``spin`` the relative angular velocity omega_i - omega_other [rad/s];
     * ``mass_eff`` m* of the two bodies: for a lone contact the mass they show at the contact point along the
       normal, rotation included, 1/m* = sum over the bodies of 1/m + (r x n) . I_w^-1 (r x n) (a clump touched
@@ -481,6 +493,7 @@ def assemble_contact_law(law: ContactLaw = ContactLaw()):
         normal: wp.vec3,
         velocity_half: wp.vec3,
         velocity_change: wp.vec3,
+        tangential_inverse_mass: float,
         spin: wp.vec3,
         arm_i: wp.vec3,
         arm_j: wp.vec3,
@@ -541,14 +554,15 @@ def assemble_contact_law(law: ContactLaw = ContactLaw()):
         if overlap > 0.0:
             attraction = cohesion(pairs.cohesion_parameters, pair, radius_eff, overlap, a)
             force = force + attraction * normal
-            velocity = velocity_half + 0.5 * velocity_change  # at t_n
+            slip_half = velocity_half - approach * normal
+            velocity = velocity_half + 0.5 * velocity_change  # predicted at t_n
             slip = velocity - wp.dot(velocity, normal) * normal
             # the displacement over the part of the last step the bodies overlapped: delta / u of it when they met
             # inside it (u dt > delta), else all of it
             overlapped = dt
             if approach * dt > overlap:
                 overlapped = overlap / approach
-            increment = (velocity_half - approach * normal) * overlapped
+            increment = slip_half * overlapped
             slip_speed = float(0.0)  # the base friction slot does not read it: no square root for it
             if wp.static(friction_reads_slip):
                 slip_speed = wp.length(slip)
@@ -556,10 +570,16 @@ def assemble_contact_law(law: ContactLaw = ContactLaw()):
             kt = mindlin_stiffness(pairs.shear_eff[pair], a)
             ct = damping_coefficient(zeta_eff, kt, m_i)
             ht = rotate_history(wp.vec3(h[0], h[1], h[2]), normal)
-            ft, ht = mindlin_tangential(ht, increment, slip, kt, ct * damping_scale, mu * wp.max(fn, 0.0))
+            f_last = wp.vec3(h[HISTORY_TANGENTIAL_FORCE], h[HISTORY_TANGENTIAL_FORCE + 1], h[HISTORY_TANGENTIAL_FORCE + 2])
+            f_last = f_last - wp.dot(f_last, normal) * normal
+            ft, ht = mindlin_tangential(ht, increment, slip, f_last, kt, ct * damping_scale, mu * wp.max(fn, 0.0),
+                                        tangential_inverse_mass, dt)
             h[0] = ht[0]
             h[1] = ht[1]
             h[2] = ht[2]
+            h[HISTORY_TANGENTIAL_FORCE] = ft[0]
+            h[HISTORY_TANGENTIAL_FORCE + 1] = ft[1]
+            h[HISTORY_TANGENTIAL_FORCE + 2] = ft[2]
             force = force + ft
             if wp.static(rolling_state == 0):
                 torque, resist_i, resist_j = rolling(pairs.rolling_parameters, pair, pairs.rolling_friction[pair], fn,
@@ -657,30 +677,36 @@ def impact_restitution_reference(damping_ratio, steps_per_contact, phase=0.0, co
 
 
 def hertz_mindlin_reference(young_eff, shear_eff, damping_ratio, static_friction, radius_eff, mass_eff, overlap,
-                            normal, velocity_half, velocity_change, history, impulse_last, dt):
+                            normal, velocity_half, velocity_change, history, impulse_last, dt,
+                            tangential_inverse_mass=0.0, force_last=(0.0, 0.0, 0.0)):
     """Float64 version of the base contact function for one contact that is under way (history and impact
     speed given, no step correction of the damping: ``damping_ratio`` is the one used): force on i and the new
     tangential displacement."""
     n = np.asarray(normal, float)
     v_half, dv = np.asarray(velocity_half, float), np.asarray(velocity_change, float)
     approach, approach_change = v_half @ n, dv @ n
-    v = v_half + 0.5 * dv  # at t_n
     impulse, _ = normal_impulse_reference(young_eff, radius_eff, mass_eff, damping_ratio, overlap, approach,
                                           approach_change, impulse_last, dt)
     fn = impulse / dt
     a = math.sqrt(radius_eff * overlap)
     kt = 8.0 * shear_eff * a
     ct = DAMPING_FACTOR * damping_ratio * math.sqrt(kt * mass_eff)
+    slip_half = v_half - approach * n  # at t_n - dt/2
+    v = v_half + 0.5 * dv  # predicted at t_n
     slip = v - (v @ n) * n
+    f_last = np.asarray(force_last, float)
+    f_last = f_last - (f_last @ n) * n
     h = np.asarray(history, float)
     if h @ h > 0:
         h_t = h - (h @ n) * n
         h = h_t * (np.linalg.norm(h) / np.linalg.norm(h_t))
     overlapped = overlap / approach if approach * dt > overlap else dt  # the part of the last step in contact
-    h = h + (v_half - approach * n) * overlapped  # the leapfrog's displacement over it
-    ft = -kt * h - ct * slip
+    h = h + slip_half * overlapped  # the leapfrog's displacement over it
+    half_kick = 0.5 * dt * tangential_inverse_mass
+    spring = -kt * h  # the dashpot at the kick's mean slip, its own change implicit:
+    ft = spring - ct * (slip + half_kick * (spring - f_last)) / (1.0 + ct * half_kick)
     limit = static_friction * max(fn, 0.0)  # (the engine compares squared lengths)
     if np.linalg.norm(ft) > limit:
         ft = ft * limit / np.linalg.norm(ft)
-        h = -(ft + ct * slip) / kt
+        h = -(ft + ct * (slip + half_kick * (ft - f_last))) / kt
     return ft - fn * n, h, fn

@@ -219,9 +219,11 @@ def force_kernel(law: ContactLaw, parallel: bool, deterministic: bool = False):
             h = pair_history[e]
         spin_j = body_angular_velocity_in[bj] + 0.5 * body_angular_velocity_change_in[bj]
         scale = damping_scale(params.damping_rate_limit, params.dt, rate_b, body_damping_rate_in[bj])
+        wt_i = tangential_inverse_mass_bound(mb, ib, arm_i)
+        wt_j = tangential_inverse_mass_bound(mj, ij, arm_j)
         f, tq, res_i, res_j, h, active, ct = contact(
             pairs, row + body_material[bj], radius_eff, mass_eff, share, scale, overlap, n, w_half, w_change,
-            spin_b - spin_j, arm_i, arm_j, h, params.dt)
+            wt_i + wt_j, spin_b - spin_j, arm_i, arm_j, h, params.dt)
         if active == 0:
             if touching:  # the contact ended: its history is reset (the law returned zero)
                 pair_history[e] = h
@@ -236,8 +238,8 @@ def force_kernel(law: ContactLaw, parallel: bool, deterministic: bool = False):
             wp.atomic_add(body_resistance, bj, res_j)
         rate_i = float(0.0)
         if ct > 0.0:
-            wp.atomic_add(body_damping_rate_out, bj, ct * tangential_inverse_mass_bound(mj, ij, arm_j))
-            rate_i = ct * tangential_inverse_mass_bound(mb, ib, arm_i)
+            wp.atomic_add(body_damping_rate_out, bj, ct * wt_j)
+            rate_i = ct * wt_i
         return f, wp.cross(arm_i, f) + tq, res_i, 1, rate_i
 
     options = {"deterministic": wp.DeterministicMode.RUN_TO_RUN} if deterministic else None
@@ -567,7 +569,7 @@ def force_kernel(law: ContactLaw, parallel: bool, deterministic: bool = False):
                 w_i = tangential_inverse_mass_bound(mb, ib, arm)
                 f, tq, res_i, res_j, h, active, ct = contact(
                     pairs, row + wall_material[w], r, mass_eff, share,
-                    damping_scale(params.damping_rate_limit, dt, rate_b, 0.0), overlap, n, w_half, dvi,
+                    damping_scale(params.damping_rate_limit, dt, rate_b, 0.0), overlap, n, w_half, dvi, w_i,
                     spin_b - wall_angular_velocity[w], arm, wp.vec3(0.0),
                     hit_history[s - hit_base, m], dt)
                 wall_slot_wall[s, m] = w

@@ -8,7 +8,7 @@ import warp as wp
 
 wp.set_module_options({"enable_backward": False})
 
-from .contact import HISTORY_IMPACT_SPEED, ContactLaw  # noqa: E402
+from .contact import HISTORY_IMPACT_SPEED, HISTORY_TANGENTIAL_FORCE, ContactLaw  # noqa: E402
 from .model import ModelArrays, StateArrays  # noqa: E402
 
 
@@ -207,6 +207,8 @@ def pair_list_kernel(law: ContactLaw):
         out[0] = -h[0]
         out[1] = -h[1]
         out[2] = -h[2]
+        for c in range(3):  # the last step's tangential force on the first sphere
+            out[HISTORY_TANGENTIAL_FORCE + c] = -h[HISTORY_TANGENTIAL_FORCE + c]
         for c in range(wp.static(o_state), wp.static(H)):
             out[c] = -h[c]
         return out

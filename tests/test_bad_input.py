@@ -716,7 +716,9 @@ def test_ctrl_c_on_a_local_multirun_leaves_every_running_job_whole(tmp_path):
     final_state.npz and a run.rrd that `rerun rrd verify` accepts (the driver used to raise, and joblib then
     killed its workers with SIGKILL while they wrote); the queued jobs do not begin; the command exits 130."""
     sweep = tmp_path / "S"
-    proc = _fjfsim_process("-m", *TINY_HEAP, "seed=0,1,2,3", f"hydra.sweep.dir={sweep}", cwd=tmp_path)
+    # each job settles 2 s before and after its lift (~8 s of wall time), so the signal lands while both simulate
+    proc = _fjfsim_process("-m", *TINY_HEAP, "scene.min_settle_s=2.0", "seed=0,1,2,3", f"hydra.sweep.dir={sweep}",
+                           cwd=tmp_path)
     try:
         deadline = time.monotonic() + 240
         while not ((sweep / "0" / "run.rrd").exists() and (sweep / "1" / "run.rrd").exists()):

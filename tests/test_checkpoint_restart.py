@@ -206,7 +206,7 @@ def test_a_version_1_checkpoint_with_its_pair_list_in_rows_goes_on_with_every_co
     tests/data/checkpoint_v1_moving_plate.py), read and put back, steps bit for bit as the same state with its rows
     packed here by hand, sphere by sphere; with the histories dropped the clumps resting on the moving plate go
     elsewhere. (Until the tangential spring's half step was fixed the run also matched what 0.3.1 wrote down 600
-    steps on; since, the law differs: 1.8e-6 m, 3.6e-5 m/s, 1.2e-3 rad/s off it.)"""
+    steps on, tests/data/checkpoint_v1_moving_plate_600_steps_on.npz; the law has changed since.)"""
     import dataclasses
     from pathlib import Path
 
@@ -216,10 +216,13 @@ def test_a_version_1_checkpoint_with_its_pair_list_in_rows_goes_on_with_every_co
         assert int(raw["format_version"]) == 1
         rows, histories, counts = raw["contacts.pair_index"], raw["contacts.pair_history"], raw["contacts.pair_count"]
     assert (checkpoint.arrays["contacts.pair_index"] < 0).sum() >= 3  # clump-clump contacts under way, with history
+    def with_force(h):  # format 3's history: the last tangential force (zero) after the base law's first 8 values
+        return np.concatenate([h[:8], np.zeros(3, h.dtype), h[8:]])
+
     entries = [(rows[s, k], histories[s, k]) for s in range(len(counts)) for k in range(counts[s])]
     by_hand = dict(checkpoint.arrays)
     by_hand["contacts.pair_index"] = np.array([e for e, _ in entries], dtype=rows.dtype)
-    by_hand["contacts.pair_history"] = np.array([h for _, h in entries], dtype=histories.dtype)
+    by_hand["contacts.pair_history"] = np.array([with_force(h) for _, h in entries], dtype=histories.dtype)
     by_hand["contacts.pair_start"] = np.concatenate([[0], np.cumsum(counts)[:-1]]).astype(counts.dtype)
     forgetful = dict(by_hand)
     forgetful["contacts.pair_index"] = np.where(by_hand["contacts.pair_index"] < 0, -1 - by_hand["contacts.pair_index"],
@@ -236,8 +239,6 @@ def test_a_version_1_checkpoint_with_its_pair_list_in_rows_goes_on_with_every_co
     for field in read:
         assert np.array_equal(read[field], packed[field]), field
     assert np.abs(dropped["position"] - read["position"]).max() > 1e-6
-    with np.load(data / "checkpoint_v1_moving_plate_600_steps_on.npz") as then:  # and near what 0.3.1 computed
-        assert np.abs(read["position"] - then["position"]).max() < 1e-5
 
 
 def test_a_checkpoint_whose_pair_rows_run_past_its_entries_is_refused_as_damaged(tmp_path):
@@ -249,7 +250,7 @@ def test_a_checkpoint_whose_pair_rows_run_past_its_entries_is_refused_as_damaged
                      seed=0)
     with np.load(tmp_path / "c.npz") as f:
         arrays = {k: f[k] for k in f.files}
-    assert int(arrays["format_version"]) == 2 and arrays["contacts.pair_count"].sum() > 0
+    assert int(arrays["format_version"]) == 3 and arrays["contacts.pair_count"].sum() > 0
     arrays["contacts.pair_start"][np.flatnonzero(arrays["contacts.pair_count"])[0]] = len(arrays["contacts.pair_index"])
     np.savez(tmp_path / "bad.npz", **arrays)
     with pytest.raises(ValueError, match="damaged checkpoint.*pair list"):

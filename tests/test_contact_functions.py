@@ -41,12 +41,13 @@ def evaluate_damping(args: wp.array2d(dtype=float), out: wp.array2d(dtype=float)
 
 
 @wp.kernel
-def evaluate_tangential(history: wp.array(dtype=wp.vec3), slip_half: wp.array(dtype=wp.vec3),
-                        slip: wp.array(dtype=wp.vec3), coefficients: wp.array2d(dtype=float),
-                        force_out: wp.array(dtype=wp.vec3), history_out: wp.array(dtype=wp.vec3)):
+def evaluate_tangential(history: wp.array(dtype=wp.vec3), vectors: wp.array2d(dtype=wp.vec3),
+                        coefficients: wp.array2d(dtype=float), force_out: wp.array(dtype=wp.vec3),
+                        history_out: wp.array(dtype=wp.vec3)):
     i = wp.tid()
-    f, h = mindlin_tangential(history[i], slip_half[i] * coefficients[i, 3], slip[i], coefficients[i, 0],
-                              coefficients[i, 1], coefficients[i, 2])
+    dt = coefficients[i, 3]
+    f, h = mindlin_tangential(history[i], vectors[i, 0] * dt, vectors[i, 1], vectors[i, 2], coefficients[i, 0],
+                              coefficients[i, 1], coefficients[i, 2], coefficients[i, 4], dt)
     force_out[i] = f
     history_out[i] = h
 
@@ -98,27 +99,41 @@ def test_damping_coefficient_of_the_kernel_functions_is_the_papers_closed_form()
 
 
 def test_mindlin_spring_sticks_below_the_coulomb_cap_and_slides_at_it():
-    dt, kt, ct = 1e-5, 2.0e4, 3.0
-    slip = np.array([[0.02, 0.0, 0.0], [0.02, 0.0, 0.0], [0.0, -0.5, 0.0]])  # at t_n (the dashpot's)
-    slip_half = np.array([[0.015, 0.004, 0.0], [0.03, 0.0, 0.0], [0.0, -0.4, 0.0]])  # at t_n - dt/2 (the spring's)
-    history = np.array([[1e-5, 0.0, 0.0], [1e-5, 0.0, 0.0], [0.0, -2e-4, 0.0]])
-    limits = np.array([10.0, 0.1, 0.5])  # mu F_n [N]: far above, below the spring's force, below
-    coeff = np.column_stack([np.full(3, kt), np.full(3, ct), limits, np.full(3, dt)])
-    f_out, h_out = wp.zeros(3, dtype=wp.vec3), wp.zeros(3, dtype=wp.vec3)
-    wp.launch(evaluate_tangential, 3, inputs=[wp.array(history, dtype=wp.vec3), wp.array(slip_half, dtype=wp.vec3),
-                                               wp.array(slip, dtype=wp.vec3), wp.array(coeff, dtype=float)],
-              outputs=[f_out, h_out])
+    """delta_t(t_n) = delta_t(t_n-1) + v_t- dt (v_t- the slip at t_n - dt/2), spring S = -k_t delta_t; the dashpot at
+    the kick's mean slip v_mid = v_t,n + w (F_t - F_last) dt / 2 (v_t,n the slip predicted at t_n, w the contact
+    point's inverse tangential mass, F_last the last step's force), so F_t = S - c_t v_mid; past mu F_n the force
+    is capped along the trial force and the spring holds it, delta_t = -(F_t + c_t v_mid) / k_t. At rest (v = 0,
+    F_last = S) the force is the spring's."""
+    dt, kt, ct, w = 1e-4, 2.0e4, 3.0, 700.0  # c_t w dt / 2 = 0.105: the implicit part matters
+    slip_half = np.array([[0.015, 0.004, 0.0], [0.03, 0.0, 0.0], [0.0, -0.4, 0.0], [0.0, 0.0, 0.0]])
+    slip = np.array([[0.02, 0.001, 0.0], [0.02, 0.0, 0.0], [0.0, -0.5, 0.0], [0.0, 0.0, 0.0]])  # predicted at t_n
+    history = np.array([[1e-5, 0.0, 0.0], [1e-5, 0.0, 0.0], [0.0, -2e-4, 0.0], [3e-5, -1e-5, 0.0]])
+    force_last = np.array([[-0.1, 0.02, 0.0], [-0.3, 0.0, 0.0], [0.0, 0.2, 0.0], [-0.6, 0.2, 0.0]])
+    limits = np.array([10.0, 0.1, 0.5, 10.0])  # mu F_n [N]: far above, below the spring's force, below, far above
+    coeff = np.column_stack([np.full(4, kt), np.full(4, ct), limits, np.full(4, dt), np.full(4, w)])
+    f_out, h_out = wp.zeros(4, dtype=wp.vec3), wp.zeros(4, dtype=wp.vec3)
+    wp.launch(evaluate_tangential, 4, inputs=[wp.array(history, dtype=wp.vec3),
+                                               wp.array(np.stack([slip_half, slip, force_last], axis=1), dtype=wp.vec3),
+                                               wp.array(coeff, dtype=float)], outputs=[f_out, h_out])
     f, h = f_out.numpy().astype(float), h_out.numpy().astype(float)
-    # sticking: delta_t(t_n) = delta_t(t_n-1) + v_t(t_n - dt/2) dt, F_t = -k_t delta_t - c_t v_t(t_n)
+
+    def mean_slip(i, force):
+        return slip[i] + 0.5 * w * dt * (force - force_last[i])
+
+    # sticking: the force's own change over the kick enters the dashpot's velocity
     h0 = history[0] + slip_half[0] * dt
     np.testing.assert_allclose(h[0], h0, rtol=1e-6)
-    np.testing.assert_allclose(f[0], -kt * h0 - ct * slip[0], rtol=1e-5)
-    # sliding: |F_t| = mu F_n along the trial force, the spring holding it: delta_t = -(F_t + c_t v_t) / k_t
+    np.testing.assert_allclose(f[0], -kt * h0 - ct * mean_slip(0, f[0]), rtol=1e-5)
+    assert not np.allclose(f[0], -kt * h0 - ct * slip[0], rtol=1e-2)  # (the explicit dashpot differs)
+    # at rest the spring carries its load: F = -k_t delta_t exactly
+    np.testing.assert_allclose(f[3], -kt * history[3], rtol=1e-6)
+    # sliding: |F_t| = mu F_n along the trial force, the spring holding it
     for i in (1, 2):
-        trial = -kt * (history[i] + slip_half[i] * dt) - ct * slip[i]
+        spring = -kt * (history[i] + slip_half[i] * dt)
+        trial = spring - ct * mean_slip(i, spring) / (1.0 + 0.5 * ct * w * dt)
         np.testing.assert_allclose(np.linalg.norm(f[i]), limits[i], rtol=1e-5)
         np.testing.assert_allclose(f[i], limits[i] * trial / np.linalg.norm(trial), rtol=1e-5, atol=1e-9)
-        np.testing.assert_allclose(h[i], -(f[i] + ct * slip[i]) / kt, rtol=1e-5, atol=1e-12)
+        np.testing.assert_allclose(h[i], -(f[i] + ct * mean_slip(i, f[i])) / kt, rtol=1e-5, atol=1e-12)
 
 
 def test_rolling_resistance_is_mu_r_times_the_normal_force_times_each_bodys_lever_arm():

@@ -13,6 +13,7 @@ from fjfsim.contact import (
     HISTORY_IMPULSE,
     HISTORY_RESOLUTION,
     HISTORY_SPRING,
+    HISTORY_TANGENTIAL_FORCE,
     RESTITUTION_CORRECTION_B1,
     RESTITUTION_CORRECTION_ZETA,
     ContactLaw,
@@ -77,7 +78,7 @@ def evaluate_contact(pairs: PairParameters, args: wp.array2d(dtype=float), vec: 
                      history: wp.array(dtype=HIST), force_out: wp.array(dtype=wp.vec3), history_out: wp.array(dtype=HIST)):
     i = wp.tid()
     f, tq, r_i, r_j, h, active, ct = contact(pairs, 0, args[i, 0], args[i, 1], 1.0, 1.0, args[i, 2], vec[i, 0],
-                                             vec[i, 1], vec[i, 2], wp.vec3(0.0), wp.vec3(0.01, 0.0, 0.0),
+                                             vec[i, 1], vec[i, 2], args[i, 4], wp.vec3(0.0), wp.vec3(0.01, 0.0, 0.0),
                                              wp.vec3(0.01, 0.0, 0.0), history[i], args[i, 3])
     force_out[i] = f
     history_out[i] = h
@@ -118,22 +119,31 @@ def test_warp_law_matches_numpy_reference_sticking_and_sliding():
     hist[:, HISTORY_IMPULSE] = impulse
     hist[:, HISTORY_SPRING] = 4.0 / 3.0 * E * np.sqrt(radius)  # kept from the first touch
     hist[:, HISTORY_DAMPER] = DAMPING_FACTOR * np.sqrt(2.0 * E * np.sqrt(radius))  # per sqrt(m*)
-    args = np.column_stack([radius, mass, overlap, np.full(n, dt)])
+    force_last = rng.normal(0, 2e-3, (n, 3)) * (tangential[:, :1] != 0)  # the last step's tangential force [N]
+    hist[:, HISTORY_TANGENTIAL_FORCE:HISTORY_TANGENTIAL_FORCE + 3] = force_last
+    inverse_mass = 3.5 / mass * rng.uniform(1.0, 2.0, n)  # the contact point's tangential w [1/kg]
+    args = np.column_stack([radius, mass, overlap, np.full(n, dt), inverse_mass])
     force, hist_out = wp.zeros(n, dtype=wp.vec3), wp.zeros(n, dtype=HIST)
     wp.launch(evaluate_contact, n, inputs=[single_pair(E, G, e, mu), wp.array(args, dtype=float),
                                           wp.array(np.stack([normal, velocity, change], axis=1), dtype=wp.vec3),
                                           wp.array(hist, dtype=HIST)], outputs=[force, hist_out])
     force, hist_out = force.numpy(), hist_out.numpy()
     sliding = 0
+
+    def ft_ref(f, fn, i):
+        return f + fn * normal[i]
+
     for i in range(n):
         f_ref, h_ref, fn_ref = hertz_mindlin_reference(E, G, damping_ratio(e), mu, radius[i], mass[i], overlap[i],
                                                        normal[i], velocity[i], change[i], tangential[i],
-                                                       impulse[i], dt)
+                                                       impulse[i], dt, inverse_mass[i], force_last[i])
         scale = np.abs(f_ref).max() + 1e-6
         np.testing.assert_allclose(force[i], f_ref, atol=5e-4 * scale + 1e-7)  # float32 against float64
         # (float32; the sliding reset -(F + c v) / k cancels two terms of the same size)
         np.testing.assert_allclose(hist_out[i, :3], h_ref, atol=2e-4 * np.abs(h_ref).max() + 1e-10)
         assert hist_out[i, HISTORY_IMPULSE] == pytest.approx(fn_ref * dt, rel=5e-4, abs=1e-12)  # u = v . n in float32
+        np.testing.assert_allclose(hist_out[i, HISTORY_TANGENTIAL_FORCE:HISTORY_TANGENTIAL_FORCE + 3], ft_ref(f_ref, fn_ref, i),
+                                   atol=5e-4 * scale + 1e-7)  # the tangential force, kept for the next step
         ft = f_ref + fn_ref * normal[i]
         sliding += np.isclose(np.linalg.norm(ft), mu * max(fn_ref, 0), rtol=1e-9)
     assert 50 < sliding < n - 50  # both regimes were exercised

@@ -152,13 +152,13 @@ def test_deterministic_force_summation_compiles_and_leaves_cpu_results_unchanged
 
 def test_a_pair_whose_order_the_sort_flips_keeps_its_history_with_the_sign_of_its_new_first_sphere():
     """History is kept per (i, j > i); after a sort that swaps two spheres' slots, the old entry (0 -> 1) becomes the
-    new (0 -> 1) seen from the other sphere: its tangential spring (displacement of i relative to j) and its slot
-    states change sign, the impact speed and the rest carry over unchanged."""
+    new (0 -> 1) seen from the other sphere: its tangential spring (displacement of i relative to j), its last
+    tangential force (on i) and its slot states change sign, the impact speed and the rest carry over unchanged."""
     import warp as wp
 
     from fjfsim.kernels_neighbors import contact_records, find_pairs, new_record, pair_list_kernel
     from fjfsim.model import ModelArrays, StateArrays
-    from fjfsim.contact import ContactLaw
+    from fjfsim.contact import HISTORY_TANGENTIAL_FORCE, ContactLaw
     from fjfsim.extensions import contact_law, extension_settings
 
     law = contact_law(extension_settings({"epsd_rolling": {}}))  # a rolling state too
@@ -189,6 +189,7 @@ def test_a_pair_whose_order_the_sort_flips_keeps_its_history_with_the_sign_of_it
     new = built.history.numpy()[0]
     flipped = old.copy()
     flipped[:3] *= -1.0
+    flipped[HISTORY_TANGENTIAL_FORCE:HISTORY_TANGENTIAL_FORCE + 3] *= -1.0  # the last step's tangential force on it
     flipped[law.state_offsets()["rolling"]:] *= -1.0
     np.testing.assert_array_equal(new, flipped)
     assert ContactLaw().history_size < H

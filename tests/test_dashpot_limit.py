@@ -3,8 +3,10 @@ contacts).
 
 An explicit dashpot of rate c/m is stable for dt c/m < 2; a clump in a settled bed has ten to twenty touching
 sphere contacts whose tangential dashpots add up on its light rotational modes, and at 0.22 x Rayleigh their sum
-passes the limit: the bed jitters (spins to 11 rad/s, KE 7e-7 J per fruit in a 2000-clump column) while each
-contact alone is stable. The force kernel sums D = sum_k c_t,k (1/m + |r_k|^2 / I_min) over each body's contacts
+passed the limit while the dashpots were explicit: the bed jittered (spins to 11 rad/s, KE 7e-7 J per fruit in a
+2000-clump column) while each contact alone was stable. Since stop 36 each contact's dashpot takes its own change
+over the kick implicitly, which holds such beds at rest without the limit too (the test below); the limit stays,
+for what the contacts' sum may still do. The force kernel sums D = sum_k c_t,k (1/m + |r_k|^2 / I_min) over each body's contacts
 and scales a contact's dashpot by min(1, limit / (dt (D_i + D_j))) at the next step.
 """
 
@@ -46,14 +48,18 @@ def settled_bed(fraction, limit, n=600, settle=0.8, watch=0.2, seed=0):
 
 
 @pytest.mark.slow
-def test_a_bed_of_clumps_at_0_3_rayleigh_rests_with_the_dashpot_limit_and_jitters_without_it():
+def test_a_bed_of_clumps_at_0_3_rayleigh_rests_with_the_dashpot_limit_and_without_it():
+    """With the tangential dashpots explicit (before round three's stop 36) this bed jittered without the limit
+    (99th-percentile spin 2.4-2.6 rad/s on seeds 0-2, above 1e-8 J per fruit) and rested with it (0.06-0.68 rad/s).
+    Each contact's dashpot now takes its own change over the kick implicitly (fjfsim.contact.mindlin_tangential),
+    and the bed rests either way (0.44 rad/s and 3.3e-9 J per fruit without the limit, seed 0), though the summed
+    rates still pass an explicit dashpot's 2. (One fruit's late rearrangement may leave up to 1.4e-8 J per fruit
+    at the end, so the energy is not the criterion.)"""
     ke, spin, rate = settled_bed(0.3, limit=1.0)
     ke_free, spin_free, rate_free = settled_bed(0.3, limit=1.0e30)
-    assert rate > 1.5 and rate_free > 1.5  # the summed dashpots are past the limit here (an explicit one's 2)
-    assert ke_free > 1.0e-8 and spin_free > 1.5, (ke_free, spin_free)  # without the limit: the bed jitters
-    # with it: the bed rests (seeds 0-2: 99th-percentile spin 0.06-0.68 rad/s with, 2.4-2.6 without; one fruit's
-    # late rearrangement may still leave up to 1.4e-8 J per fruit at the end, so the energy is not the criterion)
+    assert rate > 1.5 and rate_free > 1.5  # the summed dashpots are past an explicit one's limit here
     assert spin < 1.0, (ke, spin)
+    assert spin_free < 1.0, (ke_free, spin_free)
 
 
 def test_the_summed_dashpot_rate_of_a_sphere_resting_on_a_wall_is_c_t_times_seven_halves_over_m():

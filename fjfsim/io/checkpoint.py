@@ -13,9 +13,11 @@ straight through (on the same device and fjfsim version):
   scene needs to go on where it stopped), the material and the seed.
 
 Format: a compressed ``.npz`` archive (:func:`numpy.savez_compressed`, read with ``allow_pickle=False`` by
-:func:`fjfsim.io.state_file.read_archive`), ``format = "fjfsim-checkpoint"``, ``format_version = 2``
+:func:`fjfsim.io.state_file.read_archive`), ``format = "fjfsim-checkpoint"``, ``format_version = 3``
 (version 1, fjfsim 0.3.1 and before, held the pair list in rows as wide as the fullest; it is read and packed into
-the compressed list of version 2); arrays named ``model.<field>``, ``state.<field>``, ``contacts.<field>``, ``control.<field>``, ``walls.<field>``
+the compressed list of version 2; versions 1 and 2 held no tangential force of the last step in a contact's
+history, which version 3's dashpot reads: it is read as zero, so the first step after such a restart gives a
+sticking contact's dashpot one kick of its spring force, not bit for bit the run that wrote it); arrays named ``model.<field>``, ``state.<field>``, ``contacts.<field>``, ``control.<field>``, ``walls.<field>``
 (SI, float32 as the engine holds them, so nothing is rounded), and a JSON ``metadata`` entry with the rest.
 """
 
@@ -33,7 +35,7 @@ from .jsonable import json_ready
 from .state_file import read_archive
 
 FORMAT_NAME = "fjfsim-checkpoint"
-FORMAT_VERSION = 2
+FORMAT_VERSION = 3
 
 _CONTROL_FIELDS = ("wall_velocity_host", "wall_angular_velocity_host")
 _MODEL_HOST = ("slot_of_id", "_active_by_id")
@@ -59,6 +61,18 @@ def _packed_pair_list(arrays: dict) -> dict:
     out["contacts.pair_index"] = index[keep]
     out["contacts.pair_history"] = history[keep]
     out["contacts.pair_start"] = (np.cumsum(count) - count).astype(count.dtype)
+    return out
+
+
+def _with_tangential_force(arrays: dict) -> dict:
+    """A version-1 or -2 checkpoint's contact histories with the last step's tangential force (three zeros at
+    :data:`fjfsim.contact.HISTORY_TANGENTIAL_FORCE`, before any sub-model's state) that version 3 holds."""
+    from ..contact import HISTORY_TANGENTIAL_FORCE
+
+    out = dict(arrays)
+    for key in ("contacts.pair_history", "contacts.wall_slot_history"):
+        h = arrays[key]
+        out[key] = np.insert(h, [int(HISTORY_TANGENTIAL_FORCE)] * 3, 0.0, axis=-1).astype(h.dtype)
     return out
 
 
@@ -158,11 +172,13 @@ def read_checkpoint(path) -> Checkpoint:
     path = Path(path)
     if not path.is_file():
         raise ValueError(f"{path} does not exist or is not a file")
-    version = FORMAT_VERSION if _file_version(path) != 1 else 1
+    version = _file_version(path) if _file_version(path) in (1, 2) else FORMAT_VERSION
     arrays, metadata = read_archive(path, FORMAT_NAME, version, _names(version), kind="checkpoint",
                                     what="a checkpoint of a run")
     if version == 1:
         arrays = _packed_pair_list(arrays)
+    if version < 3:
+        arrays = _with_tangential_force(arrays)
     start, count, entries = (arrays[f"contacts.pair_{k}"] for k in ("start", "count", "index"))
     if (start.shape != count.shape or (count < 0).any() or (start < 0).any()
             or (count.size and (start + count).max() > len(entries))):
