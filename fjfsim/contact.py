@@ -26,6 +26,12 @@ B2 tabulated from the same scheme (:data:`RESTITUTION_CORRECTION_B1`,
 e in [0.01, 0.99] at >= 8 steps per contact (single impact, every contact phase; the tests check
 it in the engine).
 
+**The tangential contact over one step** (:func:`mindlin_tangential`). The Mindlin spring's displacement
+advances by the leapfrog's own displacement of the contact point over the last step, v_t(t_n - dt/2) dt (on the
+step two bodies meet, by the part of it they overlapped), so the spring is where the bodies are; its dashpot acts at
+the kick's mean slip, its own change over the kick implicit in one Newton step (the last step's tangential force is
+kept in the history for it): stable at any damping up to leapfrog's omega_t dt < 2, exact at rest.
+
 **Contacts in parallel** (a flat clump landing on three spheres, two clumps touching at two
 sphere pairs) would add up their dampers: n equal contacts in parallel have n times the damping
 of one but only sqrt(n) times its critical damping. Each contact therefore carries its share of

@@ -161,26 +161,3 @@ def test_a_plug_jammed_in_the_cylinder_stops_the_lift_at_once_as_incomplete():
     sim = result.simulation
     lift_to_the_end = params["cylinder_height_m"] / 0.02  # the default lift speed, 20 mm/s
     assert sim.time < 0.4 * lift_to_the_end
-
-
-def rough_without_rolling():
-    """No rolling friction, static friction 0.9: a tiny heap that still stands (with 0.48 it spreads to a mat)."""
-    table = default_materials()
-    for a, b in (("fjf", "fjf"), ("fjf", "steel")):
-        old = table.pair(a, b)
-        table.set_pair(a, b, ContactPair(old.name, old.restitution, 0.9, 0.0))
-    return table
-
-
-def test_a_heap_without_rolling_friction_above_0_11_rayleigh_warns_that_it_reads_low(tiny_heap):
-    """At LIGGGHTS' step 0.11 fjfsim's rolling-free heaps read as LIGGGHTS' do, at 0.22 ~1.9 deg lower
-    (tools/liggghts/README.md): such a heap says so in its warnings; with rolling friction, or at 0.11, it does not."""
-    assert not any("rolling friction" in w for w in tiny_heap.measurement["warnings"])
-    smooth = run("repose", TINY_REPOSE, seed=7, materials=rough_without_rolling())
-    assert smooth.complete, smooth.error
-    assert any("no fruit-fruit rolling friction at timestep.rayleigh_fraction = 0.22" in w
-               for w in smooth.measurement["warnings"]), smooth.measurement["warnings"]
-    from fjfsim_scenes.repose import rolling_free_step_warning  # the rule the heap applied, at the other steps
-
-    assert rolling_free_step_warning(0.0, 0.11) is None and rolling_free_step_warning(0.0, 0.05) is None
-    assert rolling_free_step_warning(0.0, 0.3) and rolling_free_step_warning(0.01, 0.22) is None

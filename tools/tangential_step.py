@@ -5,12 +5,13 @@ the normal, no gravity; prints, per Rayleigh fraction, the kinetic energy after 
 spin. With ``--restitution 1 --friction 10`` (no dashpot, a spring that never slides) the energy must converge with
 the step at second order, as leapfrog does (docs/physics.md, "The tangential spring's half step").
 ``rock``: the sphere at rest on the floor at its Hertz overlap, pushed sideways at 1 mm/s, rocks on the Mindlin
-spring at omega = sqrt(k_t / (2/7 m)); prints, per fraction, omega dt, the amplitude of the slip in the 20th period
-over the first's (1 without a dashpot) and the period over 2 pi / omega.
+spring at omega = sqrt(k_t / (2/7 m)); prints, per fraction, omega dt, the period over 2 pi / omega, the last
+peak of the slip over the first and the damping ratio of their decay, with ``--restitution`` below 1 over its closed
+form zeta_t = sqrt(5/6) zeta(e) sqrt(7/2) (the law's c_t on m* = m acting on m_t = 2/7 m).
 
     python tools/tangential_step.py impact --restitution 1 --friction 10 --angle 60
     python tools/tangential_step.py impact --restitution 0.3 --friction 0.4 --angle 30
-    python tools/tangential_step.py rock
+    python tools/tangential_step.py rock --restitution 0.9
 """
 
 from __future__ import annotations
@@ -57,28 +58,39 @@ def impact(fraction: float, args) -> dict:
 
 
 def rock(fraction: float, args) -> dict:
+    from fjfsim.contact import damping_ratio
     from fjfsim.materials import effective_shear, effective_young
     from fjfsim.simulation import Simulation, time_step
 
-    model, mats = build(1.0, 10.0, (0.0, 0.0, 0.0), (0.0, 0.0, 0.0))
+    e = args.restitution
+    model, mats = build(e, 10.0, (0.0, 0.0, 0.0), (0.0, 0.0, 0.0))
     fjf, steel = mats.materials[mats.index("fjf")], mats.materials[mats.index("steel")]
     m = 4.0 / 3.0 * math.pi * RADIUS**3 * FJF["density"]
     delta = (3 * m * 9.81 / (4 * effective_young(fjf, steel) * math.sqrt(RADIUS))) ** (2 / 3)
     omega = math.sqrt(8 * effective_shear(fjf, steel) * math.sqrt(RADIUS * delta) / (2 / 7 * m))
-    model, _ = build(1.0, 10.0, (0.0, 0.0, RADIUS - delta), (1e-3, 0.0, 0.0))
+    model, _ = build(e, 10.0, (0.0, 0.0, RADIUS - delta), (1e-3, 0.0, 0.0))
     sim = Simulation(model, time_step(model, fraction))
     period = 2 * math.pi / omega
     slip = []
-    for _ in range(int(round(20 * period / sim.dt))):
+    for _ in range(int(round(args.periods * period / sim.dt))):
         sim.step(1)
         slip.append(float(sim.body("velocity")[0][0]) - float(sim.body("angular_velocity")[0][1]) * RADIUS)
     slip = np.array(slip)
-    k = int(period / sim.dt)
-    crossings = np.nonzero(np.diff(np.sign(slip)))[0]
-    measured = 2 * (crossings[-1] - crossings[0]) * sim.dt / (len(crossings) - 1)
-    return {"fraction": fraction, "omega_dt": round(omega * sim.dt, 4),
-            "amplitude_ratio": float(np.abs(slip[-k:]).max() / np.abs(slip[:k]).max()),
-            "period_ratio": measured / period}
+    peaks = [i for i in range(1, len(slip) - 1) if slip[i - 1] < slip[i] >= slip[i + 1] and slip[i] > 0]
+    times, heights = [], []
+    for i in peaks:  # the parabola through each peak and its neighbours
+        y0, y1, y2 = slip[i - 1], slip[i], slip[i + 1]
+        shift = (y0 - y2) / (2 * (y0 - 2 * y1 + y2))
+        times.append((i + 1 + shift) * sim.dt)
+        heights.append(y1 - 0.25 * (y0 - y2) * shift)
+    rate = -np.polyfit(times, np.log(heights), 1)[0]
+    damped = 2 * math.pi / np.mean(np.diff(times))
+    zeta_t = math.sqrt(5 / 6) * damping_ratio(e) * math.sqrt(3.5)  # c_t on m* = m, acting on m_t = 2/7 m
+    out = {"fraction": fraction, "omega_dt": round(omega * sim.dt, 4), "period_ratio": 2 * math.pi / damped / period,
+           "amplitude_ratio_last_first_peak": heights[-1] / heights[0], "damping_ratio": rate / math.hypot(rate, damped)}
+    if zeta_t > 0:
+        out["damping_ratio_over_closed_form"] = out["damping_ratio"] / zeta_t
+    return out
 
 
 def main(argv=None) -> int:
@@ -89,6 +101,7 @@ def main(argv=None) -> int:
     p.add_argument("--friction", type=float, default=10.0)
     p.add_argument("--angle", type=float, default=60.0, help="impact direction from the floor's normal [deg]")
     p.add_argument("--speed", type=float, default=1.0, help="impact speed [m/s]")
+    p.add_argument("--periods", type=int, default=6, help="rock: periods watched")
     args = p.parse_args(argv)
     run = impact if args.case == "impact" else rock
     for f in args.fractions:

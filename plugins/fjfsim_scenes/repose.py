@@ -102,21 +102,6 @@ FILLS = {"pour": "generated in the top of the cylinder, they fall in (a dynamic 
 """The fills of the cylinder (``scene.fill``)."""
 
 GRAVITY = 9.81  # [m/s^2], the scene's gravity (the run's default)
-ROLLING_FREE_STEP = 0.11
-"""Rayleigh fraction up to which heaps without fruit-fruit rolling friction are known to read as LIGGGHTS' and the 0.05
-reference do (at 0.22 they read ~1.9 deg below 0.11 and 1.6 deg below 0.05: tools/liggghts/README.md, "Where the angle
-gap comes from")."""
-
-
-def rolling_free_step_warning(rolling_friction: float, rayleigh_fraction: float) -> str | None:
-    """The warning a heap without rolling friction gets at a step above :data:`ROLLING_FREE_STEP` (None: none)."""
-    if rolling_friction > 0.0 or rayleigh_fraction <= ROLLING_FREE_STEP + 1e-12:
-        return None
-    return (f"no fruit-fruit rolling friction at timestep.rayleigh_fraction = {rayleigh_fraction:g}: such heaps read "
-            f"~1.9 deg lower than at {ROLLING_FREE_STEP:g} and ~1.6 deg below the 0.05 reference "
-            f"(tools/liggghts/README.md); run them at timestep.rayleigh_fraction={ROLLING_FREE_STEP:g}")
-
-
 class ReposeScene(Scene):
     name = "repose"
     observables = {"angle_of_repose_deg": "deg", "heap_height_m": "m"}
@@ -422,10 +407,6 @@ class ReposeScene(Scene):
         if not settled:
             measurement["warnings"] = [*measurement["warnings"], f"the heap had not settled when measured (kinetic "
                                        f"energy per fruit above {ke_limit:g} J after scene.max_final_settle_s)"]
-        pair = ctx.materials.pair(self.particle_material, self.particle_material)
-        step_warning = rolling_free_step_warning(pair.rolling_friction, ctx.rayleigh_fraction)
-        if step_warning:
-            measurement["warnings"] = [*measurement["warnings"], step_warning]
         if rec is not None:
             log_measurement(rec, measure)
         return SceneResult(measurement, sim, state_metadata=heap.state_metadata())
