@@ -12,6 +12,12 @@ form zeta_t = sqrt(5/6) zeta(e) sqrt(7/2) (the law's c_t on m* = m acting on m_t
     python tools/tangential_step.py impact --restitution 1 --friction 10 --angle 60
     python tools/tangential_step.py impact --restitution 0.3 --friction 0.4 --angle 30
     python tools/tangential_step.py rock --restitution 0.9
+    python tools/tangential_step.py pairs --restitution 0.3 --friction 0.4 --angle 30 --seeds 30
+
+``pairs``: a sphere hits a free one at 1 m/s, ``--angle`` deg from the line of centres' mean, offset at random
+(``--seeds`` of them); prints per fraction the mean kinetic energy after / before and the mean of the incoming
+sphere's velocity along the impact's tangential direction, each minus its value at the first fraction with the
+standard error of that paired difference.
 """
 
 from __future__ import annotations
@@ -93,16 +99,55 @@ def rock(fraction: float, args) -> dict:
     return out
 
 
+def pairs(fractions, args) -> list:
+    from fjfsim import shapes
+    from fjfsim.materials import materials_from_config
+    from fjfsim.model import ModelBuilder
+    from fjfsim.simulation import Simulation, time_step
+
+    pair = {"restitution": args.restitution, "static_friction": args.friction, "rolling_friction": 0.0}
+    mats = materials_from_config({"fjf": FJF, "steel": STEEL, "fjf_fjf": dict(pair), "fjf_steel": dict(pair)})
+    sphere = shapes.sphere(RADIUS)
+    a = math.radians(args.angle)
+    results = {f: [] for f in fractions}
+    for seed in range(args.seeds):
+        offset = np.random.default_rng(seed).normal(0.0, 0.006, 2)
+        for f in fractions:
+            b = ModelBuilder(mats)
+            b.add_clump(sphere, "fjf", (0.0, 0.0, 0.0))
+            b.add_clump(sphere, "fjf", (offset[0], offset[1], 2 * RADIUS + 0.012),
+                        velocity=(args.speed * math.sin(a), 0.0, -args.speed * math.cos(a)))
+            model = b.finalize("cpu")
+            sim = Simulation(model, time_step(model, f), gravity=(0, 0, 0))
+            e0 = sim.kinetic_energy()
+            sim.step(int(round(0.03 / sim.dt)))
+            results[f].append((sim.kinetic_energy() / e0, float(sim.body("velocity")[1][0])))
+    ref = np.array(results[fractions[0]])
+    out = []
+    for f in fractions:
+        d = np.array(results[f]) - ref
+        se = d.std(axis=0, ddof=1) / math.sqrt(len(d)) if len(d) > 1 else np.zeros(2)
+        out.append({"fraction": f, "energy_ratio": float(np.mean(np.array(results[f])[:, 0])),
+                    "energy_ratio_minus_first": [float(d[:, 0].mean()), float(se[0])],
+                    "tangential_velocity_minus_first": [float(d[:, 1].mean()), float(se[1])]})
+    return out
+
+
 def main(argv=None) -> int:
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    p.add_argument("case", choices=("impact", "rock"))
+    p.add_argument("case", choices=("impact", "rock", "pairs"))
     p.add_argument("--fractions", type=float, nargs="+", default=list(FRACTIONS))
     p.add_argument("--restitution", type=float, default=1.0)
     p.add_argument("--friction", type=float, default=10.0)
     p.add_argument("--angle", type=float, default=60.0, help="impact direction from the floor's normal [deg]")
     p.add_argument("--speed", type=float, default=1.0, help="impact speed [m/s]")
     p.add_argument("--periods", type=int, default=6, help="rock: periods watched")
+    p.add_argument("--seeds", type=int, default=30, help="pairs: random offsets")
     args = p.parse_args(argv)
+    if args.case == "pairs":
+        for row in pairs(args.fractions, args):
+            print(json.dumps(row), flush=True)
+        return 0
     run = impact if args.case == "impact" else rock
     for f in args.fractions:
         print(json.dumps(run(f, args)), flush=True)
