@@ -5,8 +5,8 @@ An explicit dashpot of rate c/m is stable for dt c/m < 2; a clump in a settled b
 sphere contacts whose tangential dashpots add up on its light rotational modes, and at 0.22 x Rayleigh their sum
 passed the limit while the dashpots were explicit: the bed jittered (spins to 11 rad/s, KE 7e-7 J per fruit in a
 2000-clump column) while each contact alone was stable. Since stop 36 each contact's dashpot takes its own change
-over the kick implicitly, which holds such beds at rest without the limit too (the test below); the limit stays,
-for what the contacts' sum may still do. The force kernel sums D = sum_k c_t,k (1/m + |r_k|^2 / I_min) over each body's contacts
+over the kick implicitly, which holds the 600-clump bed below at rest without the limit too; the deep 2000-clump
+column still jitters without it (the sum over a body's contacts is explicit), so the limit stays. The force kernel sums D = sum_k c_t,k (1/m + |r_k|^2 / I_min) over each body's contacts
 and scales a contact's dashpot by min(1, limit / (dt (D_i + D_j))) at the next step.
 """
 
