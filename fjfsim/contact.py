@@ -296,7 +296,7 @@ def mindlin_tangential(history: wp.vec3, increment: wp.vec3, slip: wp.vec3, forc
 
     stable for any c_t up to leapfrog's omega_t dt < 2 (the explicit dashpot at v_t,n: 0.72 at damping ratio 0.61)
     and exact at rest (S = F_last, v_t,n = 0: P = 0, F_t = -k_t delta_t). If |F_t| > mu F_n the force is scaled to
-    the Coulomb limit and the spring reset to hold it, delta_t = -(F_t + c_t v_mid) (sliding). docs/physics.md,
+    the Coulomb limit and the spring reset to hold it, delta_t = -(F_t + c_t v_mid) / k_t (sliding). docs/physics.md,
     "The tangential spring's half step".
     """
     h = history + increment
