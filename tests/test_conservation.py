@@ -13,6 +13,7 @@ from fjfsim.contact import damping_ratio, hertz_energy_reference
 from fjfsim.materials import ContactPair, effective_shear, effective_young, paper_calibrated_materials
 from fjfsim.model import ModelBuilder, Wall
 from fjfsim.simulation import Simulation, time_step
+from test_clump_physics import floor  # the steel plate whose top face is z = 0
 
 
 def elastic_frictionless_materials():
@@ -99,11 +100,6 @@ def undamped_sticking_materials(restitution: float = 1.0):
     return mats
 
 
-def floor_wall(half: float = 0.2) -> Wall:
-    return Wall("floor", np.array([[-half, -half, 0.0], [half, -half, 0.0], [half, half, 0.0], [-half, half, 0.0]]),
-                np.array([[0, 1, 2], [0, 2, 3]]), "steel")
-
-
 def rocking_sphere(rayleigh_fraction: float, restitution: float, periods: int):
     """A sphere (radius r, mass m) resting on steel at its Hertz overlap delta = (3 m g / (4 E* sqrt(r)))^(2/3),
     pushed sideways at 1 mm/s, rocks on the Mindlin spring k_t = 8 G* sqrt(r delta) with the mass m_t = 2/7 m
@@ -117,7 +113,7 @@ def rocking_sphere(rayleigh_fraction: float, restitution: float, periods: int):
     delta = (3 * m * 9.81 / (4 * effective_young(fjf, steel) * math.sqrt(r))) ** (2 / 3)
     omega = math.sqrt(8 * effective_shear(fjf, steel) * math.sqrt(r * delta) / (2 / 7 * m))
     b = ModelBuilder(mats)
-    b.add_wall(floor_wall())
+    b.add_wall(floor())
     b.add_clump(sphere, "fjf", (0.0, 0.0, r - delta), velocity=(1e-3, 0.0, 0.0))
     model = b.finalize("cpu")
     sim = Simulation(model, time_step(model, rayleigh_fraction))
@@ -181,7 +177,7 @@ def sticking_impact_energy(rayleigh_fraction: float, incidence_deg: float = 30.0
     r = 0.011
     sphere = shapes.sphere(r)
     b = ModelBuilder(undamped_sticking_materials())
-    b.add_wall(floor_wall())
+    b.add_wall(floor())
     a = math.radians(incidence_deg)
     b.add_clump(sphere, "fjf", (0.0, 0.0, r + 5e-4), velocity=(math.sin(a), 0.0, -math.cos(a)))
     model = b.finalize("cpu")
@@ -210,7 +206,7 @@ def test_a_damped_sticking_oblique_impact_at_0_3_rayleigh_loses_the_energy_it_lo
     def energy(fraction):
         r = 0.011
         b = ModelBuilder(undamped_sticking_materials(0.3))
-        b.add_wall(floor_wall())
+        b.add_wall(floor())
         b.add_clump(shapes.sphere(r), "fjf", (0.0, 0.0, r + 5e-4), velocity=(0.5, 0.0, -math.sqrt(0.75)))
         model = b.finalize("cpu")
         sim = Simulation(model, time_step(model, fraction), gravity=(0, 0, 0))
