@@ -78,7 +78,7 @@ calibration:
   seed_sd: null
   run_anyway: false
   use: null
-  store: /work/scratch/calfull/store.sqlite
+  store: /work/scratch/s38/cal/store.sqlite
   retry_failed: false
   n_jobs: 2
   executor: local
@@ -105,7 +105,7 @@ task:
 seed: 0
 device: cpu
 timestep:
-  rayleigh_fraction: null
+  rayleigh_fraction: 0.25
   allow_unstable: false
 solver:
   skin_fraction: 0.25
