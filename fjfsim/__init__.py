@@ -7,7 +7,7 @@ Layers: :mod:`fjfsim.materials` and :mod:`fjfsim.shapes` (what things are),
 and its safety checks), :mod:`fjfsim.scenes` (plugins that build, drive and measure a test).
 """
 
-__version__ = "0.3.1"
+__version__ = "0.3.2"
 """The one statement of the version (pyproject reads it). A result-store key holds it, so a store never
 serves results of an engine whose physics changed: bump it with every such change."""
 

@@ -1,12 +1,14 @@
 """Contacts: neighbour lists with per-contact history, the spheres' wall contacts, and their upkeep.
 
 :class:`Contacts` is owned outside the solver (as Newton's ``Contacts``): the half Verlet list of
-sphere pairs (j > i, other body) with each pair's history (:attr:`fjfsim.contact.ContactLaw.history_type`),
+sphere pairs (each pair of bodies in the rows of one of them, other body) with each pair's history (:attr:`fjfsim.contact.ContactLaw.history_type`),
 the wall-triangle candidates of each sphere, and each sphere's wall-contact slots with their history.
 A snapshot of a run holds a :class:`State` and a copy of the contacts, so a restore is exact.
 
 :meth:`Contacts.collide` keeps the lists valid: it rebuilds them when some sphere has moved, or some
-wall has swept, half the skin since the last build (or bodies were added or removed). A rebuild first
+wall has swept, half the skin since the last build (or bodies were added or removed); a body that moves fast
+at a build (a pour's falling fruit) gets a wider share of the skin for itself, so its lists last ~STEPS_AHEAD steps
+(:func:`fjfsim.kernels_neighbors.body_skins`). A rebuild first
 sorts the body slots along a Z-order curve of their cells (spheres that touch sit close in memory;
 removed bodies go behind the active ones, so kernels skip them), then builds the lists with Warp's hash
 grid, carrying each pair's history over from the previous list. Lists grow when a sphere has more
@@ -22,8 +24,8 @@ import numpy as np
 import warp as wp
 
 from . import kernels_neighbors as N
-from .kernels_forces import CONTACT_MARGIN_FACTOR
-from .kernels_integration import MOVED_HIGH, MOVED_LOW, MOVED_MAX_SQ, MOVED_SPEED, N_MOVED
+from .kernels_integration import (CONTACT_MARGIN_FACTOR, MOVED_HIGH, MOVED_LOW, MOVED_PAIR_SLACK, MOVED_SPEED,
+                                  MOVED_WALL_SLACK, MOVED_WALL_SWEEP, N_MOVED)
 from .checks import check_count, check_range
 from .model import Control, Model, State
 
@@ -45,6 +47,13 @@ the next free slots, removed ones stay inactive in theirs: both are right unsort
 LIST_GROWTH = 1.25
 """A full list grows to this factor times the entries needed (plus two)."""
 
+STEPS_AHEAD = 12.0
+"""A body moving fast at a build gets a share of the skin it covers in this many steps at its speed then (at least
+half the skin, at most FAST_SKIN_LIMIT): its lists outlast a common skin's, at a few more entries where bodies are sparse."""
+
+FAST_SKIN_LIMIT = 1.0
+"""The largest share of the skin one body gets, as a fraction of the largest sphere radius."""
+
 ENTRIES_PER_SPHERE = 8
 """Entries per sphere slot a compressed pair list starts with (it grows to LIST_GROWTH x the entries a build needs)."""
 
@@ -57,7 +66,7 @@ class Contacts:
     shape (sphere_capacity, capacity)), ``wall_candidate_count`` and ``wall_gap`` (the sphere's gap to its candidates at
     the build [m]: the force kernel skips them while it stays beyond reach). ``position_at_build`` [m] and ``moved``:
     the spheres' displacement statistics since the build and the walls' sweep
-    (:data:`fjfsim.kernels_integration.MOVED_MAX_SQ` ..., written by the integrator).
+    (:data:`fjfsim.kernels_integration.MOVED_LOW` ..., written by the integrator).
     """
 
     def __init__(self, model: Model, skin: float | None = None, neighbor_capacity: int = 16,
@@ -86,6 +95,7 @@ class Contacts:
         self._moved_at_build = np.zeros(N_MOVED, dtype=np.float32)  # no displacement: an empty range per axis
         self._moved_at_build[MOVED_LOW:MOVED_LOW + 3] = np.inf
         self._moved_at_build[MOVED_HIGH:MOVED_HIGH + 3] = -np.inf
+        self._moved_at_build[[MOVED_PAIR_SLACK, MOVED_WALL_SLACK]] = -np.inf
         self.moved = wp.array(self._moved_at_build, dtype=float, device=d)
         self._moved_view = None  # on the CPU, a numpy view of ``moved`` (read at every step without a copy)
         self._identity = wp.array(np.arange(ns, dtype=np.int32), dtype=int, device=d)
@@ -94,6 +104,8 @@ class Contacts:
         self._margin_factor = float(CONTACT_MARGIN_FACTOR)
         self._required = wp.zeros(1, dtype=int, device=d)
         self.position_at_build = wp.zeros(ns, dtype=wp.vec3, device=d)
+        self.body_skin = wp.zeros(model.body_array_length, dtype=float, device=d)  # [m] (N.body_skins, at each build)
+        self.dt = 0.0  # [s] the step of the last collide (the body skins' speed scale)
         self.PairList, self.WallSlots = N.contact_records(self.history_type)
         self.entry_capacity = ns * ENTRIES_PER_SPHERE  # entries of each compressed pair list (grows when needed)
         self._lists = [self._pair_list(self.entry_capacity), self._pair_list(self.entry_capacity)]
@@ -142,13 +154,15 @@ class Contacts:
         entries; entries per sphere slot): the entries of contacts under way, stored as -1 - j
         (:func:`fjfsim.kernels_neighbors.neighbor_slot`), decoded."""
         index, start, count = (a.numpy() for a in (self.pair_index, self.pair_list.start, self.pair_count))
+        # decoded before the padding: a contact under way with sphere slot 0 is stored as -1, the padding's value
+        index = np.where(index < 0, -1 - index.astype(np.int64), index)
         rows = np.full((len(count), max(int(count.max(initial=0)), 1)), -1, dtype=np.int64)
         for i in np.flatnonzero(count):
             rows[i, :count[i]] = index[start[i]:start[i] + count[i]]
-        return np.where(rows < -1, -1 - rows, rows), count
+        return rows, count
 
-    SNAPSHOT_FIELDS = ("wall_candidate", "wall_candidate_count", "wall_gap", "position_at_build", "moved")
-    SNAPSHOT_SCALARS = ("neighbor_capacity", "entry_capacity", "wall_candidate_capacity", "_skin_scale", "steps_since_build",
+    SNAPSHOT_FIELDS = ("wall_candidate", "wall_candidate_count", "wall_gap", "position_at_build", "body_skin", "moved")
+    SNAPSHOT_SCALARS = ("neighbor_capacity", "entry_capacity", "wall_candidate_capacity", "_skin_scale", "steps_since_build", "dt",
                         "n_builds", "wall_sweep", "_built_version", "needs_build", "builds_since_sort")
 
     @staticmethod
@@ -177,9 +191,28 @@ class Contacts:
         self.layout_version += 1
         self.wall_slots = N.new_record(self.WallSlots, 0, 0, self.device, {
             k: wp.clone(saved[f"wall_slot_{k}"]) for k in N.record_fields(self.WallSlots)})
+        common = len(saved["body_skin"]) == 0  # written before the bodies had skins of their own
         for name in self.SNAPSHOT_FIELDS:
-            setattr(self, name, wp.clone(saved[name]))
+            if not (common and name in ("body_skin", "moved")):
+                setattr(self, name, wp.clone(saved[name]))
+        if common:
+            self._adopt_common_skin(saved["moved"].numpy())
         self._moved_view = None
+
+    def _adopt_common_skin(self, moved_v3: np.ndarray) -> None:
+        """Upkeep written by fjfsim 0.3.1 (checkpoint formats 1-3: one common skin, ``moved`` as
+        [max |d|^2, low x3, high x3, speed, wall sweep]) in today's terms: every body's share is half the skin, and
+        its slacks are bounded by the largest displacement and speed (the next build is never later than it was)."""
+        if moved_v3.shape != (9,):
+            raise ValueError(f"a checkpoint's upkeep has {moved_v3.shape} displacement statistics, not format 3's 9")
+        self.body_skin = wp.full(self.model.body_array_length, 0.5 * self.skin, dtype=float, device=self.device)
+        moved = np.array(self._moved_at_build)
+        moved[MOVED_LOW:MOVED_LOW + 3], moved[MOVED_HIGH:MOVED_HIGH + 3] = moved_v3[1:4], moved_v3[4:7]
+        moved[MOVED_SPEED], moved[MOVED_WALL_SWEEP] = moved_v3[7], moved_v3[8]
+        used = math.sqrt(max(float(moved_v3[0]), 0.0)) + self._margin_factor * self.dt * float(moved_v3[7])
+        moved[MOVED_PAIR_SLACK] = used - 0.5 * self.skin
+        moved[MOVED_WALL_SLACK] = used - WALL_SKIN_FACTOR * self.skin
+        self.moved = wp.array(moved, dtype=float, device=self.device)
 
     # -- skin ----------------------------------------------------------------
     @property
@@ -216,23 +249,26 @@ class Contacts:
     def may_miss_contact(self, dt: float, wall_sweep: float) -> bool:
         """Whether the next step may need a contact the lists lack, from the displacements since the build.
 
-        A pair left out was farther than r_i + r_j + skin apart; it has closed in by at most |d_i - d_j| <=
-        sqrt(sum over the axes of (max - min of the displacement component)^2) (spheres falling together do not
-        close in), and the step ahead evaluates pairs within a margin of 1.1 dt v_max. A sphere and a wall: at most
-        max |d_i| plus the wall's sweep, against the wider skin of the wall candidates (:data:`WALL_SKIN_FACTOR`).
-        Rebuild when either may exceed its skin."""
-        moved = self._moved_now().tolist()  # (eight numbers: plain floats are the cheapest to test on the host)
-        spread_sq = sum(max(moved[MOVED_HIGH + a] - moved[MOVED_LOW + a], 0.0) ** 2 for a in range(3))
-        ahead = self._margin_factor * dt * moved[MOVED_SPEED]
-        skin = self.skin
-        if math.sqrt(spread_sq) + ahead > skin:
+        A pair of bodies b, c left out was farther than r_i + r_j + s_b + s_c apart (``body_skin``; s_b + s_c >= the
+        skin). It is safe while either bound holds: every sphere's displacement |d_i| plus the step ahead's reach
+        1.1 dt (|v| + |omega| reach) of its body is within its body's s_b (:data:`MOVED_PAIR_SLACK` <= 0), or the pair
+        has closed in by at most |d_i - d_j| <= sqrt(sum over the axes of (max - min of the displacement
+        component)^2) (spheres falling together do not close in), plus 1.1 dt v_max, within the skin. A sphere and
+        a wall: |d_i| plus that reach plus the wall's sweep, against the wider reach of its wall candidates,
+        :data:`WALL_SKIN_FACTOR` x 2 s_b (:data:`MOVED_WALL_SLACK`). Rebuild when either may exceed its skin."""
+        moved = self._moved_now().tolist()  # (a few numbers: plain floats are the cheapest to test on the host)
+        if self._has_walls and moved[MOVED_WALL_SLACK] + wall_sweep > 0.0:
             return True
-        return self._has_walls and math.sqrt(moved[MOVED_MAX_SQ]) + wall_sweep + ahead > WALL_SKIN_FACTOR * skin
+        if moved[MOVED_PAIR_SLACK] <= 0.0:
+            return False
+        spread_sq = sum(max(moved[MOVED_HIGH + a] - moved[MOVED_LOW + a], 0.0) ** 2 for a in range(3))
+        return math.sqrt(spread_sq) + self._margin_factor * dt * moved[MOVED_SPEED] > self.skin
 
     def collide(self, model: Model, state: State, control: Control, dt: float) -> bool:
         """Rebuild the lists if they may miss a contact in the next step; returns whether it rebuilt."""
         sweep = control.wall_sweep(dt)
         self.wall_sweep += sweep
+        self.dt = float(dt)
         rebuild = (self.needs_build or model.version != self._built_version
                    or self.may_miss_contact(dt, self.wall_sweep))
         if rebuild:
@@ -256,9 +292,12 @@ class Contacts:
         n = model.n_sphere_slots
         skin = self.skin
         if n > 0:
-            self._build_pairs(model, state, skin)
+            wp.launch(N.body_skins, dim=model.n_slots, device=self.device, inputs=[
+                self.dt, 0.5 * skin, FAST_SKIN_LIMIT * model.max_radius, STEPS_AHEAD, model.kernel_arrays(),
+                state.kernel_arrays(), self.body_skin])
+            self._build_pairs(model, state)
             if model.walls:
-                self._build_wall_candidates(model, state, n, WALL_SKIN_FACTOR * skin)
+                self._build_wall_candidates(model, state, n)
         self.moved.assign(self._moved_at_build)
         self.wall_sweep = 0.0
         self.needs_build = False
@@ -272,7 +311,7 @@ class Contacts:
             self._grid_dim = dim
         return self._grid
 
-    def _build_pairs(self, model: Model, state: State, skin: float) -> None:
+    def _build_pairs(self, model: Model, state: State) -> None:
         """The half list at ``state``: each sphere's neighbours found body by body (:func:`N.find_pairs`, its rows
         grown until the fullest fits), their running sum as the rows' starts, then packed into the other list with
         each pair's history carried over (:func:`N.pair_list_kernel`), which becomes the list in use."""
@@ -281,13 +320,13 @@ class Contacts:
         built = self._lists[1 - self._current]
         nb, ns = m.n_slots, m.n_sphere_slots
         grid = self._grid_for(nb)
-        grid.build(state.body_position[:nb], 2.0 * m.max_reach + skin)  # the body centres (N.find_pairs)
+        grid.build(state.body_position[:nb], 2.0 * m.max_reach + self.skin)  # the body centres (N.find_pairs)
         while True:
             if self._rows is None or self._rows.shape[1] != self.neighbor_capacity:
                 self._rows = wp.zeros((m.sphere_array_length, self.neighbor_capacity), dtype=int, device=d)
             self._required.zero_()
             wp.launch(N.find_pairs, dim=nb, device=d, inputs=[
-                grid.id, m.max_reach, skin, m.kernel_arrays(), state.kernel_arrays(), self._rows, built.count,
+                grid.id, m.max_reach, m.kernel_arrays(), state.kernel_arrays(), self.body_skin, self._rows, built.count,
                 self.position_at_build, self._required])
             need = int(self._required.numpy()[0])
             if need == 0:
@@ -307,12 +346,12 @@ class Contacts:
             m.kernel_arrays(), self._rows, self.previous_of, previous, built])
         self._current = 1 - self._current
 
-    def _build_wall_candidates(self, model: Model, state: State, n: int, skin: float) -> None:
+    def _build_wall_candidates(self, model: Model, state: State, n: int) -> None:
         m = model
         while True:
             self._required.zero_()
             wp.launch(N.build_wall_candidates, dim=n, device=self.device, inputs=[
-                skin, len(m.walls), m.body_active, m.sphere_body, m.sphere_radius, m.wall_mesh, m.wall_first_triangle,
+                2.0 * WALL_SKIN_FACTOR, self.body_skin, len(m.walls), m.body_active, m.sphere_body, m.sphere_radius, m.wall_mesh, m.wall_first_triangle,
                 m.triangle_v0, m.triangle_v1, m.triangle_v2,
                 state.sphere_position, state.wall_position, state.wall_orientation,
                 self.wall_candidate, self.wall_candidate_count, self.wall_gap, self.wall_candidate_capacity,

@@ -7,9 +7,9 @@ and a state's arrays come as one struct each (:class:`fjfsim.model.ModelArrays`,
 the per-body loads as :class:`fjfsim.kernels_integration.BodyLoads`, unpacked at the kernel's top into names whose
 ``_in`` / ``_out`` says which state they belong to.
 
-A pair of bodies is handled by the thread of the one with the lower slot: the half lists keep j > i and
-a body's spheres are contiguous, so every sphere pair of two bodies sits in that body's rows. That
-thread sees all the parallel contacts of the pair and gives each its share of the effective mass
+A pair of bodies is handled by the thread of the one that owns it (the larger share of the skin, on a tie the
+lower slot: :func:`fjfsim.kernels_neighbors.owns_pair`): every sphere pair of two bodies sits in that body's
+rows. That thread sees all the parallel contacts of the pair and gives each its share of the effective mass
 (:mod:`fjfsim.contact`). Forces on the other body are added atomically: on the CPU in a fixed order
 (one thread after the other); on a GPU the float additions of several threads to one body happen in
 an order that varies from run to run, so results agree to rounding, not bit for bit. The solver's
@@ -35,9 +35,11 @@ from .kernels_integration import (  # noqa: E402
     DIAG_OVERLAP,
     MOVED_HIGH,
     MOVED_LOW,
-    MOVED_MAX_SQ,
+    MOVED_PAIR_SLACK,
     MOVED_SPEED,
+    MOVED_WALL_SLACK,
     MOVED_WALL_SWEEP,
+    CONTACT_MARGIN_FACTOR,
     BodyLoads,
     StepParameters,
 )
@@ -53,9 +55,6 @@ OVERLAP_REPORTED = wp.constant(0.05)
 WALL_GAP_TOLERANCE = wp.constant(1.0e-6)
 """[m] a sphere's wall candidates are skipped only when its bound on the gap exceeds the reach by this much (the gap
 at the build and the step's distance are float32 closest points in the wall's frame at two different poses)."""
-
-CONTACT_MARGIN_FACTOR = wp.constant(1.1)
-"""Pairs closer than this x dt x (largest point speed) are evaluated (a contact may start inside the step)."""
 
 
 @wp.func
@@ -317,8 +316,9 @@ def force_kernel(law: ContactLaw, parallel: bool, deterministic: bool = False):
         wall_slot_count = wall_slots.count
         if b == 0:  # integrate_bodies of this step accumulates into these
             max_point_speed_out[0] = 0.0
-            moved[MOVED_MAX_SQ] = 0.0
             moved[MOVED_SPEED] = 0.0
+            moved[MOVED_PAIR_SLACK] = -1.0e30
+            moved[MOVED_WALL_SLACK] = -1.0e30
             for a in range(3):
                 moved[MOVED_LOW + a] = 1.0e30
                 moved[MOVED_HIGH + a] = -1.0e30

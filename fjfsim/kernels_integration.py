@@ -23,12 +23,17 @@ N_DIAGNOSTICS = 5
 
 # the spheres' displacements since the last list build, at the current positions (float array: reset by the force
 # kernel, accumulated by integrate_bodies; at a build zero, and an empty range of each component)
-MOVED_MAX_SQ = wp.constant(0)  # largest |x_s - x_s,build|^2 of a sphere [m^2]
-MOVED_LOW = wp.constant(1)  # slots 1-3: smallest x, y, z component of a sphere's displacement [m]
-MOVED_HIGH = wp.constant(4)  # slots 4-6: largest x, y, z component [m]
-MOVED_SPEED = wp.constant(7)  # largest body point speed [m/s]
-MOVED_WALL_SWEEP = wp.constant(8)  # the most any wall point has moved since the build, sum of wall_speed dt [m]
-N_MOVED = 9
+MOVED_LOW = wp.constant(0)  # slots 0-2: smallest x, y, z component of a sphere's displacement [m]
+MOVED_HIGH = wp.constant(3)  # slots 3-5: largest x, y, z component [m]
+MOVED_SPEED = wp.constant(6)  # largest body point speed [m/s]
+MOVED_WALL_SWEEP = wp.constant(7)  # the most any wall point has moved since the build, sum of wall_speed dt [m]
+MOVED_PAIR_SLACK = wp.constant(8)  # largest |x_s - x_s,build| + ahead_b - s_b of a sphere [m] (> 0: its skin is used up)
+MOVED_WALL_SLACK = wp.constant(9)  # largest |x_s - x_s,build| + ahead_b - wall_skin_factor s_b [m] (the walls' sweep not in)
+N_MOVED = 10
+
+CONTACT_MARGIN_FACTOR = wp.constant(1.1)
+"""Pairs closer than this x dt x (largest point speed) are evaluated (a contact may start inside the step); the same
+factor bounds how far a body point may move in the step ahead (the lists' rebuild test)."""
 
 
 @wp.struct
@@ -39,6 +44,7 @@ class StepParameters:
     wall_speed: float  # largest speed of a wall point [m/s]
     n_walls: int  # walls moved by the integration launch (its first n_walls threads)
     damping_rate_limit: float  # largest dt (D_i + D_j) of a contact's tangential dashpots [-] (kernels_forces)
+    wall_skin_factor: float  # a sphere's wall triangles are gathered within r + wall_skin_factor x its body's skin [-]
 
 
 @wp.struct
@@ -82,6 +88,7 @@ def integrate_bodies(
     wall_angular_velocity: wp.array(dtype=wp.vec3),
     # Contacts
     position_at_build: wp.array(dtype=wp.vec3),
+    body_skin: wp.array(dtype=float),
     moved: wp.array(dtype=float),
     # Scratch (read, then cleared)
     loads: BodyLoads,
@@ -97,7 +104,9 @@ def integrate_bodies(
     q_new = exp(omega_half dt) q (spheres, with isotropic inertia, take omega = L / I). The rolling
     resistance T acts along -omega_hat and may stop, but never reverse, the spin along omega_hat.
     Then the spheres' world centres x_s = x + R(q) offset_s, and the statistics of their
-    displacement at these centres since the last neighbour-list build (:data:`MOVED_MAX_SQ` ...), and the walls'
+    displacement at these centres since the last neighbour-list build (:data:`MOVED_LOW` ...), how much of its
+    body's own skin a sphere has used (:data:`MOVED_PAIR_SLACK`, :data:`MOVED_WALL_SLACK`: the displacement plus the
+    step ahead's reach CONTACT_MARGIN_FACTOR dt (|v| + |omega| reach), less the skin), and the walls'
     sweep since it (:data:`MOVED_WALL_SWEEP`). The first ``params.n_walls``
     threads also move the walls (prescribed: x_w += v_w dt; q_w <- exp(omega_w dt) q_w), so a step is two launches.
     """
@@ -203,7 +212,6 @@ def integrate_bodies(
         far = wp.max(far, wp.dot(d, d))
         low = wp.min(low, d)
         high = wp.max(high, d)
-    wp.atomic_max(moved, MOVED_MAX_SQ, far)
     for a in range(3):
         wp.atomic_min(moved, MOVED_LOW + a, low[a])
         wp.atomic_max(moved, MOVED_HIGH + a, high[a])
@@ -211,6 +219,10 @@ def integrate_bodies(
     surface = wp.length(omega) * body_reach[b]
     wp.atomic_max(max_point_speed_out, 0, speed + surface)
     wp.atomic_max(moved, MOVED_SPEED, speed + surface)
+    used = wp.sqrt(far) + CONTACT_MARGIN_FACTOR * dt * (speed + surface)  # how far the body's spheres may have gone
+    skin_b = body_skin[b]  # by the end of the step ahead, against its own skin at the build
+    wp.atomic_max(moved, MOVED_PAIR_SLACK, used - skin_b)
+    wp.atomic_max(moved, MOVED_WALL_SLACK, used - params.wall_skin_factor * skin_b)
     finite = wp.isfinite(x) and wp.isfinite(v) and wp.isfinite(omega)
     if not finite:
         wp.atomic_max(diagnostics, DIAG_NONFINITE, 1.0)

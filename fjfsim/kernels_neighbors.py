@@ -9,6 +9,7 @@ import warp as wp
 wp.set_module_options({"enable_backward": False})
 
 from .contact import HISTORY_IMPACT_SPEED, HISTORY_TANGENTIAL_FORCE, ContactLaw  # noqa: E402
+from .kernels_integration import CONTACT_MARGIN_FACTOR  # noqa: E402
 from .model import ModelArrays, StateArrays  # noqa: E402
 
 
@@ -20,7 +21,7 @@ def contact_records(hist_t):
     two ``@wp.struct``s (cached per type). Per sphere slot:
 
     * ``PairList`` -- the half list, compressed (rows one after the other, as LAMMPS' pages): ``index`` (neighbour
-      sphere slot j > i, or -1 - j for a contact under way, :func:`neighbor_slot`; shape (entries,)), ``history``
+      sphere slot j of another body, of the pairs i's body owns (:func:`owns_pair`), or -1 - j for a contact under way, :func:`neighbor_slot`; shape (entries,)), ``history``
       (same shape), ``start`` (sphere i's first entry, (spheres,)) and ``count`` (its entries, (spheres,)): sphere
       i's row is ``index[start[i] : start[i] + count[i]]``, so the histories a step reads lie in one run, not in
       rows as wide as the fullest;
@@ -108,29 +109,60 @@ def find_in_row(index: wp.array(dtype=int), first: int, count: int, slot: int):
     return -1
 
 
+@wp.func
+def owns_pair(b: int, skin_b: float, c: int, skin_c: float):
+    """Whether body b's rows hold its sphere pairs with body c: the body with the larger skin owns the pair (its
+    search reaches the other), on a tie the lower slot."""
+    return skin_b > skin_c or (skin_b == skin_c and b < c)
+
+
 @wp.kernel
-def find_pairs(
-    grid: wp.uint64,
-    max_reach: float,
-    skin: float,
+def body_skins(
+    dt: float,
+    half_skin: float,
+    largest: float,
+    steps_ahead: float,
     # Model
     model: ModelArrays,
     # State in
     state_in: StateArrays,
+    # Contacts out
+    body_skin: wp.array(dtype=float),
+):
+    """Each body's share s_b of the pair skin at a build [m]: s_b = clamp(steps_ahead x CONTACT_MARGIN_FACTOR dt
+    (|v_b| + |omega_b| reach_b), half_skin, largest), so a body that moves fast (a pour's falling fruit) gets lists
+    that last ~steps_ahead steps, and the rest keep half the common skin (the pair skin s_b + s_c >= the skin)."""
+    b = wp.tid()
+    speed = wp.length(state_in.body_velocity[b]) + wp.length(state_in.body_angular_velocity[b]) * model.body_reach[b]
+    body_skin[b] = wp.clamp(steps_ahead * CONTACT_MARGIN_FACTOR * dt * speed, half_skin, wp.max(largest, half_skin))
+
+
+@wp.kernel
+def find_pairs(
+    grid: wp.uint64,
+    max_reach: float,
+    # Model
+    model: ModelArrays,
+    # State in
+    state_in: StateArrays,
+    # Contacts
+    body_skin: wp.array(dtype=float),
     # Contacts out
     rows: wp.array2d(dtype=int),
     count: wp.array(dtype=int),
     position_at_build: wp.array(dtype=wp.vec3),
     required: wp.array(dtype=int),
 ):
-    """The neighbours of body b's spheres in the half list of sphere pairs (j > i, other body) closer than
-    r_i + r_j + skin, each row sorted by j, into ``rows`` (one row per sphere, as wide as the fullest may be: the
-    build's scratch; :func:`pair_list_kernel` packs them). Found body by body (``grid``: the body centres): a body
-    c > b whose bounding sphere (``body_reach``) comes within ``skin`` of b's may hold such a pair, and only then are
-    its spheres tested (|x_i - x_j| <= r_i + r_j + skin implies |x_b - x_c| <= reach_b + reach_c + skin), so the list
-    is the one a sphere-by-sphere search gives, at a fifth of the candidates for five-sphere clumps. A body's spheres
-    are contiguous and their slots follow the body slots, so c > b is j > i. A row fuller than ``rows`` is wide
-    sets ``required`` to its length (the build grows ``rows`` and runs again)."""
+    """The neighbours of body b's spheres in the half list of sphere pairs (other body) closer than
+    r_i + r_j + s_b + s_c (``body_skin``: each body's share of the skin), each row sorted by j, into ``rows`` (one row
+    per sphere, as wide as the fullest may be: the build's scratch; :func:`pair_list_kernel` packs them). A pair of
+    bodies is owned by the one with the larger skin, on a tie the lower slot (:func:`owns_pair`): all sphere pairs of
+    two bodies sit in the owner's rows. Found body by body (``grid``: the body centres): a body c that b owns, whose
+    bounding sphere (``body_reach``) comes within s_b + s_c of b's, may hold such a pair, and only then are its
+    spheres tested (|x_i - x_j| <= r_i + r_j + s_b + s_c implies |x_b - x_c| <= reach_b + reach_c + s_b + s_c; b's
+    query reaches reach_b + max_reach + 2 s_b, as s_c <= s_b), so the list is the one a sphere-by-sphere search gives,
+    at a fifth of the candidates for five-sphere clumps. A row fuller than ``rows`` is wide sets ``required`` to its
+    length (the build grows ``rows`` and runs again)."""
     b = wp.tid()
     body_active = model.body_active
     body_sphere_start = model.body_sphere_start
@@ -148,18 +180,23 @@ def find_pairs(
     if body_active[b] == 0:
         return
     xb = body_position_in[b]
-    reach_b = body_reach[b] + skin
-    query = wp.hash_grid_query(grid, xb, reach_b + max_reach)  # (max_reach: the largest body_reach)
+    skin_b = body_skin[b]
+    reach_b = body_reach[b] + skin_b
+    query = wp.hash_grid_query(grid, xb, reach_b + max_reach + skin_b)  # (max_reach: the largest body_reach)
     c = int(0)
     while wp.hash_grid_query_next(query, c):
-        if c <= b:
+        if c == b:
             continue
         if body_active[c] == 0:
             continue
+        skin_c = body_skin[c]
+        if not owns_pair(b, skin_b, c, skin_c):
+            continue
         dc = body_position_in[c] - xb
-        reach = reach_b + body_reach[c]
+        reach = reach_b + body_reach[c] + skin_c
         if wp.dot(dc, dc) > reach * reach:
             continue
+        skin = skin_b + skin_c
         t0 = body_sphere_start[c]
         t1 = t0 + body_sphere_count[c]
         for i in range(s0, s1):
@@ -293,7 +330,8 @@ def closest_point_on_triangle(p: wp.vec3, a: wp.vec3, b: wp.vec3, c: wp.vec3):
 
 @wp.kernel
 def build_wall_candidates(
-    skin: float,
+    wall_skin_factor: float,
+    body_skin: wp.array(dtype=float),
     n_walls: int,
     # Model
     body_active: wp.array(dtype=int),
@@ -315,7 +353,8 @@ def build_wall_candidates(
     capacity: int,
     required: wp.array(dtype=int),
 ):
-    """Triangles whose bounding box comes within r + skin of each sphere (BVH query in each wall's frame), and the
+    """Triangles whose bounding box comes within r + wall_skin_factor x s_b of each sphere (``body_skin``: its body's
+    share of the pair skin; BVH query in each wall's frame), and the
     sphere's gap to them: min over the candidates of (distance to the triangle - r) [m] (1e30: none; the same
     closest point as the force kernel's). Until the next build no candidate is nearer than gap - |x - x_build| - the
     walls' sweep (the force kernel skips the sphere's candidates while that exceeds its contact reach)."""
@@ -325,7 +364,7 @@ def build_wall_candidates(
     if body_active[sphere_body[s]] == 0:
         return
     r = sphere_radius[s]
-    reach = r + skin
+    reach = r + wall_skin_factor * body_skin[sphere_body[s]]
     n = int(0)
     gap = float(1.0e30)
     for w in range(n_walls):

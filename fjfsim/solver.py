@@ -18,7 +18,7 @@ import warp as wp
 
 from . import kernels_forces as F
 from . import kernels_integration as I
-from .contacts import Contacts
+from .contacts import WALL_SKIN_FACTOR, Contacts
 from .model import Control, Model, State
 
 
@@ -89,6 +89,7 @@ class Solver:
         p.wall_speed = float(wall_speed)
         p.n_walls = len(self.model.walls)
         p.damping_rate_limit = min(self.damping_rate_limit, 1.0e30)
+        p.wall_skin_factor = 2.0 * WALL_SKIN_FACTOR  # (the body skins are shares of the pair skin: half of it at least)
         return p
 
     def _dims(self) -> dict:
@@ -114,8 +115,8 @@ class Solver:
             self.hit_wall, self.hit_normal, self.hit_overlap, self.hit_history, self.hit_count, self.groups,
             self.loads, state_out, self.diagnostics])
         integrate = rec("integrate", I.integrate_bodies, [
-            p, model, state_in, control.wall_velocity, control.wall_angular_velocity, c.position_at_build, c.moved,
-            self.loads, state_out, self.diagnostics])
+            p, model, state_in, control.wall_velocity, control.wall_angular_velocity, c.position_at_build,
+            c.body_skin, c.moved, self.loads, state_out, self.diagnostics])
         return {"forces": forces, "integrate": integrate}, dims
 
     def step(self, state_in: State, state_out: State, control: Control, contacts: Contacts, dt: float) -> None:

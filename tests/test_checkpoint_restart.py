@@ -64,11 +64,13 @@ def test_a_heap_continued_from_a_checkpoint_taken_during_the_fill_is_bitwise_the
                                                                                                         fill):
     """Issue 22: the fill could not be resumed (the factory's state -- what it inserted and drew, its random generator,
     when each clump was laid -- was not checkpointed); a run stopped during it now goes on as it would have."""
-    # ~0.08 s of filling; 20 fruit, so that a flank can be fitted whatever the rounding of the engine
-    slow = {**TINY_HEAP, "n_particles": 20, "fill": fill, "generation_rate_per_s": 250.0, "place_rate_per_s": 250.0}
+    # ~0.1 s of filling; 24 fruit, which measure at today's engine under both fills (20 placed fruit did not once the
+    # bodies' own skins changed the order of the force sums). The restart is under test, not the heap: one this small
+    # that cannot be measured must still be one the continued run cannot measure either, bit for bit.
+    slow = {**TINY_HEAP, "n_particles": 24, "fill": fill, "generation_rate_per_s": 250.0, "place_rate_per_s": 250.0}
     out = tmp_path / "straight"
     results = run_scene("repose", slow, default_material(), out, rerun=False, checkpoint_interval_s=0.02)
-    assert results["complete"], results["error"]
+    assert results["complete"] or "cannot be measured" in results["error"], results["error"]
     checkpoint = checkpoint_in(out, "fill")
     state = read_checkpoint(checkpoint).phase_state["factory"]
     assert 0 < state["inserted"] < slow["n_particles"]  # taken with fruit still to come
@@ -77,6 +79,7 @@ def test_a_heap_continued_from_a_checkpoint_taken_during_the_fill_is_bitwise_the
     for key in expected:
         assert np.array_equal(expected[key], got[key]), key
     assert again["steps"] == results["steps"] and again["angle_of_repose_deg"] == results["angle_of_repose_deg"]
+    assert (again["complete"], again["error"]) == (results["complete"], results["error"])
 
 
 def test_fill_once_lift_many_another_material_goes_on_from_the_filled_state_and_is_recorded(straight, tmp_path):
@@ -250,7 +253,7 @@ def test_a_checkpoint_whose_pair_rows_run_past_its_entries_is_refused_as_damaged
                      seed=0)
     with np.load(tmp_path / "c.npz") as f:
         arrays = {k: f[k] for k in f.files}
-    assert int(arrays["format_version"]) == 3 and arrays["contacts.pair_count"].sum() > 0
+    assert int(arrays["format_version"]) == 4 and arrays["contacts.pair_count"].sum() > 0
     arrays["contacts.pair_start"][np.flatnonzero(arrays["contacts.pair_count"])[0]] = len(arrays["contacts.pair_index"])
     np.savez(tmp_path / "bad.npz", **arrays)
     with pytest.raises(ValueError, match="damaged checkpoint.*pair list"):

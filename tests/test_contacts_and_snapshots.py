@@ -151,7 +151,7 @@ def test_deterministic_force_summation_compiles_and_leaves_cpu_results_unchanged
 
 
 def test_a_pair_whose_order_the_sort_flips_keeps_its_history_with_the_sign_of_its_new_first_sphere():
-    """History is kept per (i, j > i); after a sort that swaps two spheres' slots, the old entry (0 -> 1) becomes the
+    """History is kept per pair in its owner's row (equal shares of the skin: the lower slot's); after a sort that swaps two spheres' slots, the old entry (0 -> 1) becomes the
     new (0 -> 1) seen from the other sphere: its tangential spring (displacement of i relative to j), its last
     tangential force (on i) and its slot states change sign, the impact speed and the rest carry over unchanged."""
     import warp as wp
@@ -180,7 +180,8 @@ def test_a_pair_whose_order_the_sort_flips_keeps_its_history_with_the_sign_of_it
     state.body_position = state.sphere_position = positions
     rows = wp.zeros((2, 4), dtype=int)
     wp.launch(find_pairs, dim=2, inputs=[
-        grid.id, 0.01, 0.002, model, state, rows, built.count, wp.zeros(2, dtype=wp.vec3), wp.zeros(1, dtype=int)])
+        grid.id, 0.01, model, state, wp.full(2, 0.001, dtype=float), rows, built.count,  # equal shares of a 2 mm skin
+        wp.zeros(2, dtype=wp.vec3), wp.zeros(1, dtype=int)])
     wp.utils.array_scan(built.count, built.start, inclusive=False)
     wp.launch(pair_list_kernel(law), dim=2, inputs=[
         model, rows, wp.array([1, 0], dtype=int),  # new sphere 0 was slot 1, new 1 was slot 0

@@ -10,7 +10,7 @@ from fjfsim.model import ModelBuilder, Wall
 from fjfsim.simulation import Simulation, time_step
 
 
-def random_pile(seed=1, n=150, neighbor_capacity=16):
+def random_pile(seed=1, n=150, neighbor_capacity=16, speed=0.2):
     rng = np.random.default_rng(seed)
     b = ModelBuilder(paper_calibrated_materials())
     floor = trimesh.creation.box(extents=(0.3, 0.3, 0.02))
@@ -24,7 +24,7 @@ def random_pile(seed=1, n=150, neighbor_capacity=16):
             L = rng.uniform(0.024, 0.032)
             shape = shapes.jujube(L, rng.uniform(0.018, 0.022))
         q = rng.normal(size=4)
-        b.add_clump(shape, "fjf", c, orientation=q / np.linalg.norm(q), velocity=rng.normal(0, 0.2, 3))
+        b.add_clump(shape, "fjf", c, orientation=q / np.linalg.norm(q), velocity=rng.normal(0, speed, 3))
     model = b.finalize("cpu")
     return Simulation(model, time_step(model, 0.22), neighbor_capacity=neighbor_capacity)
 
@@ -71,23 +71,119 @@ def test_verlet_list_finds_every_touching_pair_between_rebuilds():
     assert sim.contacts.n_builds > 3
 
 
-def test_the_body_by_body_search_lists_every_sphere_pair_within_the_skin_each_row_sorted():
+@pytest.mark.parametrize("speed, settle", [(0.2, 1500), (3.0, 20)], ids=["collapsing pile", "flying fruit"])
+def test_the_body_by_body_search_lists_every_sphere_pair_within_the_skin_each_row_sorted(speed, settle):
     """The half list is found body by body (bounding spheres within the skin, then their sphere pairs); at a build
-    it must hold exactly the pairs a brute-force search over all sphere pairs gives: j > i, other bodies, closer
-    than r_i + r_j + skin (clumps of five spheres and single spheres of other sizes, i.e. different reaches)."""
-    sim = random_pile()
-    sim.step(1500)
+    it must hold exactly the pairs a brute-force search over all sphere pairs gives: other bodies, closer than
+    r_i + r_j + s_b + s_c (each body's share of the skin: half the skin, more for a body moving fast at the build),
+    each pair once, in the row of the body with the larger share (on a tie the lower slot). Clumps of five spheres
+    and single spheres of other sizes, i.e. different reaches; at rest and thrown at 3 m/s (wider shares)."""
+    sim = random_pile(speed=speed)
+    sim.step(settle)
     for _ in range(3):
         sim.step(53)
         c, m, state = sim.contacts, sim.model, sim.state
         c.rebuild(m, state)  # the list of these positions
         x, r, body = sphere_slots(sim)
+        share = c.body_skin.numpy()[body].astype(float)
+        assert share.min() == pytest.approx(c.skin / 2, rel=1e-6)
+        if speed > 1.0:
+            assert (share > 1.5 * share.min()).mean() > 0.2  # the fast bodies' shares are wider
         d = np.linalg.norm(x[:, None] - x[None], axis=-1)
-        i, j = np.nonzero(np.triu(d < r[:, None] + r[None] + c.skin, 1) & (body[:, None] != body[None]))
+        close = (d < r[:, None] + r[None] + share[:, None] + share[None]) & (body[:, None] != body[None])
+        owner = (share[:, None] > share[None]) | ((share[:, None] == share[None]) & (body[:, None] < body[None]))
+        i, j = np.nonzero(close & owner)
         idx, cnt = c.neighbors()
         listed = [(a, int(b)) for a in range(len(r)) for b in idx[a, : cnt[a]]]
         assert set(listed) == set(zip(i.tolist(), j.tolist())) and len(listed) == len(i)
         assert all(np.all(np.diff(idx[a, : cnt[a]]) > 0) for a in range(len(r)))  # rows sorted (binary search)
+
+
+def test_fruit_thrown_into_a_pile_miss_no_contact_at_any_step_while_their_lists_last_longer():
+    """Bodies moving fast at a build get a wider share of the skin, and the rebuild test spends each body's own
+    share: at every step of a pile thrown at 3 m/s at 0.3 x Rayleigh, every touching sphere pair is in the list and
+    every sphere near the floor has wall candidates, while the lists last more steps than a common skin's."""
+    sim = random_pile(speed=3.0)
+    sim.dt = time_step(sim.model, 0.3)
+    c = sim.contacts
+    builds, touching, on_floor = c.n_builds, 0, 0
+    for _ in range(300):
+        sim.step(1)
+        brute = touching_pairs_brute_force(sim)
+        assert touching_pairs_from_list(sim) == brute
+        touching += len(brute)
+        x, r, body = sphere_slots(sim)
+        above = np.all(np.abs(x[:, :2]) < 0.15 - r[:, None], axis=1)  # (some fly off the 0.3 m floor)
+        near_floor = above & (np.abs(x[:, 2] - r) < 2e-4) & (sim.model.body_active.numpy()[body] == 1)
+        assert np.all(c.wall_candidate_count.numpy()[:len(r)][near_floor] > 0)
+        on_floor += int(near_floor.sum())
+    assert touching > 300 and on_floor > 300
+    assert 300 / (c.n_builds - builds) > 3.0  # (one build a step with a common skin)
+
+
+def test_which_body_owns_a_pair_changes_a_step_by_rounding_only(monkeypatch):
+    """The same flowing pile, its lists rebuilt from one snapshot with every body at half the skin (pairs in the lower
+    slot's rows, the old half list) and with the bodies' own shares (a faster body owns its pairs, their histories
+    turned round): one step later every body's velocity and spin agree to float rounding."""
+    import fjfsim.contacts as contacts_module
+
+    sim = random_pile(seed=3, n=150, speed=1.0)
+    sim.step(400)
+    snap = sim.snapshot()
+    after = {}
+    for steps_ahead in (0.0, contacts_module.STEPS_AHEAD):
+        sim.restore(snap)
+        monkeypatch.setattr(contacts_module, "STEPS_AHEAD", steps_ahead)
+        sim.contacts.needs_build = True
+        sim.step(1)
+        skin = sim.contacts.body_skin.numpy()[:sim.model.n_slots].copy()  # (copies: on the CPU numpy() is a view)
+        after[steps_ahead] = (skin, sim.state.body_velocity.numpy().copy(), sim.state.body_angular_velocity.numpy().copy())
+    (skin_a, v_a, w_a), (skin_b, v_b, w_b) = after.values()
+    assert np.all(skin_a == skin_a.min()) and np.sum(skin_b > skin_a.min()) > 50  # owners differ for most bodies
+    assert np.abs(v_b).max() > 0.1  # (flowing)
+    assert np.abs(v_a - v_b).max() < 1e-6 and np.abs(w_a - w_b).max() < 1e-3
+
+
+def test_a_contact_under_way_with_sphere_slot_0_in_a_later_row_reads_back_as_slot_0():
+    """A faster body owns its pairs, so a row may hold a lower slot; a contact under way with slot 0 is stored as
+    -1 - 0 = -1, the value that pads the rows Contacts.neighbors returns: it must be decoded, not read as padding."""
+    in_later_row = 0
+    for fast in (0, 1):
+        b = ModelBuilder(paper_calibrated_materials())
+        for k in range(2):  # two spheres 0.1 mm into each other, one of them moving fast along the contact plane
+            b.add_clump(shapes.sphere(0.01), "fjf", (0.0199 * k, 0.0, 0.5), velocity=(0.0, 3.0 * (k == fast), 0.0))
+        model = b.finalize("cpu")
+        sim = Simulation(model, time_step(model, 0.3), gravity=(0.0, 0.0, 0.0))
+        sim.step(2)
+        rows, count = sim.contacts.neighbors()
+        assert [rows[i, :count[i]].tolist() for i in (0, 1)] in ([[1], []], [[], [0]])
+        assert int(sim.contacts.pair_index.numpy()[0]) < 0  # under way
+        in_later_row += int(count[1] == 1)
+    assert in_later_row == 1  # one of the two builds put the pair in slot 1's row
+
+
+@pytest.mark.parametrize("height, speed", [(0.03, 2.0), (0.1, 2.0), (0.1, 5.0), (0.2, 5.0)])
+def test_a_sphere_thrown_at_a_floor_always_has_it_among_its_wall_candidates(height, speed):
+    """A lone sphere (no pair forces the lists' rebuild) thrown down at 0.3 x Rayleigh from ``height`` [m] at
+    ``speed`` [m/s]: the rebuild test spends the sphere's own share of the skin against the wall, so within 0.2 mm
+    of the floor it has the floor's triangles among its candidates at every step, and it bounces off."""
+    b = ModelBuilder(paper_calibrated_materials())
+    floor = trimesh.creation.box(extents=(0.3, 0.3, 0.02))
+    floor.apply_translation((0, 0, -0.01))
+    b.add_wall(Wall.from_trimesh("floor", floor, "steel"))
+    b.add_clump(shapes.sphere(0.01), "fjf", (0.01, -0.02, height), velocity=(0.0, 0.0, -speed))
+    model = b.finalize("cpu")
+    sim = Simulation(model, time_step(model, 0.3))
+    near, lowest, steps = 0, 1.0, int(np.ceil((height / speed) / sim.dt)) + 80
+    for _ in range(steps):
+        sim.step(1)
+        z = float(sim.state.sphere_position.numpy()[0, 2])
+        if z - 0.01 < 2e-4:
+            assert sim.contacts.wall_candidate_count.numpy()[0] > 0
+            near += 1
+        lowest = min(lowest, z)
+    assert near > 2 and lowest > 0.007
+    assert sim.body("velocity")[0, 2] > 0.0  # it bounced
 
 
 def test_neighbor_lists_grow_when_full_and_keep_results():

@@ -13,11 +13,13 @@ straight through (on the same device and fjfsim version):
   scene needs to go on where it stopped), the material and the seed.
 
 Format: a compressed ``.npz`` archive (:func:`numpy.savez_compressed`, read with ``allow_pickle=False`` by
-:func:`fjfsim.io.state_file.read_archive`), ``format = "fjfsim-checkpoint"``, ``format_version = 3``
+:func:`fjfsim.io.state_file.read_archive`), ``format = "fjfsim-checkpoint"``, ``format_version = 4``
 (version 1, fjfsim 0.3.1 and before, held the pair list in rows as wide as the fullest; it is read and packed into
 the compressed list of version 2; versions 1 and 2 held no tangential force of the last step in a contact's
 history, which version 3's dashpot reads: it is read as zero, so the first step after such a restart gives a
-sticking contact's dashpot one kick of its spring force, not bit for bit the run that wrote it); arrays named ``model.<field>``, ``state.<field>``, ``contacts.<field>``, ``control.<field>``, ``walls.<field>``
+sticking contact's dashpot one kick of its spring force, not bit for bit the run that wrote it; versions 1-3 held
+one common skin, no body's own share of it, and their displacement statistics in 0.3.1's layout: every body gets
+half the skin, and the statistics are converted to a bound that rebuilds the lists no later than 0.3.1 did); arrays named ``model.<field>``, ``state.<field>``, ``contacts.<field>``, ``control.<field>``, ``walls.<field>``
 (SI, float32 as the engine holds them, so nothing is rounded), and a JSON ``metadata`` entry with the rest.
 """
 
@@ -35,7 +37,7 @@ from .jsonable import json_ready
 from .state_file import read_archive
 
 FORMAT_NAME = "fjfsim-checkpoint"
-FORMAT_VERSION = 3
+FORMAT_VERSION = 4
 
 _CONTROL_FIELDS = ("wall_velocity_host", "wall_angular_velocity_host")
 _MODEL_HOST = ("slot_of_id", "_active_by_id")
@@ -47,8 +49,9 @@ def _names(version: int = FORMAT_VERSION):
     from ..model import Model, State
 
     records = [k for k in Contacts.record_names() if version >= 2 or k != "pair_start"]
+    upkeep = [k for k in Contacts.SNAPSHOT_FIELDS if version >= 4 or k != "body_skin"]
     return (*(f"model.{k}" for k in (*Model.SLOT_FIELDS, *_MODEL_HOST)), *(f"state.{k}" for k in State.FIELDS),
-            *(f"contacts.{k}" for k in (*Contacts.SNAPSHOT_FIELDS, *records)),
+            *(f"contacts.{k}" for k in (*upkeep, *records)),
             *(f"control.{k}" for k in _CONTROL_FIELDS), *(f"walls.{k}" for k in _WALL_FIELDS))
 
 
@@ -172,13 +175,15 @@ def read_checkpoint(path) -> Checkpoint:
     path = Path(path)
     if not path.is_file():
         raise ValueError(f"{path} does not exist or is not a file")
-    version = _file_version(path) if _file_version(path) in (1, 2) else FORMAT_VERSION
+    version = _file_version(path) if _file_version(path) in (1, 2, 3) else FORMAT_VERSION
     arrays, metadata = read_archive(path, FORMAT_NAME, version, _names(version), kind="checkpoint",
                                     what="a checkpoint of a run")
     if version == 1:
         arrays = _packed_pair_list(arrays)
     if version < 3:
         arrays = _with_tangential_force(arrays)
+    if version < 4:  # one common skin: Contacts.restore gives every body half of it
+        arrays = {**arrays, "contacts.body_skin": np.zeros(0, dtype=np.float32)}
     start, count, entries = (arrays[f"contacts.pair_{k}"] for k in ("start", "count", "index"))
     if (start.shape != count.shape or (count < 0).any() or (start < 0).any()
             or (count.size and (start + count).max() > len(entries))):
@@ -229,6 +234,7 @@ def restore_checkpoint(sim, checkpoint: Checkpoint) -> None:
     saved.update({k: wp.array(a[f"contacts.{k}"], dtype=v.dtype, device=m.device)
                   for k, v in _contact_records(c).items()})
     saved["_scalars"] = dict(meta["contacts"])
+    saved["_scalars"].setdefault("dt", sim.dt)  # (formats 1-3: the step the run goes on with)
     c.restore(saved)
     s = meta["simulation"]
     sim.time, sim.steps, sim.removed = float(s["time"]), int(s["steps"]), int(s["removed"])
