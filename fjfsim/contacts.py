@@ -25,7 +25,7 @@ import warp as wp
 
 from . import kernels_neighbors as N
 from .kernels_integration import (CONTACT_MARGIN_FACTOR, MOVED_HIGH, MOVED_LOW, MOVED_PAIR_SLACK, MOVED_SPEED,
-                                  MOVED_WALL_SLACK, MOVED_WALL_SWEEP, N_MOVED)
+                                  MOVED_WALL_SLACK, MOVED_WALL_SWEEP, N_MOVED, WALL_REACH_PER_SHARE)
 from .checks import check_count, check_range
 from .model import Control, Model, State
 
@@ -35,10 +35,6 @@ SKIN_FRACTION = 0.25
 SKIN_LIMITS = (0.1, 0.3)
 """The adaptive skin stays within these fractions of the largest sphere radius (LIGGGHTS' pours use ~0.25: a
 wider skin makes fewer rebuilds but longer lists, which cost more in every step of a flowing phase)."""
-
-WALL_SKIN_FACTOR = 2.0
-"""Wall triangles are gathered within r + WALL_SKIN_FACTOR x skin of each sphere (a triangle costs little more than
-its closest-point test), so a sphere may move that far towards a wall before the lists may miss it."""
 
 SORT_EVERY = 4
 """The body slots are re-sorted at the first and then every SORT_EVERY-th rebuild (bodies added in between take
@@ -211,7 +207,7 @@ class Contacts:
         moved[MOVED_SPEED], moved[MOVED_WALL_SWEEP] = moved_v3[7], moved_v3[8]
         used = math.sqrt(max(float(moved_v3[0]), 0.0)) + self._margin_factor * self.dt * float(moved_v3[7])
         moved[MOVED_PAIR_SLACK] = used - 0.5 * self.skin
-        moved[MOVED_WALL_SLACK] = used - WALL_SKIN_FACTOR * self.skin
+        moved[MOVED_WALL_SLACK] = used - float(WALL_REACH_PER_SHARE) * 0.5 * self.skin
         self.moved = wp.array(moved, dtype=float, device=self.device)
 
     # -- skin ----------------------------------------------------------------
@@ -255,7 +251,7 @@ class Contacts:
         has closed in by at most |d_i - d_j| <= sqrt(sum over the axes of (max - min of the displacement
         component)^2) (spheres falling together do not close in), plus 1.1 dt v_max, within the skin. A sphere and
         a wall: |d_i| plus that reach plus the wall's sweep, against the wider reach of its wall candidates,
-        :data:`WALL_SKIN_FACTOR` x 2 s_b (:data:`MOVED_WALL_SLACK`). Rebuild when either may exceed its skin."""
+        :data:`~fjfsim.kernels_integration.WALL_REACH_PER_SHARE` x s_b (:data:`MOVED_WALL_SLACK`). Rebuild when either may exceed its skin."""
         moved = self._moved_now().tolist()  # (a few numbers: plain floats are the cheapest to test on the host)
         if self._has_walls and moved[MOVED_WALL_SLACK] + wall_sweep > 0.0:
             return True
@@ -351,7 +347,7 @@ class Contacts:
         while True:
             self._required.zero_()
             wp.launch(N.build_wall_candidates, dim=n, device=self.device, inputs=[
-                2.0 * WALL_SKIN_FACTOR, self.body_skin, len(m.walls), m.body_active, m.sphere_body, m.sphere_radius, m.wall_mesh, m.wall_first_triangle,
+                self.body_skin, len(m.walls), m.body_active, m.sphere_body, m.sphere_radius, m.wall_mesh, m.wall_first_triangle,
                 m.triangle_v0, m.triangle_v1, m.triangle_v2,
                 state.sphere_position, state.wall_position, state.wall_orientation,
                 self.wall_candidate, self.wall_candidate_count, self.wall_gap, self.wall_candidate_capacity,

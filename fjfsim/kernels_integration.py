@@ -28,12 +28,17 @@ MOVED_HIGH = wp.constant(3)  # slots 3-5: largest x, y, z component [m]
 MOVED_SPEED = wp.constant(6)  # largest body point speed [m/s]
 MOVED_WALL_SWEEP = wp.constant(7)  # the most any wall point has moved since the build, sum of wall_speed dt [m]
 MOVED_PAIR_SLACK = wp.constant(8)  # largest |x_s - x_s,build| + ahead_b - s_b of a sphere [m] (> 0: its skin is used up)
-MOVED_WALL_SLACK = wp.constant(9)  # largest |x_s - x_s,build| + ahead_b - wall_skin_factor s_b [m] (the walls' sweep not in)
+MOVED_WALL_SLACK = wp.constant(9)  # largest |x_s - x_s,build| + ahead_b - WALL_REACH_PER_SHARE s_b [m] (the walls' sweep not in)
 N_MOVED = 10
 
 CONTACT_MARGIN_FACTOR = wp.constant(1.1)
 """Pairs closer than this x dt x (largest point speed) are evaluated (a contact may start inside the step); the same
 factor bounds how far a body point may move in the step ahead (the lists' rebuild test)."""
+
+WALL_REACH_PER_SHARE = wp.constant(4.0)
+"""A sphere's wall triangles are gathered within r + WALL_REACH_PER_SHARE x s_b, its body's share of the pair skin
+(a slow body's s_b = skin/2: twice the skin; a triangle costs little more than its closest-point test), so a sphere
+may move that far towards a wall before the lists may miss it."""
 
 
 @wp.struct
@@ -44,7 +49,6 @@ class StepParameters:
     wall_speed: float  # largest speed of a wall point [m/s]
     n_walls: int  # walls moved by the integration launch (its first n_walls threads)
     damping_rate_limit: float  # largest dt (D_i + D_j) of a contact's tangential dashpots [-] (kernels_forces)
-    wall_skin_factor: float  # a sphere's wall triangles are gathered within r + wall_skin_factor x its body's skin [-]
 
 
 @wp.struct
@@ -222,7 +226,7 @@ def integrate_bodies(
     used = wp.sqrt(far) + CONTACT_MARGIN_FACTOR * dt * (speed + surface)  # how far the body's spheres may have gone
     skin_b = body_skin[b]  # by the end of the step ahead, against its own skin at the build
     wp.atomic_max(moved, MOVED_PAIR_SLACK, used - skin_b)
-    wp.atomic_max(moved, MOVED_WALL_SLACK, used - params.wall_skin_factor * skin_b)
+    wp.atomic_max(moved, MOVED_WALL_SLACK, used - WALL_REACH_PER_SHARE * skin_b)
     finite = wp.isfinite(x) and wp.isfinite(v) and wp.isfinite(omega)
     if not finite:
         wp.atomic_max(diagnostics, DIAG_NONFINITE, 1.0)

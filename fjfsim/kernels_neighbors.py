@@ -9,7 +9,7 @@ import warp as wp
 wp.set_module_options({"enable_backward": False})
 
 from .contact import HISTORY_IMPACT_SPEED, HISTORY_TANGENTIAL_FORCE, ContactLaw  # noqa: E402
-from .kernels_integration import CONTACT_MARGIN_FACTOR  # noqa: E402
+from .kernels_integration import CONTACT_MARGIN_FACTOR, WALL_REACH_PER_SHARE  # noqa: E402
 from .model import ModelArrays, StateArrays  # noqa: E402
 
 
@@ -330,7 +330,6 @@ def closest_point_on_triangle(p: wp.vec3, a: wp.vec3, b: wp.vec3, c: wp.vec3):
 
 @wp.kernel
 def build_wall_candidates(
-    wall_skin_factor: float,
     body_skin: wp.array(dtype=float),
     n_walls: int,
     # Model
@@ -353,7 +352,7 @@ def build_wall_candidates(
     capacity: int,
     required: wp.array(dtype=int),
 ):
-    """Triangles whose bounding box comes within r + wall_skin_factor x s_b of each sphere (``body_skin``: its body's
+    """Triangles whose bounding box comes within r + WALL_REACH_PER_SHARE x s_b of each sphere (``body_skin``: its body's
     share of the pair skin; BVH query in each wall's frame), and the
     sphere's gap to them: min over the candidates of (distance to the triangle - r) [m] (1e30: none; the same
     closest point as the force kernel's). Until the next build no candidate is nearer than gap - |x - x_build| - the
@@ -364,7 +363,7 @@ def build_wall_candidates(
     if body_active[sphere_body[s]] == 0:
         return
     r = sphere_radius[s]
-    reach = r + wall_skin_factor * body_skin[sphere_body[s]]
+    reach = r + WALL_REACH_PER_SHARE * body_skin[sphere_body[s]]
     n = int(0)
     gap = float(1.0e30)
     for w in range(n_walls):

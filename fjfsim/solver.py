@@ -18,7 +18,7 @@ import warp as wp
 
 from . import kernels_forces as F
 from . import kernels_integration as I
-from .contacts import WALL_SKIN_FACTOR, Contacts
+from .contacts import Contacts
 from .model import Control, Model, State
 
 
@@ -89,7 +89,6 @@ class Solver:
         p.wall_speed = float(wall_speed)
         p.n_walls = len(self.model.walls)
         p.damping_rate_limit = min(self.damping_rate_limit, 1.0e30)
-        p.wall_skin_factor = 2.0 * WALL_SKIN_FACTOR  # (the body skins are shares of the pair skin: half of it at least)
         return p
 
     def _dims(self) -> dict:

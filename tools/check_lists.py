@@ -46,11 +46,14 @@ def missed_pairs(sim) -> tuple[set, int]:
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    ap.add_argument("--fruit", type=int, default=300, help="fruit in the heap (default 300)")
+    ap.add_argument("--fruit", type=int, default=300, help="fruit in the heap (default 300; the scene checks it)")
     ap.add_argument("--diameter", type=float, default=0.16, help="cylinder inner diameter [m] (default 0.16)")
-    ap.add_argument("--every", type=int, default=3, help="check every this many steps (default 3)")
+    ap.add_argument("--every", type=int, default=3, help="check every this many steps, >= 1 (default 3)")
     ap.add_argument("--seed", type=int, default=0)
     args = ap.parse_args(argv)
+    if args.every < 1:
+        ap.error(f"--every must be a whole number >= 1, got {args.every}")
+    from fjfsim.errors import UserError
     from fjfsim.diagnosis.synthetic import shipped_material
     from fjfsim.runner import run_scene
     from fjfsim.simulation import Simulation
@@ -74,8 +77,13 @@ def main(argv=None) -> int:
 
     Simulation.step = checked_step
     scene = {"n_particles": args.fruit, "cylinder_inner_diameter_m": args.diameter}
-    with tempfile.TemporaryDirectory() as out:
-        results = run_scene("repose", scene, shipped_material("paper_calibrated"), Path(out), rerun=False, seed=args.seed)
+    try:
+        with tempfile.TemporaryDirectory() as out:
+            results = run_scene("repose", scene, shipped_material("paper_calibrated"), Path(out), rerun=False,
+                                seed=args.seed)
+    except UserError as exc:  # a scene setting out of its range: one line, exit 2
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
     print(json.dumps({"complete": results["complete"], "angle_of_repose_deg": results.get("angle_of_repose_deg"),
                       **tally}))
     return 1 if tally["missed"] else 0
