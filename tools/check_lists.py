@@ -8,8 +8,11 @@ miss as it happens and a JSON summary at the end; exit status 1 if any pair was 
     python tools/check_lists.py                       # a 300-fruit heap in a 0.16 m cylinder, every third step
     python tools/check_lists.py --fruit 2000 --diameter 0.3 --every 20     # nearer the default heap (slow)
 
-Sphere-wall contacts are not checked here (tests/test_neighbors_and_walls.py checks them at every step of a pile
-thrown at a floor).
+Sphere-wall contacts are checked the same way: every triangle a sphere overlaps (closest point nearer than r, in the
+wall's frame at its pose now) must be among the sphere's wall candidates, and the force kernel's early exit (the gap
+at the build, less the sphere's and the walls' displacements since) must not skip it (taken with no margin for the step ahead: it flags
+more than the kernel skips). tests/test_neighbors_and_walls.py checks the candidates at every step of a pile thrown
+at a floor.
 """
 
 from __future__ import annotations
@@ -44,6 +47,61 @@ def missed_pairs(sim) -> tuple[set, int]:
     return overlapping - listed, len(overlapping)
 
 
+def _quat_rotate_inv(q, v):
+    """Rotate the rows of v by the inverse of the unit quaternion q = (x, y, z, w)."""
+    u, w = -np.asarray(q[:3], float), float(q[3])
+    t = 2.0 * np.cross(u, v)
+    return v + w * t + np.cross(u, t)
+
+
+def missed_wall_contacts(sim) -> tuple[set, set, int]:
+    """(overlapped triangles missing from a sphere's candidates, those present but skipped by the early exit, how many
+    sphere-triangle overlaps), each as (sphere, triangle) pairs."""
+    from scipy.spatial import cKDTree
+    from trimesh.triangles import closest_point
+
+    from fjfsim.kernels_integration import MOVED_WALL_SWEEP
+
+    m, c, ns = sim.model, sim.contacts, sim.model.n_sphere_slots
+    if not m.walls or ns == 0:
+        return set(), set(), 0
+    x = sim.state.sphere_position.numpy()[:ns].astype(float)
+    r = m.sphere_radius.numpy()[:ns].astype(float)
+    active = m.body_active.numpy()[m.sphere_body.numpy()[:ns]] == 1
+    tri = np.stack([m.triangle_v0.numpy(), m.triangle_v1.numpy(), m.triangle_v2.numpy()], axis=1).astype(float)
+    tri_wall = m.triangle_wall.numpy()
+    wall_x, wall_q = sim.state.wall_position.numpy().astype(float), sim.state.wall_orientation.numpy().astype(float)
+    cand, count = c.wall_candidate.numpy(), c.wall_candidate_count.numpy()
+    gap, at_build = c.wall_gap.numpy().astype(float), c.position_at_build.numpy()[:ns].astype(float)
+    swept = float(c.moved.numpy()[MOVED_WALL_SWEEP])
+    overlapping, missing, skipped = set(), set(), set()
+    for w in range(len(m.walls)):
+        faces = np.flatnonzero(tri_wall[: m.n_triangles] == w)
+        if not len(faces):
+            continue
+        xl = _quat_rotate_inv(wall_q[w], x - wall_x[w])
+        centre = tri[faces].mean(axis=1)
+        bound = np.linalg.norm(tri[faces] - centre[:, None, :], axis=2).max()
+        near = cKDTree(centre).query_ball_point(xl, r.max() + bound)
+        s_idx = np.repeat(np.arange(ns), [len(n) for n in near])
+        t_idx = faces[np.concatenate([np.asarray(n, int) for n in near])] if len(s_idx) else np.zeros(0, int)
+        keep = active[s_idx]
+        s_idx, t_idx = s_idx[keep], t_idx[keep]
+        if not len(s_idx):
+            continue
+        d = np.linalg.norm(xl[s_idx] - closest_point(tri[t_idx], xl[s_idx]), axis=1)
+        touch = d < r[s_idx]
+        for s, t in zip(s_idx[touch].tolist(), t_idx[touch].tolist()):
+            overlapping.add((s, t))
+            if t not in cand[s, : count[s]].tolist():
+                missing.add((s, t))
+                continue
+            free = gap[s] - swept  # the kernel's early exit with its reach's margin taken as 0 (it skips more)
+            if free > 0.0 and free * free > float(np.sum((x[s] - at_build[s]) ** 2)):
+                skipped.add((s, t))
+    return missing, skipped, len(overlapping)
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--fruit", type=int, default=300, help="fruit in the heap (default 300; the scene checks it)")
@@ -58,7 +116,8 @@ def main(argv=None) -> int:
     from fjfsim.runner import run_scene
     from fjfsim.simulation import Simulation
 
-    tally = {"steps": 0, "checked": 0, "overlapping_pairs": 0, "missed": 0}
+    tally = {"steps": 0, "checked": 0, "overlapping_pairs": 0, "missed": 0, "wall_overlaps": 0, "walls_missed": 0,
+             "walls_skipped": 0}
     step = Simulation.step
 
     def checked_step(sim, n=1):
@@ -74,6 +133,14 @@ def main(argv=None) -> int:
                 tally["missed"] += len(miss)
                 print(f"step {tally['steps']}: {len(miss)} overlapping pair(s) not in the list, e.g. {sorted(miss)[:3]}",
                       flush=True)
+            missing, skipped, overlaps = missed_wall_contacts(sim)
+            tally["wall_overlaps"] += overlaps
+            tally["walls_missed"] += len(missing)
+            tally["walls_skipped"] += len(skipped)
+            for what, found in (("not among its wall candidates", missing), ("skipped by the early exit", skipped)):
+                if found:
+                    print(f"step {tally['steps']}: {len(found)} overlapped (sphere, triangle) pair(s) {what}, e.g. "
+                          f"{sorted(found)[:3]}", flush=True)
 
     Simulation.step = checked_step
     scene = {"n_particles": args.fruit, "cylinder_inner_diameter_m": args.diameter}
@@ -86,7 +153,7 @@ def main(argv=None) -> int:
         return 2
     print(json.dumps({"complete": results["complete"], "angle_of_repose_deg": results.get("angle_of_repose_deg"),
                       **tally}))
-    return 1 if tally["missed"] else 0
+    return 1 if tally["missed"] or tally["walls_missed"] or tally["walls_skipped"] else 0
 
 
 if __name__ == "__main__":
