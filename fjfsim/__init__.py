@@ -3,11 +3,12 @@
 Layers: :mod:`fjfsim.materials` and :mod:`fjfsim.shapes` (what things are),
 :mod:`fjfsim.model` (the static model, the per-step state, the control), :mod:`fjfsim.contact`
 (the contact law's sub-models), :mod:`fjfsim.contacts` (neighbour lists with history),
-:mod:`fjfsim.kernels` and :mod:`fjfsim.solver` (one time step), :mod:`fjfsim.simulation` (the clock
+:mod:`fjfsim.kernels_forces`, :mod:`fjfsim.kernels_integration`, :mod:`fjfsim.kernels_neighbors` and
+:mod:`fjfsim.solver` (one time step), :mod:`fjfsim.simulation` (the clock
 and its safety checks), :mod:`fjfsim.scenes` (plugins that build, drive and measure a test).
 """
 
-__version__ = "0.3.2"
+__version__ = "0.3.3"
 """The one statement of the version (pyproject reads it). A result-store key holds it, so a store never
 serves results of an engine whose physics changed: bump it with every such change."""
 

@@ -385,7 +385,6 @@ class Contacts:
                           inputs=[getattr(state if k in State.FIELDS else m, k), source_slot, sc[k]])
         for k in _SORTED_FIELDS:
             wp.copy(getattr(state if k in State.FIELDS else m, k), sc[k])
-        state.body_damping_rate.zero_()  # slots moved: the next step's dashpots are not limited (one step)
         for k in N.record_fields(self.WallSlots):
             wp.copy(getattr(self.wall_slots, k), getattr(sc["wall_slots"], k))
         ids = m.body_id.numpy()[:nb]
@@ -402,14 +401,8 @@ class Contacts:
               "counts": wp.zeros(nb, dtype=int, device=d), "starts": wp.zeros(nb, dtype=int, device=d)}
         sc["wall_slots"] = N.new_record(self.WallSlots, ns, mw, d)
         for k in _SORTED_FIELDS:
-            src = None if k in State.FIELDS else m
-            if src is None:
-                dtype = wp.quat if k == "body_orientation" else wp.vec3
-                shape = ns if k.startswith("sphere") else nb
-            else:
-                a = getattr(src, k)
-                dtype, shape = a.dtype, a.shape
-            sc[k] = wp.zeros(shape, dtype=dtype, device=d)
+            a = getattr(state if k in State.FIELDS else m, k)
+            sc[k] = wp.zeros(a.shape, dtype=a.dtype, device=d)
         return sc
 
 

@@ -430,10 +430,11 @@ _permute_kernels: dict = {}
 
 BODY_SLOT_FIELDS = ("body_mass", "body_inertia", "body_material", "body_active", "body_id", "body_reach",
                     "body_position", "body_orientation", "body_velocity", "body_angular_velocity",
-                    "body_angular_momentum", "body_velocity_change", "body_angular_velocity_change")
+                    "body_angular_momentum", "body_velocity_change", "body_angular_velocity_change",
+                    "body_damping_rate")
 """Per-body fields of the model and the state that the spatial sort carries to each body's new slot as they are
-(:func:`gather_slots`); the sphere ranges (``body_sphere_start``, ``sphere_body``) are re-laid by
-:func:`permute_kernel`."""
+(:func:`gather_slots`; ``body_damping_rate``, the last step's summed dashpot rates, sizes the next step's dashpot
+limit); the sphere ranges (``body_sphere_start``, ``sphere_body``) are re-laid by :func:`permute_kernel`."""
 
 SPHERE_SLOT_FIELDS = ("sphere_offset", "sphere_radius", "sphere_position")
 """Per-sphere fields carried as they are to each sphere's new slot."""

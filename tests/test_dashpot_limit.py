@@ -126,3 +126,36 @@ def test_a_lone_contact_of_the_shipped_fruit_on_steel_is_untouched_by_the_limit(
     soft_limited, soft_rate = oblique_bounce(1.0, restitution=0.05)
     soft_free, _ = oblique_bounce(1.0e30, restitution=0.05)
     assert soft_rate > 1.2 and not np.array_equal(soft_limited, soft_free)
+
+
+def test_the_dashpot_limit_moves_with_its_body_when_the_slots_are_sorted():
+    """The limit at a step reads each body's summed dashpot rate D of the step before, kept per body slot. The
+    contact search re-sorts the slots every few list builds; the rates must go along with their bodies (they were
+    zeroed instead, which let every dashpot of the step after a sort act unlimited: 0.11 rad/s kicks on 150 clumps
+    landing at 0.3 x Rayleigh, once every fourth build). A pile landing at 0.3 x Rayleigh,
+    its lists rebuilt from one snapshot with and without the sort: one step later every body moves the same."""
+    import fjfsim.contacts as contacts_module
+    from fjfsim.factory import jujube_column
+
+    sizes = JujubeSizes(0.030, 0.002, 0.022, 0.0015, truncate_sd=2.0)
+    b = ModelBuilder(paper_calibrated_materials())
+    jujube_column(b, 150, np.random.default_rng(0), sizes)
+    model = b.finalize("cpu")
+    sim = Simulation(model, time_step(model, 0.3, min_radius=sizes.extreme_radii()[0]), check_interval=100)
+    sim.run(0.3)
+    assert sim.dt * sim.state.body_damping_rate.numpy().max() > 1.0  # the limit acts on some bodies
+    snap = sim.snapshot()
+    after = {}
+    for sort in (False, True):
+        sim.restore(snap)
+        c = sim.contacts
+        c.needs_build, c.sort = True, sort
+        c.builds_since_sort = contacts_module.SORT_EVERY if sort else 0
+        sim.step(1)
+        assert c.builds_since_sort == (0 if sort else 1)  # sorted at this build, or not
+        c.sort = True
+        after[sort] = sim.body("velocity").copy(), sim.body("angular_velocity").copy()
+    (v, w), (v_sorted, w_sorted) = after[False], after[True]
+    assert np.abs(w).max() > 5.0  # (tumbling)
+    np.testing.assert_allclose(v_sorted, v, rtol=0, atol=1e-6)
+    np.testing.assert_allclose(w_sorted, w, rtol=0, atol=1e-4)
