@@ -64,9 +64,9 @@ def test_a_heap_continued_from_a_checkpoint_taken_during_the_fill_is_bitwise_the
                                                                                                         fill):
     """Issue 22: the fill could not be resumed (the factory's state -- what it inserted and drew, its random generator,
     when each clump was laid -- was not checkpointed); a run stopped during it now goes on as it would have."""
-    # ~0.1 s of filling; 24 fruit, which measure at today's engine under both fills (20 placed fruit did not once the
-    # bodies' own skins changed the order of the force sums). The restart is under test, not the heap: one this small
-    # that cannot be measured must still be one the continued run cannot measure either, bit for bit.
+    # ~0.1 s of filling, 24 fruit. The restart is under test, not the heap: whether so small a pile measures as a heap
+    # changes with any change of the trajectory (20 placed fruit stopped measuring in 0.3.2, 24 in 0.3.3), and one
+    # that cannot be measured must be one the continued run cannot measure either, bit for bit.
     slow = {**TINY_HEAP, "n_particles": 24, "fill": fill, "generation_rate_per_s": 250.0, "place_rate_per_s": 250.0}
     out = tmp_path / "straight"
     results = run_scene("repose", slow, default_material(), out, rerun=False, checkpoint_interval_s=0.02)
@@ -78,7 +78,8 @@ def test_a_heap_continued_from_a_checkpoint_taken_during_the_fill_is_bitwise_the
     expected, got = final_arrays(out), final_arrays(tmp_path / "again")
     for key in expected:
         assert np.array_equal(expected[key], got[key]), key
-    assert again["steps"] == results["steps"] and again["angle_of_repose_deg"] == results["angle_of_repose_deg"]
+    assert again["steps"] == results["steps"]
+    assert again.get("angle_of_repose_deg") == results.get("angle_of_repose_deg")  # (None for both: no heap)
     assert (again["complete"], again["error"]) == (results["complete"], results["error"])
 
 
