@@ -137,6 +137,19 @@ def test_sorting_the_slots_does_not_change_the_physics():
     np.testing.assert_allclose(a.body("position"), b_.body("position"), atol=2e-5)
 
 
+def test_the_sort_carries_every_per_body_and_per_sphere_field_of_the_state():
+    """A state field the sort leaves behind belongs to another body after it (the dashpot limit's rates were zeroed
+    instead until fjfsim 0.3.3): every ``body_*`` and ``sphere_*`` field of the state is one the sort gathers."""
+    from fjfsim import kernels_neighbors as N
+    from fjfsim.model import State
+
+    per_body = {k for k in State.FIELDS if k.startswith("body_")}
+    per_sphere = {k for k in State.FIELDS if k.startswith("sphere_")}
+    assert per_body and per_sphere
+    assert per_body <= set(N.BODY_SLOT_FIELDS), per_body - set(N.BODY_SLOT_FIELDS)
+    assert per_sphere <= set(N.SPHERE_SLOT_FIELDS), per_sphere - set(N.SPHERE_SLOT_FIELDS)
+
+
 def test_deterministic_force_summation_compiles_and_leaves_cpu_results_unchanged():
     """solver.deterministic (Warp's deterministic atomics, for GPUs) is the same physics: on the CPU, where threads
     run in order, the results are bit-identical."""
