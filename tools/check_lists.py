@@ -47,13 +47,6 @@ def missed_pairs(sim) -> tuple[set, int]:
     return overlapping - listed, len(overlapping)
 
 
-def _quat_rotate_inv(q, v):
-    """Rotate the rows of v by the inverse of the unit quaternion q = (x, y, z, w)."""
-    u, w = -np.asarray(q[:3], float), float(q[3])
-    t = 2.0 * np.cross(u, v)
-    return v + w * t + np.cross(u, t)
-
-
 def missed_wall_contacts(sim) -> tuple[set, set, int]:
     """(overlapped triangles missing from a sphere's candidates, those present but skipped by the early exit, how many
     sphere-triangle overlaps), each as (sphere, triangle) pairs."""
@@ -61,6 +54,7 @@ def missed_wall_contacts(sim) -> tuple[set, set, int]:
     from trimesh.triangles import closest_point
 
     from fjfsim.kernels_integration import MOVED_WALL_SWEEP
+    from fjfsim.rotations import rotate_inverse
 
     m, c, ns = sim.model, sim.contacts, sim.model.n_sphere_slots
     if not m.walls or ns == 0:
@@ -79,7 +73,7 @@ def missed_wall_contacts(sim) -> tuple[set, set, int]:
         faces = np.flatnonzero(tri_wall[: m.n_triangles] == w)
         if not len(faces):
             continue
-        xl = _quat_rotate_inv(wall_q[w], x - wall_x[w])
+        xl = rotate_inverse(wall_q[w], x - wall_x[w])
         centre = tri[faces].mean(axis=1)
         bound = np.linalg.norm(tri[faces] - centre[:, None, :], axis=2).max()
         near = cKDTree(centre).query_ball_point(xl, r.max() + bound)
