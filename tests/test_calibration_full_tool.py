@@ -175,6 +175,8 @@ def test_strategies_on_different_engines_or_scenes_give_no_ratio_and_say_why(tmp
     for change, words in (({"fjfsim_version": "0.2.0"}, "different or unrecorded engines"),
                           ({"fjfsim_version": None}, "unknown"),
                           ({"rayleigh_fraction": 0.11}, "different time steps"),
+                          ({"tolerance_deg": 1.22}, "verified to different tolerances"),
+                          ({"confidence": 0.0}, "verified to different tolerances"),
                           ({"design_deviations": []}, "different designs or scenes")):
         summary = tool.write_summary({"paper": row, "bayes": bayes_row | change}, SimpleNamespace(out=tmp_path))
         assert summary["bayes_over_paper"] is None, change

@@ -151,7 +151,8 @@ def fjfsim_version() -> str:
 
 def not_comparable(a: dict, b: dict) -> str | None:
     """Why two strategies' rows cannot be set against each other (None: they can): another engine (fjfsim version:
-    its physics may differ), another time step, or another design or scene (``design_deviations``)."""
+    its physics may differ), another time step, another tolerance or confidence of the verification (the seeds it
+    needs scale with 1 / tolerance^2), or another design or scene (``design_deviations``)."""
     va, vb = a.get("fjfsim_version"), b.get("fjfsim_version")
     if va is None or vb is None or va != vb:
         return (f"the strategies ran on different or unrecorded engines (paper: fjfsim {va or 'unknown'}, "
@@ -159,6 +160,10 @@ def not_comparable(a: dict, b: dict) -> str | None:
     if a.get("rayleigh_fraction") != b.get("rayleigh_fraction"):
         return (f"the strategies ran at different time steps ({a.get('rayleigh_fraction')} and "
                 f"{b.get('rayleigh_fraction')} x Rayleigh)")
+    if (a.get("tolerance_deg"), a.get("confidence")) != (b.get("tolerance_deg"), b.get("confidence")):
+        return (f"the strategies were verified to different tolerances (paper: +/- {a.get('tolerance_deg')} at "
+                f"{a.get('confidence')}, bayes: +/- {b.get('tolerance_deg')} at {b.get('confidence')}): a looser "
+                "tolerance needs fewer verification seeds; run both with one calibration.tolerance")
     da, db = sorted(a.get("design_deviations") or []), sorted(b.get("design_deviations") or [])
     if da != db:
         return ("the strategies ran different designs or scenes (paper: " + ("; ".join(da) or "none")
