@@ -214,3 +214,32 @@ def test_a_calibration_resumed_from_its_store_counts_its_simulations_own_wall_ti
     assert tool.write_summary({"paper": paper, "bayes": row | {"simulation_wall_s": 7.0 * 3600}},
                               SimpleNamespace(out=tmp_path))["goals"]["verified_within_4_h"] is True
     assert "the simulations' own 7.00 h on 2 core(s)" in (tmp_path / "summary.md").read_text()
+
+
+def test_summary_links_the_material_file_the_run_wrote_and_labels_an_unverified_one(tmp_path):
+    """A rerun into the same --out finds the earlier material.yaml there and writes material_2.yaml (a report never
+    replaces a file): the summary links the new file, not the stale one, and an unverified closest point says so."""
+    (target,) = load_targets("paper", 2.75, 0.9)
+    material = shipped_config("material/paper_calibrated")
+    full = Observable("repose", "angle_of_repose_deg", {"n_particles": 2000}, "full")
+    result = paper(Simulator(material, full, run_fn=SyntheticSimulator(), n_jobs=1), shipped_factors(), target)
+    (tmp_path / "paper").mkdir()
+    (tmp_path / "paper" / "material.yaml").write_text("# an earlier run's material\n")
+    report.write(result | {"synthetic": True}, tmp_path / "paper", "material")
+    row = tool.summarise(json.loads((tmp_path / "paper" / "calibration.json").read_text()), 60.0, 0, "cmd")
+    assert row["material_file"] == "material_2.yaml"
+    tool.write_summary({"paper": row}, SimpleNamespace(out=tmp_path))
+    text = (tmp_path / "summary.md").read_text()
+    assert "(paper/material_2.yaml)" in text and "(paper/material.yaml)" not in text
+    tool.write_summary({"paper": row | {"met": False}}, SimpleNamespace(out=tmp_path))
+    assert "closest point (NOT verified, not a calibrated material): [paper/material_2.yaml]" in (
+        tmp_path / "summary.md").read_text()
+
+
+def test_a_strategy_that_writes_no_report_is_never_summarised_from_an_earlier_runs(tmp_path, monkeypatch):
+    (tmp_path / "paper").mkdir()
+    (tmp_path / "paper" / "calibration.json").write_text(json.dumps({"an": "earlier run"}))
+    monkeypatch.setattr(tool.subprocess, "run", lambda *a, **k: SimpleNamespace(returncode=1, stdout="", stderr="boom"))
+    args = SimpleNamespace(simulator="scene", store=tmp_path / "s.sqlite", n_jobs=1, out=tmp_path, overrides=[])
+    with pytest.raises(SystemExit, match="wrote no calibration.json"):
+        tool.run_strategy("paper", args, [])

@@ -14,7 +14,8 @@ store:
 Writes into ``--out`` (default docs/calibration_full): ``summary.json`` (per strategy: simulations, wall_s (this
 invocation's), simulation_wall_s (the simulations' own recorded wall times summed, those read from the store
 included: what a calibration resumed across sessions took; ``elapsed_s`` divides it by the cores), verified_mean_deg, verified_sd_deg, target_deg, tolerance_deg, met, and more), ``summary.md``, ``summary.png``,
-and per strategy ``<strategy>/`` with the run's calibration.json, calibration.md, plots and ``material.yaml``.
+and per strategy ``<strategy>/`` with the run's calibration.json, calibration.md, plots and its material file (``material.yaml``, or
+``material_2.yaml`` ... where an earlier run left one: summary.json's ``material_file`` names it).
 
     nice -n 10 python tools/calibrate_full.py --bayes calibration.tolerance=1.5 --paper calibration.tolerance=3.4
                               # the full-scale run (hours; see docs/calibration.md): the tolerances the pre-flight shows
@@ -73,6 +74,8 @@ def command(strategy: str, args, extra: list[str]) -> list[str]:
 def run_strategy(strategy: str, args, extra: list[str]) -> dict:
     cmd = command(strategy, args, extra)
     print("+ " + " ".join(cmd[2:]), file=sys.stderr, flush=True)
+    path = args.out / strategy / "calibration.json"
+    path.unlink(missing_ok=True)  # an earlier run's report is never summarised as this one's
     start = time.perf_counter()
     done = subprocess.run(cmd, capture_output=True, text=True)
     wall = time.perf_counter() - start
@@ -80,7 +83,6 @@ def run_strategy(strategy: str, args, extra: list[str]) -> dict:
     log = args.out / strategy / "cli.log"
     if log.exists() and not log.stat().st_size:
         log.unlink()  # Hydra's job log: empty, the run's output is above
-    path = args.out / strategy / "calibration.json"
     if not path.exists():
         raise SystemExit(f"{strategy}: fjfsim task=calibrate wrote no calibration.json (exit {done.returncode})")
     return summarise(json.loads(path.read_text()), wall, done.returncode, "fjfsim " + " ".join(cmd[3:]), args.n_jobs)
@@ -128,9 +130,18 @@ def summarise(result: dict, wall_s: float, returncode: int, cmd: str, n_jobs: in
         "stopped": result.get("stopped") or result.get("error"), "returncode": returncode, "command": cmd,
         "observable": result["observable"]["key"], "independent_check": None,
         "design_deviations": design_deviations(result, cmd), "fjfsim_version": fjfsim_version(),
+        "material_file": material_file(result),
         "measurement": f"{target['name']}: {target['value']:g} (SD {target['sd']:g}, n = {target['n']}"
                        + (f"; {target['notes']}" if target.get("notes") else "") + ")",
     }
+
+
+def material_file(result: dict) -> str | None:
+    """The name of the material file this run wrote beside its report (``calibration.json``'s first
+    ``material_files``): ``material.yaml``, or ``material_2.yaml`` where an earlier run's file was there (a report
+    never replaces one); None where it wrote none."""
+    files = result.get("material_files") or []
+    return Path(files[0]).name if files else None
 
 
 def elapsed_s(row: dict) -> float:
@@ -305,8 +316,10 @@ def markdown(summary: dict) -> str:
                   + ", ".join(f"{k.replace('_', ' ')}: {'yes' if v else 'no'}" for k, v in summary["goals"].items())
                   + ".", ""]
     for name, r in rows.items():
-        material = (f"material: [{name}/material.yaml]({name}/material.yaml)" if r["verified_mean_deg"] is not None
-                    else "no material (the strategy stopped before a calibrated point)")
+        file = r.get("material_file", "material.yaml" if r["verified_mean_deg"] is not None else None)
+        material = ("no material (the strategy stopped before a calibrated point)" if file is None else
+                    f"material: [{name}/{file}]({name}/{file})" if r["met"] else
+                    f"closest point (NOT verified, not a calibrated material): [{name}/{file}]({name}/{file})")
         check = r.get("independent_check")
         checked = ("not run (`tools/calibrate_full.py --check`)" if check is None else
                    f"seeds {check['seeds'][0]}-{check['seeds'][-1]}: {check['mean_deg']:.2f} +/- {check['sd_deg']:.2f} "
