@@ -40,7 +40,7 @@ calibration:
       center: 0.35
     B:
       path: fjf.shear_modulus
-      low: 30000.0
+      low: 100000.0
       high: 900000.0
     C:
       path: fjf_fjf.restitution
@@ -79,13 +79,13 @@ calibration:
       cost: 1.0
   data: paper
   measurement: null
-  tolerance: 1.22
+  tolerance: 2.75
   confidence: 0.9
   verification_seeds: auto
   seed_sd: null
   run_anyway: false
   use: null
-  store: /work/scratch/s38/cal/store.sqlite
+  store: /work/scratch/s43/store.sqlite
   retry_failed: false
   n_jobs: 2
   executor: local
@@ -147,7 +147,7 @@ scene:
   cylinder_inner_diameter_m: 0.25
   cylinder_height_m: 0.85
   cylinder_segments: 48
-  fill: pour
+  fill: place
   fill_region_height_m: 0.2
   place_rate_per_s: 500.0
   place_clearance_m: 0.001

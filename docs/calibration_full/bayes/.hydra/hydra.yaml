@@ -132,16 +132,18 @@ hydra:
     - calibration/fidelities=repose_small_full
     - +scene=repose
     - calibration.simulator=scene
-    - calibration.store=/work/scratch/s38/cal/store.sqlite
+    - calibration.store=/work/scratch/s43/store.sqlite
     - calibration.n_jobs=2
     - calibration.material_dir=null
     - calibration.material_name=material
+    - calibration.tolerance=2.75
+    - scene.fill=place
+    - calibration.factors.B.low=1.0e5
     - timestep.rayleigh_fraction=0.25
-    - calibration.tolerance=1.22
   job:
     name: cli
     chdir: false
-    override_dirname: +scene=repose,calibration.material_dir=null,calibration.material_name=material,calibration.n_jobs=2,calibration.simulator=scene,calibration.store=/work/scratch/s38/cal/store.sqlite,calibration.tolerance=1.22,calibration/fidelities=repose_small_full,calibration=bayes,task=calibrate,timestep.rayleigh_fraction=0.25
+    override_dirname: +scene=repose,calibration.factors.B.low=1.0e5,calibration.material_dir=null,calibration.material_name=material,calibration.n_jobs=2,calibration.simulator=scene,calibration.store=/work/scratch/s43/store.sqlite,calibration.tolerance=2.75,calibration/fidelities=repose_small_full,calibration=bayes,scene.fill=place,task=calibrate,timestep.rayleigh_fraction=0.25
     id: ???
     num: ???
     config_name: config
@@ -155,7 +157,7 @@ hydra:
   runtime:
     version: 1.3.8
     version_base: '1.3'
-    cwd: /work/main
+    cwd: /work/wt_cal
     config_sources:
     - path: hydra.conf
       schema: pkg
@@ -175,7 +177,7 @@ hydra:
     - path: ''
       schema: structured
       provider: schema
-    output_dir: /work/main/docs/calibration_full/bayes
+    output_dir: /work/wt_cal/docs/calibration_full/bayes
     choices:
       scene: repose
       sizes@scene.sizes: assumed

@@ -3,9 +3,11 @@
 - calibration/fidelities=repose_small_full
 - +scene=repose
 - calibration.simulator=scene
-- calibration.store=/work/scratch/s38/cal/store.sqlite
+- calibration.store=/work/scratch/s43/store.sqlite
 - calibration.n_jobs=2
 - calibration.material_dir=null
 - calibration.material_name=material
+- calibration.tolerance=2.75
+- scene.fill=place
+- calibration.factors.B.low=1.0e5
 - timestep.rayleigh_fraction=0.25
-- calibration.tolerance=1.22

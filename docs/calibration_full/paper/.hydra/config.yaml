@@ -78,7 +78,7 @@ calibration:
   seed_sd: null
   run_anyway: false
   use: null
-  store: /work/scratch/s38/cal/store.sqlite
+  store: /work/scratch/s43/store.sqlite
   retry_failed: false
   n_jobs: 2
   executor: local

@@ -1,6 +1,6 @@
 hydra:
   run:
-    dir: /work/main/docs/calibration_full/paper
+    dir: docs/calibration_full/paper
   sweep:
     dir: multirun/${fjfsim_run_folder:}/${now:%Y-%m-%d_%H-%M-%S}
     subdir: ${hydra:job.num}
@@ -124,25 +124,25 @@ hydra:
   output_subdir: .hydra
   overrides:
     hydra:
-    - hydra.run.dir=/work/main/docs/calibration_full/paper
+    - hydra.run.dir=docs/calibration_full/paper
     - hydra.mode=RUN
     task:
     - task=calibrate
     - calibration=paper
     - +scene=repose
     - calibration.simulator=scene
-    - calibration.store=/work/scratch/s38/cal/store.sqlite
+    - calibration.store=/work/scratch/s43/store.sqlite
     - calibration.n_jobs=2
     - calibration.material_dir=null
     - calibration.material_name=material
-    - timestep.rayleigh_fraction=0.25
     - calibration.tolerance=2.75
     - scene.fill=place
     - calibration.factors.B.low=1.0e5
+    - timestep.rayleigh_fraction=0.25
   job:
     name: cli
     chdir: false
-    override_dirname: +scene=repose,calibration.factors.B.low=1.0e5,calibration.material_dir=null,calibration.material_name=material,calibration.n_jobs=2,calibration.simulator=scene,calibration.store=/work/scratch/s38/cal/store.sqlite,calibration.tolerance=2.75,calibration=paper,scene.fill=place,task=calibrate,timestep.rayleigh_fraction=0.25
+    override_dirname: +scene=repose,calibration.factors.B.low=1.0e5,calibration.material_dir=null,calibration.material_name=material,calibration.n_jobs=2,calibration.simulator=scene,calibration.store=/work/scratch/s43/store.sqlite,calibration.tolerance=2.75,calibration=paper,scene.fill=place,task=calibrate,timestep.rayleigh_fraction=0.25
     id: ???
     num: ???
     config_name: config
@@ -156,7 +156,7 @@ hydra:
   runtime:
     version: 1.3.8
     version_base: '1.3'
-    cwd: /work/calrun
+    cwd: /work/wt_cal
     config_sources:
     - path: hydra.conf
       schema: pkg
@@ -170,13 +170,10 @@ hydra:
     - path: fjfsim_scenes.configs
       schema: pkg
       provider: fjfsim-fjfsim_scenes
-    - path: /root/.config/fjfsim
-      schema: fjfsim-user
-      provider: fjfsim-user
     - path: ''
       schema: structured
       provider: schema
-    output_dir: /work/main/docs/calibration_full/paper
+    output_dir: /work/wt_cal/docs/calibration_full/paper
     choices:
       scene: repose
       sizes@scene.sizes: assumed

@@ -2,11 +2,11 @@
 - calibration=paper
 - +scene=repose
 - calibration.simulator=scene
-- calibration.store=/work/scratch/s38/cal/store.sqlite
+- calibration.store=/work/scratch/s43/store.sqlite
 - calibration.n_jobs=2
 - calibration.material_dir=null
 - calibration.material_name=material
-- timestep.rayleigh_fraction=0.25
 - calibration.tolerance=2.75
 - scene.fill=place
 - calibration.factors.B.low=1.0e5
+- timestep.rayleigh_fraction=0.25

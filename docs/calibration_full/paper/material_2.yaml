@@ -1,10 +1,10 @@
 # Calibrated by fjfsim task=calibrate, strategy 'paper'.
-# Set: fjf.poisson = 0.35, fjf.shear_modulus = 500000, fjf_fjf.restitution = 0.25, fjf_fjf.static_friction = 0.802516, fjf_fjf.rolling_friction = 0.053539, fjf_steel.restitution = 0.35, fjf_steel.static_friction = 0.5, fjf_steel.rolling_friction = 0.035; other values from the base material.
+# Set: fjf.poisson = 0.35, fjf.shear_modulus = 500000, fjf_fjf.restitution = 0.25, fjf_fjf.static_friction = 0.833611, fjf_fjf.rolling_friction = 0.0536586, fjf_steel.restitution = 0.35, fjf_steel.static_friction = 0.5, fjf_steel.rolling_friction = 0.035; other values from the base material.
 # Calibrated at 0.25 x the Rayleigh time step (dt = 0.00018 s in the verification runs): run it at the same (timestep.rayleigh_fraction=0.25).
 # Target: angle_of_repose_deg = 29.85 (SD not reported by the paper; 1.0 deg assumed (see the file header))
-# Verification: P(|mean - 29.85| <= 2.75) = 0.92 over 5 seeds (mean 29.84, SD 2.57); with 90 % confidence the mean is
-# within 2.47 of the target, inside the tolerance 2.75: met.
-# Met; 33 simulations. Details: calibration.json of the run.
+# Verification: P(|mean - 29.85| <= 2.75) = 0.59 over 5 seeds (mean 27.2, SD 0.91); with 90 % confidence the mean is
+# within 3.52 of the target, outside the tolerance 2.75: NOT met.
+# NOT met; 33 simulations. Details: calibration.json of the run.
 fjf:
   density: 807.87
   poisson: 0.35
@@ -15,8 +15,8 @@ steel:
   shear_modulus: 79400000000.0
 fjf_fjf:
   restitution: 0.25
-  static_friction: 0.8025163281651795
-  rolling_friction: 0.053538999054954746
+  static_friction: 0.8336109709305285
+  rolling_friction: 0.05365864884563215
 fjf_steel:
   restitution: 0.35
   static_friction: 0.5
