@@ -14,8 +14,8 @@ store:
 Writes into ``--out`` (default docs/calibration_full): ``summary.json`` (per strategy: simulations, wall_s (this
 invocation's), simulation_wall_s (the simulations' own recorded wall times summed, those read from the store
 included: what a calibration resumed across sessions took; ``elapsed_s`` divides it by the cores), verified_mean_deg, verified_sd_deg, target_deg, tolerance_deg, met, and more), ``summary.md``, ``summary.png``,
-and per strategy ``<strategy>/`` with the run's calibration.json, calibration.md, plots and its material file (``material.yaml``, or
-``material_2.yaml`` ... where an earlier run left one: summary.json's ``material_file`` names it).
+and per strategy ``<strategy>/`` with the run's calibration.json, calibration.md, plots and its material file
+(``material.yaml``, or ``material_2.yaml`` ... where an earlier run left one: summary.json's ``material_file``).
 
     nice -n 10 python tools/calibrate_full.py --bayes calibration.tolerance=1.5 --paper calibration.tolerance=3.4
                               # the full-scale run (hours; see docs/calibration.md): the tolerances the pre-flight shows
