@@ -703,6 +703,9 @@ def test_a_calibration_re_summarised_from_its_store_keeps_its_identical_material
 
 TINY_HEAP = ("+scene=repose", "scene.n_particles=50", "scene.cylinder_inner_diameter_m=0.1",
              "scene.cylinder_height_m=0.3", "output.progress_interval_s=0")
+# A tiny heap that settles 20 s before and after its lift, so that a signal lands while it simulates: the settle
+# ends at scene.max_*_settle_s whatever scene.min_settle_s asks (3 s and 8 s by default), so both are raised with it.
+SLOW_SETTLE = ("scene.min_settle_s=20.0", "scene.max_fill_settle_s=20.0", "scene.max_final_settle_s=20.0")
 
 
 def _fjfsim_process(*args, cwd) -> subprocess.Popen:
@@ -716,10 +719,9 @@ def test_ctrl_c_on_a_local_multirun_leaves_every_running_job_whole(tmp_path):
     final_state.npz and a run.rrd that `rerun rrd verify` accepts (the driver used to raise, and joblib then
     killed its workers with SIGKILL while they wrote); the queued jobs do not begin; the command exits 130."""
     sweep = tmp_path / "S"
-    # each job settles 20 s before and after its lift (a minute or more of wall time at any step this project has
-    # had; at 2 s a job ended before the signal on a fast machine), so the signal lands while both simulate
-    proc = _fjfsim_process("-m", *TINY_HEAP, "scene.min_settle_s=20.0", "seed=0,1,2,3", f"hydra.sweep.dir={sweep}",
-                           cwd=tmp_path)
+    # each job settles 20 s before and after its lift (with min_settle_s alone the settle stopped at the 3 s and
+    # 8 s maxima, and a job could end before the signal), so the signal lands while both simulate
+    proc = _fjfsim_process("-m", *TINY_HEAP, *SLOW_SETTLE, "seed=0,1,2,3", f"hydra.sweep.dir={sweep}", cwd=tmp_path)
     try:
         deadline = time.monotonic() + 240
         while not ((sweep / "0" / "run.rrd").exists() and (sweep / "1" / "run.rrd").exists()):
@@ -747,7 +749,7 @@ def test_ctrl_c_on_a_local_multirun_leaves_every_running_job_whole(tmp_path):
 
 def test_a_second_signal_does_not_change_the_exit_status_of_the_first(tmp_path):
     """SIGTERM, then SIGINT again and again until the command ends (one lands while it exits): 143, as error.json."""
-    proc = _fjfsim_process(*TINY_HEAP, "scene.min_settle_s=20.0", f"hydra.run.dir={tmp_path / 'run'}", cwd=tmp_path)
+    proc = _fjfsim_process(*TINY_HEAP, *SLOW_SETTLE, f"hydra.run.dir={tmp_path / 'run'}", cwd=tmp_path)
     try:
         deadline = time.monotonic() + 240
         while not (tmp_path / "run" / "results.json").exists():
